@@ -1,0 +1,87 @@
+"""The Zenoh edge of one robot: its own observations in, its command and telemetry out."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+
+import zenoh
+
+from robot_agent.controller import Controller, RobotConfig
+from swarm import keys
+from swarm.bus import LivelinessWatch, add_bus_arguments, bus_config_from_args, open_session
+from swarm.errors import MessageError, SwarmError
+from swarm.messages import decode_observation
+from swarm.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
+from swarm.scenario import load_scenario
+
+
+class RobotAgent:
+    def __init__(self, session: zenoh.Session, run: str, robot_id: int, config: RobotConfig,
+                 log: logging.Logger) -> None:
+        self.controller = Controller(config)
+        self.log = log
+        self._bad_input = RateLimitedLog(log)
+        self._lock = threading.Lock()
+        self._cmd = session.declare_publisher(keys.robot_cmd(run, robot_id), express=True)
+        self._telemetry = session.declare_publisher(keys.robot_telemetry(run, robot_id),
+                                                    express=True)
+        self._obs = session.declare_subscriber(keys.robot_obs(run, robot_id), self._on_obs)
+
+    def _on_obs(self, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        with self._lock:
+            try:
+                obs = decode_observation(payload)
+            except MessageError as exc:
+                self.controller.rx_malformed += 1
+                self._bad_input.warning(
+                    f"ignored malformed observation #{self.controller.rx_malformed}: {exc}")
+                return
+            result = self.controller.step(obs)
+            if result is None:
+                return
+            command, telemetry = result
+            self._cmd.put(command.encode())
+            self._telemetry.put(telemetry.encode())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m robot_agent",
+                                     description="One robot of a swarm run.")
+    parser.add_argument("--run", required=True, help="run id (the key prefix swarm/<run>/)")
+    parser.add_argument("--id", type=int, required=True, help="this robot's id, 1..n")
+    parser.add_argument("--scenario", default="fig7", help="built-in name or TOML file")
+    parser.add_argument("--await", dest="await_roles", action="append", default=[],
+                        metavar="ROLE", help="declare liveliness only once ROLE is alive "
+                        "(world, recorder); repeatable")
+    parser.add_argument("--start-timeout", type=float, default=30.0, metavar="S")
+    add_bus_arguments(parser)
+    args = parser.parse_args(argv)
+    log = setup_logging(f"robot{args.id}")
+    bind_to_parent()
+    stop = stop_event()
+    try:
+        keys.check_run_id(args.run)
+        config = RobotConfig.from_scenario(load_scenario(args.scenario), args.id)
+        session = open_session(bus_config_from_args(args))
+    except (SwarmError, ValueError) as exc:
+        log.error("%s", exc)
+        return 2
+    try:
+        RobotAgent(session, args.run, args.id, config, log)
+        watch = LivelinessWatch(session, args.run)
+        missing = watch.wait_for(args.await_roles, args.start_timeout)
+        if missing:
+            log.error("gave up after %.0f s waiting for %s", args.start_timeout,
+                      ", ".join(sorted(missing)))
+            return 3
+        # Declared last: whoever sees this token can already reach our subscriber, and the
+        # parts we awaited can already hear our publishers.
+        token = session.liveliness().declare_token(keys.alive(args.run, keys.alive_robot(args.id)))
+        stop.wait()
+        token.undeclare()
+    finally:
+        session.close()
+    return 0

@@ -1,0 +1,90 @@
+"""One robot's decision loop without I/O: observation in, wheel command and telemetry out."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from robot_agent.control import (
+    Gains,
+    desired_velocity,
+    fixed_formation,
+    reactive_formation,
+    role,
+    wheel_speeds,
+)
+from robot_agent.heading import HeadingPolicy, odometry_heading
+from swarm.messages import Command, Observation, Telemetry, Vec2, wall_ns
+from swarm.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """All a robot is told before it starts: its gains, its rules, its wheels, its initial heading.
+
+    It is not told its position, nor anything in the static frame except its own initial
+    heading (odometry's origin) and, for fixed formation vectors, its vector in that frame.
+    """
+
+    gains: Gains
+    heading: HeadingPolicy
+    fixed_formation_static: Vec2 | None
+    wheel_radius_m: float
+    half_wheelbase_m: float
+    theta0_rad: float
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, robot_id: int) -> RobotConfig:
+        if not 1 <= robot_id <= scenario.n:
+            raise ValueError(f"robot id {robot_id} is not in 1..{scenario.n}")
+        c = scenario.control
+        fixed = c.fixed_formation_vectors[robot_id - 1] if c.formation == "fixed" else None
+        return cls(
+            gains=Gains(c.tau_chain, c.tau_target, c.delta, c.repulsion_distance_m,
+                        c.formation_norm),
+            heading=HeadingPolicy(c.heading, c.omega_rad_s, c.osc_gain, c.osc_center_rad,
+                                  c.osc_amplitude_rad, c.osc_decay_gain),
+            fixed_formation_static=fixed,
+            wheel_radius_m=scenario.body.wheel_radius_m,
+            half_wheelbase_m=scenario.body.half_wheelbase_m,
+            theta0_rad=scenario.robots[robot_id - 1].theta,
+        )
+
+
+class Controller:
+    """Turns each fresh observation into a command; older or repeated ones are counted, not used."""
+
+    def __init__(self, config: RobotConfig) -> None:
+        self.config = config
+        self.last_step = -1
+        self.rx_stale = 0
+        self.rx_malformed = 0
+        self._seq = 0
+
+    def step(self, obs: Observation) -> tuple[Command, Telemetry] | None:
+        if obs.step <= self.last_step:
+            self.rx_stale += 1
+            return None
+        self.last_step = obs.step
+        cfg = self.config
+        theta = odometry_heading(cfg.theta0_rad, obs.encoders_rad, cfg.wheel_radius_m,
+                                 cfg.half_wheelbase_m)
+        if cfg.fixed_formation_static is not None:
+            formation = fixed_formation(cfg.fixed_formation_static, theta)
+        else:
+            formation = reactive_formation(obs.neighbors, obs.target, cfg.gains.formation_norm)
+        v = desired_velocity(obs.neighbors, obs.others, obs.obstacles, obs.target, formation,
+                             cfg.gains)
+        theta_dot = cfg.heading.rate(obs.t_s, theta, math.hypot(v[0], v[1]))
+        phi1_dot, phi2_dot = wheel_speeds(v, theta_dot, cfg.wheel_radius_m, cfg.half_wheelbase_m)
+        self._seq += 1
+        now = wall_ns()
+        command = Command(seq=self._seq, step=obs.step, t_s=obs.t_s, phi1_dot=phi1_dot,
+                          phi2_dot=phi2_dot, wall_ns=now)
+        telemetry = Telemetry(
+            seq=self._seq, step=obs.step, t_s=obs.t_s, v_desired=v, formation=formation,
+            role=role(obs.neighbors), target_seen=obs.target is not None, theta_odom_rad=theta,
+            theta_dot_rad_s=theta_dot, rx_malformed=self.rx_malformed, rx_stale=self.rx_stale,
+            wall_ns=now,
+        )
+        return command, telemetry

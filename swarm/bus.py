@@ -1,0 +1,130 @@
+"""The Zenoh edge shared by every process: one session each, explicit endpoints, no multicast.
+
+Peer mode on loopback is the default. Multicast scouting is always off so that tests and
+concurrent runs never find each other; gossip over the explicit endpoints lets peers that
+connected to the same hub open direct links to each other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import threading
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import zenoh
+
+from swarm import keys
+from swarm.errors import SwarmError
+
+LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
+
+
+class BusError(SwarmError):
+    """The Zenoh session could not be opened or configured."""
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How one process joins the bus."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = (LOOPBACK_ANY_PORT,)
+    config_file: str | None = None
+    extra_json5: dict[str, str] = field(default_factory=dict)
+
+    def to_args(self) -> list[str]:
+        """Command-line arguments that rebuild this config in a child (see add_bus_arguments)."""
+        args = ["--mode", self.mode]
+        for endpoint in self.connect:
+            args += ["--connect", endpoint]
+        for endpoint in self.listen:
+            args += ["--listen", endpoint]
+        if self.config_file:
+            args += ["--zenoh-config", self.config_file]
+        return args
+
+    def zenoh_config(self) -> zenoh.Config:
+        try:
+            config = (
+                zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+            )
+            config.insert_json5("mode", json.dumps(self.mode))
+            config.insert_json5("scouting/multicast/enabled", "false")
+            if self.connect:
+                config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+            if self.mode != "client":
+                config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+            for path, value in self.extra_json5.items():
+                config.insert_json5(path, value)
+        except zenoh.ZError as exc:
+            raise BusError(f"zenoh config: {exc}") from None
+        return config
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--mode", choices=("peer", "client", "router"), default="peer")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    parser.add_argument("--zenoh-config", default=None, metavar="FILE")
+
+
+def bus_config_from_args(args: argparse.Namespace) -> BusConfig:
+    return BusConfig(
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=tuple(args.listen) or (LOOPBACK_ANY_PORT,),
+        config_file=args.zenoh_config,
+    )
+
+
+def open_session(config: BusConfig) -> zenoh.Session:
+    zenoh.init_log_from_env_or("error")
+    try:
+        return zenoh.open(config.zenoh_config())
+    except zenoh.ZError as exc:
+        raise BusError(f"cannot open zenoh session ({config.mode}): {exc}") from None
+
+
+class LivelinessWatch:
+    """The set of roles (``world``, ``recorder``, ``robot/3`` ...) whose tokens are alive in a run."""
+
+    def __init__(self, session: zenoh.Session, run: str) -> None:
+        self._alive: set[str] = set()
+        self._changed = threading.Condition()
+        self._subscriber = session.liveliness().declare_subscriber(
+            keys.alive_all(run), self._on_sample, history=True
+        )
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        role = keys.role_of_alive_key(str(sample.key_expr))
+        if role is None:
+            return
+        with self._changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(role)
+            else:
+                self._alive.discard(role)
+            self._changed.notify_all()
+
+    def alive(self) -> set[str]:
+        with self._changed:
+            return set(self._alive)
+
+    def wait_for(self, roles: Iterable[str], timeout_s: float) -> set[str]:
+        """Block until every role is alive; return the ones still missing at the timeout."""
+        wanted = set(roles)
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while not wanted <= self._alive:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                self._changed.wait(remaining)
+            return wanted - self._alive
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()

@@ -1,0 +1,21 @@
+"""One base exception for the runtime, with a subclass per kind of bad input."""
+
+
+class SwarmError(Exception):
+    """Base of every error this runtime raises on purpose; its text is one line for the user."""
+
+
+class ScenarioError(SwarmError):
+    """A scenario (built-in name or TOML file) is unknown or invalid."""
+
+
+class MessageError(SwarmError):
+    """A bus payload is not a valid message of the expected kind."""
+
+
+class LogError(SwarmError):
+    """An MCAP file cannot be read as a run log."""
+
+
+class LaunchError(SwarmError):
+    """A run could not be started or a child process failed."""

@@ -1,0 +1,90 @@
+"""The key-expression layout of a run. docs/PROTOCOL.md describes it; this module builds it.
+
+Every key of a run lives under ``swarm/<run>/`` so that several runs can share one bus.
+"""
+
+from __future__ import annotations
+
+import re
+
+ROOT = "swarm"
+_RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+def check_run_id(run: str) -> str:
+    """Return ``run`` if it is usable as one key chunk, else raise ValueError."""
+    if not _RUN_ID.match(run):
+        raise ValueError(f"run id {run!r} must be 1-64 characters of [A-Za-z0-9_-]")
+    return run
+
+
+def run_prefix(run: str) -> str:
+    return f"{ROOT}/{run}"
+
+
+def run_all(run: str) -> str:
+    """Everything a run publishes (what the recorder subscribes to)."""
+    return f"{ROOT}/{run}/**"
+
+
+def world_state(run: str) -> str:
+    return f"{ROOT}/{run}/world/state"
+
+
+def world_event(run: str) -> str:
+    return f"{ROOT}/{run}/world/event"
+
+
+def robot_obs(run: str, robot_id: int) -> str:
+    return f"{ROOT}/{run}/robot/{robot_id}/obs"
+
+
+def robot_cmd(run: str, robot_id: int) -> str:
+    return f"{ROOT}/{run}/robot/{robot_id}/cmd"
+
+
+def robot_cmd_all(run: str) -> str:
+    return f"{ROOT}/{run}/robot/*/cmd"
+
+
+def robot_telemetry(run: str, robot_id: int) -> str:
+    return f"{ROOT}/{run}/robot/{robot_id}/telemetry"
+
+
+def alive(run: str, role: str) -> str:
+    """Liveliness token of one process: role is ``world``, ``recorder`` or ``robot/<i>``."""
+    return f"{ROOT}/{run}/alive/{role}"
+
+
+def alive_all(run: str) -> str:
+    return f"{ROOT}/{run}/alive/**"
+
+
+def alive_robot(robot_id: int) -> str:
+    return f"robot/{robot_id}"
+
+
+def role_of_alive_key(key: str) -> str | None:
+    """``swarm/<run>/alive/robot/3`` -> ``robot/3``; None if the key is not a token key."""
+    parts = key.split("/", 3)
+    if len(parts) == 4 and parts[0] == ROOT and parts[2].startswith("alive"):
+        rest = key.split("/alive/", 1)
+        return rest[1] if len(rest) == 2 else None
+    return None
+
+
+def robot_id_of_key(key: str) -> int | None:
+    """The robot id in ``swarm/<run>/robot/<i>/...``, or None."""
+    parts = key.split("/")
+    if len(parts) >= 4 and parts[0] == ROOT and parts[2] == "robot":
+        try:
+            return int(parts[3])
+        except ValueError:
+            return None
+    return None
+
+
+def relative(run: str, key: str) -> str:
+    """``swarm/<run>/robot/3/cmd`` -> ``robot/3/cmd`` (how fault plans and tables name keys)."""
+    prefix = run_prefix(run) + "/"
+    return key.removeprefix(prefix)

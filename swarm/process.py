@@ -1,0 +1,67 @@
+"""What every swarm process does the same way: logging, stop signals, dying with its parent."""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+
+PARENT_PID_ENV = "SWARM_PARENT_PID"
+_PR_SET_PDEATHSIG = 1
+
+
+def setup_logging(name: str, level: str = "INFO") -> logging.Logger:
+    logging.basicConfig(
+        stream=sys.stderr,
+        level=level,
+        format=f"%(asctime)s {name} %(levelname)s %(message)s",
+    )
+    return logging.getLogger(name)
+
+
+def stop_event() -> threading.Event:
+    """An event set by SIGINT or SIGTERM, so the main loop can finish its work and exit."""
+    event = threading.Event()
+
+    def handle(signum: int, _frame: object) -> None:
+        event.set()
+
+    signal.signal(signal.SIGINT, handle)
+    signal.signal(signal.SIGTERM, handle)
+    return event
+
+
+def bind_to_parent() -> None:
+    """When started by ``swarm up`` (which sets SWARM_PARENT_PID), receive SIGTERM if it dies,
+    so no process of a run outlives its supervisor even after a SIGKILL."""
+    parent = os.environ.get(PARENT_PID_ENV)
+    if not parent or not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != int(parent):  # the parent died before prctl took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+class RateLimitedLog:
+    """Logs a recurring problem at most once per ``interval_s``, with how many were suppressed."""
+
+    def __init__(self, logger: logging.Logger, interval_s: float = 1.0) -> None:
+        self.logger = logger
+        self.interval_s = interval_s
+        self._last = 0.0
+        self._suppressed = 0
+
+    def warning(self, message: str) -> None:
+        now = time.monotonic()
+        if now - self._last < self.interval_s:
+            self._suppressed += 1
+            return
+        extra = f" ({self._suppressed} more suppressed)" if self._suppressed else ""
+        self.logger.warning("%s%s", message, extra)
+        self._last = now
+        self._suppressed = 0

@@ -1,0 +1,90 @@
+"""The simulated world without I/O: troop state, TARGET, obstacles, sensing and integration."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm.messages import Observation, RobotPose, Vec2, WorldState, wall_ns
+from swarm.scenario import Scenario
+from world.kinematics import FloatArray, rkg_step
+from world.sensing import sense
+
+
+def _points(array: FloatArray) -> list[Vec2]:
+    return [(float(x), float(y)) for x, y in array.tolist()]
+
+
+class WorldSim:
+    """Robot i of the scenario is row i-1 of ``state`` = [x, y, theta, phi1, phi2]."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.state = np.array([[r.x, r.y, r.theta, 0.0, 0.0] for r in scenario.robots])
+        self.wheels = np.zeros((scenario.n, 2))
+        self.obstacles = np.array(
+            [[o.x, o.y, o.radius_m] for o in scenario.obstacles], dtype=float
+        ).reshape(-1, 3)
+        self.step = 0
+
+    @property
+    def n(self) -> int:
+        return self.scenario.n
+
+    @property
+    def t_s(self) -> float:
+        return self.step * self.scenario.dt_s
+
+    def target(self) -> FloatArray:
+        tg = self.scenario.target
+        return np.array([tg.x + tg.vx_mps * self.t_s, tg.y + tg.vy_mps * self.t_s])
+
+    def observations(self) -> list[Observation]:
+        """Every robot's observation now (list index = robot id - 1); one per step, so seq = step + 1."""
+        senses = sense(self.state[:, :2], self.state[:, 2], self.target(), self.obstacles,
+                       self.scenario.body.sensing_range_m)
+        obstacles = [_points(senses.obstacles[i]) for i in range(self.n)]
+        targets = senses.target.tolist()
+        encoders = self.state[:, 3:5].tolist()
+        stamp = wall_ns()
+        out = []
+        for i in range(self.n):
+            chain = [j for j in (i - 1, i + 1) if 0 <= j < self.n]
+            others = np.flatnonzero(senses.others_mask[i])
+            out.append(
+                Observation(
+                    seq=self.step + 1,
+                    step=self.step,
+                    t_s=self.t_s,
+                    encoders_rad=(encoders[i][0], encoders[i][1]),
+                    neighbors=_points(senses.robots[i, chain]),
+                    others=_points(senses.robots[i, others]),
+                    obstacles=obstacles[i],
+                    target=(targets[i][0], targets[i][1]) if senses.target_visible[i] else None,
+                    wall_ns=stamp,
+                )
+            )
+        return out
+
+    def set_wheels(self, robot_id: int, phi1_dot: float, phi2_dot: float) -> None:
+        self.wheels[robot_id - 1] = (phi1_dot, phi2_dot)
+
+    def integrate(self) -> None:
+        """Advance one step with the wheel speeds held constant over it."""
+        body = self.scenario.body
+        self.state = rkg_step(self.state, self.wheels, self.scenario.dt_s, body.wheel_radius_m,
+                              body.half_wheelbase_m)
+        self.step += 1
+
+    def world_state(self, seq: int, live: set[int], held_commands: int) -> WorldState:
+        tg = self.target()
+        rows = self.state.tolist()
+        wheels = self.wheels.tolist()
+        robots = [
+            RobotPose(id=i + 1, x=rows[i][0], y=rows[i][1], theta=rows[i][2],
+                      phi1_dot=wheels[i][0], phi2_dot=wheels[i][1], live=(i + 1) in live)
+            for i in range(self.n)
+        ]
+        target_v = (self.scenario.target.vx_mps, self.scenario.target.vy_mps)
+        return WorldState(seq=seq, step=self.step, t_s=self.t_s, robots=robots,
+                          target=(float(tg[0]), float(tg[1])), target_velocity=target_v,
+                          held_commands=held_commands, wall_ns=wall_ns())
