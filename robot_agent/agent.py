@@ -5,12 +5,19 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
+import time
 
 import zenoh
 
 from robot_agent.controller import Controller, RobotConfig
 from swarm import keys
-from swarm.bus import LivelinessWatch, add_bus_arguments, bus_config_from_args, open_session
+from swarm.bus import (
+    LivelinessWatch,
+    add_bus_arguments,
+    bus_config_from_args,
+    open_session,
+    publisher,
+)
 from swarm.errors import MessageError, SwarmError
 from swarm.messages import decode_observation
 from swarm.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
@@ -18,16 +25,26 @@ from swarm.scenario import load_scenario
 
 
 class RobotAgent:
-    def __init__(self, session: zenoh.Session, run: str, robot_id: int, config: RobotConfig,
-                 log: logging.Logger) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run: str,
+        robot_id: int,
+        config: RobotConfig,
+        log: logging.Logger,
+        watchdog_s: float = 0.0,
+    ) -> None:
         self.controller = Controller(config)
         self.log = log
         self._bad_input = RateLimitedLog(log)
         self._lock = threading.Lock()
-        self._cmd = session.declare_publisher(keys.robot_cmd(run, robot_id), express=True)
-        self._telemetry = session.declare_publisher(keys.robot_telemetry(run, robot_id),
-                                                    express=True)
+        self._last_fresh = time.monotonic()
+        self._stopped_by_watchdog = False
+        self._cmd = publisher(session, keys.robot_cmd(run, robot_id))
+        self._telemetry = publisher(session, keys.robot_telemetry(run, robot_id))
         self._obs = session.declare_subscriber(keys.robot_obs(run, robot_id), self._on_obs)
+        if watchdog_s > 0:
+            threading.Thread(target=self._watchdog, args=(watchdog_s,), daemon=True).start()
 
     def _on_obs(self, sample: zenoh.Sample) -> None:
         payload = sample.payload.to_bytes()
@@ -37,25 +54,55 @@ class RobotAgent:
             except MessageError as exc:
                 self.controller.rx_malformed += 1
                 self._bad_input.warning(
-                    f"ignored malformed observation #{self.controller.rx_malformed}: {exc}")
+                    f"ignored malformed observation #{self.controller.rx_malformed}: {exc}"
+                )
                 return
             result = self.controller.step(obs)
             if result is None:
                 return
+            self._last_fresh = time.monotonic()
+            self._stopped_by_watchdog = False
             command, telemetry = result
             self._cmd.put(command.encode())
             self._telemetry.put(telemetry.encode())
 
+    def _watchdog(self, timeout_s: float) -> None:
+        """With no fresh observation for ``timeout_s``, command zero wheel speed (once)."""
+        while True:
+            time.sleep(timeout_s / 4)
+            with self._lock:
+                quiet_s = time.monotonic() - self._last_fresh
+                if quiet_s > timeout_s and not self._stopped_by_watchdog:
+                    self._stopped_by_watchdog = True
+                    self.log.warning(
+                        "no fresh observation for %.2f s: stopping the wheels", quiet_s
+                    )
+                    self._cmd.put(self.controller.stop_command().encode())
+
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m robot_agent",
-                                     description="One robot of a swarm run.")
+    parser = argparse.ArgumentParser(
+        prog="python -m robot_agent", description="One robot of a swarm run."
+    )
     parser.add_argument("--run", required=True, help="run id (the key prefix swarm/<run>/)")
     parser.add_argument("--id", type=int, required=True, help="this robot's id, 1..n")
     parser.add_argument("--scenario", default="fig7", help="built-in name or TOML file")
-    parser.add_argument("--await", dest="await_roles", action="append", default=[],
-                        metavar="ROLE", help="declare liveliness only once ROLE is alive "
-                        "(world, recorder); repeatable")
+    parser.add_argument(
+        "--await",
+        dest="await_roles",
+        action="append",
+        default=[],
+        metavar="ROLE",
+        help="declare liveliness only once ROLE is alive (world, recorder); repeatable",
+    )
+    parser.add_argument(
+        "--watchdog-s",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="command zero wheel speed after S seconds without a fresh observation (0: off; "
+        "for real-time runs, where lockstep's world-side hold limit does not apply)",
+    )
     parser.add_argument("--start-timeout", type=float, default=30.0, metavar="S")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -70,12 +117,15 @@ def main(argv: list[str] | None = None) -> int:
         log.error("%s", exc)
         return 2
     try:
-        RobotAgent(session, args.run, args.id, config, log)
+        RobotAgent(session, args.run, args.id, config, log, args.watchdog_s)
         watch = LivelinessWatch(session, args.run)
         missing = watch.wait_for(args.await_roles, args.start_timeout)
         if missing:
-            log.error("gave up after %.0f s waiting for %s", args.start_timeout,
-                      ", ".join(sorted(missing)))
+            log.error(
+                "gave up after %.0f s waiting for %s",
+                args.start_timeout,
+                ", ".join(sorted(missing)),
+            )
             return 3
         # Declared last: whoever sees this token can already reach our subscriber, and the
         # parts we awaited can already hear our publishers.

@@ -96,8 +96,9 @@ def fixed_formation(static_vector: Vec2, heading_rad: float) -> Vec2:
     return (c * x + s * y, -s * x + c * y)
 
 
-def wheel_speeds(v_desired: Vec2, theta_dot_rad_s: float, wheel_radius_m: float,
-                 half_wheelbase_m: float) -> Vec2:
+def wheel_speeds(
+    v_desired: Vec2, theta_dot_rad_s: float, wheel_radius_m: float, half_wheelbase_m: float
+) -> Vec2:
     """Eqs. (9)-(12): u = e_i . v~ (the x component in Sigma_i), split over the two wheels."""
     u = v_desired[0]
     turn = half_wheelbase_m * theta_dot_rad_s

@@ -40,10 +40,17 @@ class RobotConfig:
         c = scenario.control
         fixed = c.fixed_formation_vectors[robot_id - 1] if c.formation == "fixed" else None
         return cls(
-            gains=Gains(c.tau_chain, c.tau_target, c.delta, c.repulsion_distance_m,
-                        c.formation_norm),
-            heading=HeadingPolicy(c.heading, c.omega_rad_s, c.osc_gain, c.osc_center_rad,
-                                  c.osc_amplitude_rad, c.osc_decay_gain),
+            gains=Gains(
+                c.tau_chain, c.tau_target, c.delta, c.repulsion_distance_m, c.formation_norm
+            ),
+            heading=HeadingPolicy(
+                c.heading,
+                c.omega_rad_s,
+                c.osc_gain,
+                c.osc_center_rad,
+                c.osc_amplitude_rad,
+                c.osc_decay_gain,
+            ),
             fixed_formation_static=fixed,
             wheel_radius_m=scenario.body.wheel_radius_m,
             half_wheelbase_m=scenario.body.half_wheelbase_m,
@@ -57,34 +64,70 @@ class Controller:
     def __init__(self, config: RobotConfig) -> None:
         self.config = config
         self.last_step = -1
+        self.last_seq = 0
         self.rx_stale = 0
+        self.rx_duplicate = 0
         self.rx_malformed = 0
         self._seq = 0
 
     def step(self, obs: Observation) -> tuple[Command, Telemetry] | None:
+        """The command for a fresh observation; None (counted) for a repeated or older one."""
+        if obs.seq == self.last_seq:
+            self.rx_duplicate += 1
+            return None
         if obs.step <= self.last_step:
             self.rx_stale += 1
             return None
         self.last_step = obs.step
+        self.last_seq = obs.seq
         cfg = self.config
-        theta = odometry_heading(cfg.theta0_rad, obs.encoders_rad, cfg.wheel_radius_m,
-                                 cfg.half_wheelbase_m)
+        theta = odometry_heading(
+            cfg.theta0_rad, obs.encoders_rad, cfg.wheel_radius_m, cfg.half_wheelbase_m
+        )
         if cfg.fixed_formation_static is not None:
             formation = fixed_formation(cfg.fixed_formation_static, theta)
         else:
             formation = reactive_formation(obs.neighbors, obs.target, cfg.gains.formation_norm)
-        v = desired_velocity(obs.neighbors, obs.others, obs.obstacles, obs.target, formation,
-                             cfg.gains)
+        v = desired_velocity(
+            obs.neighbors, obs.others, obs.obstacles, obs.target, formation, cfg.gains
+        )
         theta_dot = cfg.heading.rate(obs.t_s, theta, math.hypot(v[0], v[1]))
         phi1_dot, phi2_dot = wheel_speeds(v, theta_dot, cfg.wheel_radius_m, cfg.half_wheelbase_m)
         self._seq += 1
         now = wall_ns()
-        command = Command(seq=self._seq, step=obs.step, t_s=obs.t_s, phi1_dot=phi1_dot,
-                          phi2_dot=phi2_dot, wall_ns=now)
+        command = Command(
+            seq=self._seq,
+            step=obs.step,
+            t_s=obs.t_s,
+            phi1_dot=phi1_dot,
+            phi2_dot=phi2_dot,
+            wall_ns=now,
+        )
         telemetry = Telemetry(
-            seq=self._seq, step=obs.step, t_s=obs.t_s, v_desired=v, formation=formation,
-            role=role(obs.neighbors), target_seen=obs.target is not None, theta_odom_rad=theta,
-            theta_dot_rad_s=theta_dot, rx_malformed=self.rx_malformed, rx_stale=self.rx_stale,
+            seq=self._seq,
+            step=obs.step,
+            t_s=obs.t_s,
+            v_desired=v,
+            formation=formation,
+            role=role(obs.neighbors),
+            target_seen=obs.target is not None,
+            theta_odom_rad=theta,
+            theta_dot_rad_s=theta_dot,
+            rx_malformed=self.rx_malformed,
+            rx_stale=self.rx_stale,
+            rx_duplicate=self.rx_duplicate,
             wall_ns=now,
         )
         return command, telemetry
+
+    def stop_command(self) -> Command:
+        """Zero wheel speed, for when observations stopped coming (a real robot's watchdog)."""
+        self._seq += 1
+        return Command(
+            seq=self._seq,
+            step=self.last_step,
+            t_s=0.0,
+            phi1_dot=0.0,
+            phi2_dot=0.0,
+            wall_ns=wall_ns(),
+        )

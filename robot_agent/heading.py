@@ -34,8 +34,12 @@ class HeadingPolicy:
         return self.gain * (wanted - theta_rad)
 
 
-def odometry_heading(theta0_rad: float, encoders_rad: tuple[float, float],
-                     wheel_radius_m: float, half_wheelbase_m: float) -> float:
+def odometry_heading(
+    theta0_rad: float,
+    encoders_rad: tuple[float, float],
+    wheel_radius_m: float,
+    half_wheelbase_m: float,
+) -> float:
     """Heading from wheel encoders: theta = theta0 + R/(2W) (phi1 - phi2), eq. (5) integrated."""
     phi1, phi2 = encoders_rad
     return theta0_rad + wheel_radius_m / (2.0 * half_wheelbase_m) * (phi1 - phi2)

@@ -89,8 +89,16 @@ def open_session(config: BusConfig) -> zenoh.Session:
         raise BusError(f"cannot open zenoh session ({config.mode}): {exc}") from None
 
 
+def publisher(session: zenoh.Session, key: str, *, express: bool = True) -> zenoh.Publisher:
+    """A publisher that never drops: lockstep waits for every message, and the log must hold
+    them all, so a full queue blocks the sender instead (Zenoh's default drops)."""
+    return session.declare_publisher(
+        key, congestion_control=zenoh.CongestionControl.BLOCK, express=express
+    )
+
+
 class LivelinessWatch:
-    """The set of roles (``world``, ``recorder``, ``robot/3`` ...) whose tokens are alive in a run."""
+    """The roles (``world``, ``recorder``, ``robot/3`` ...) whose tokens are alive in a run."""
 
     def __init__(self, session: zenoh.Session, run: str) -> None:
         self._alive: set[str] = set()

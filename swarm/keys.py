@@ -35,6 +35,10 @@ def world_event(run: str) -> str:
     return f"{ROOT}/{run}/world/event"
 
 
+def faults(run: str) -> str:
+    return f"{ROOT}/{run}/faults"
+
+
 def robot_obs(run: str, robot_id: int) -> str:
     return f"{ROOT}/{run}/robot/{robot_id}/obs"
 

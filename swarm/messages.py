@@ -38,7 +38,7 @@ def _unpack(payload: bytes, kind: str) -> dict[str, Any]:
     if not isinstance(obj, dict):
         raise MessageError(f"{kind}: expected a map, got {type(obj).__name__}")
     version = obj.get("v")
-    if version != FORMAT_VERSION:
+    if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
         raise MessageError(f"{kind}: format version {version!r}, expected {FORMAT_VERSION}")
     return obj
 
@@ -74,6 +74,13 @@ def _vec_list(obj: dict[str, Any], name: str, kind: str) -> list[Vec2]:
     if not isinstance(value, list):
         raise MessageError(f"{kind}.{name}: expected a list of [x, y]")
     return [_vec(item, f"{kind}.{name}[{k}]") for k, item in enumerate(value)]
+
+
+def _bool(obj: dict[str, Any], name: str, kind: str) -> bool:
+    value = obj.get(name)
+    if not isinstance(value, bool):
+        raise MessageError(f"{kind}.{name}: expected a boolean, got {type(value).__name__}")
+    return value
 
 
 def _str(obj: dict[str, Any], name: str, kind: str) -> str:
@@ -199,6 +206,7 @@ class Telemetry:
     theta_dot_rad_s: float
     rx_malformed: int = 0
     rx_stale: int = 0
+    rx_duplicate: int = 0
     wall_ns: int = 0
 
     def encode(self) -> bytes:
@@ -217,6 +225,7 @@ class Telemetry:
                 "theta_dot_rad_s": self.theta_dot_rad_s,
                 "rx_malformed": self.rx_malformed,
                 "rx_stale": self.rx_stale,
+                "rx_duplicate": self.rx_duplicate,
             }
         )
 
@@ -227,9 +236,7 @@ def decode_telemetry(payload: bytes) -> Telemetry:
     role = _str(obj, "role", kind)
     if role not in ROLES:
         raise MessageError(f"{kind}.role: {role!r} is not one of {ROLES}")
-    seen = obj.get("target_seen")
-    if not isinstance(seen, bool):
-        raise MessageError(f"{kind}.target_seen: expected a boolean")
+    seen = _bool(obj, "target_seen", kind)
     return Telemetry(
         seq=_int(obj, "seq", kind),
         step=_int(obj, "step", kind),
@@ -243,6 +250,7 @@ def decode_telemetry(payload: bytes) -> Telemetry:
         theta_dot_rad_s=_num(obj, "theta_dot_rad_s", kind),
         rx_malformed=_int(obj, "rx_malformed", kind),
         rx_stale=_int(obj, "rx_stale", kind),
+        rx_duplicate=_int(obj, "rx_duplicate", kind),
     )
 
 
@@ -325,7 +333,7 @@ def decode_world_state(payload: bytes) -> WorldState:
                 theta=_num(r, "theta", where),
                 phi1_dot=_num(r, "phi1_dot", where),
                 phi2_dot=_num(r, "phi2_dot", where),
-                live=bool(r.get("live", True)),
+                live=_bool(r, "live", where),
             )
         )
     target = obj.get("target")
@@ -354,6 +362,10 @@ EVENT_KINDS = (
     "stale_command",
     "robot_lost",
     "robot_joined",
+    "robot_stopped",
+    "duplicate_command",
+    "paused",
+    "resumed",
 )
 
 
@@ -420,3 +432,88 @@ def peek_wall_ns(payload: bytes) -> int | None:
         if isinstance(value, int) and not isinstance(value, bool):
             return value
     return None
+
+
+# -- injected faults: what the fault plan did, where and when --------------------------------
+
+FAULT_ACTIONS = (
+    "drop",
+    "burst",
+    "partition",
+    "delay",
+    "duplicate",
+    "reorder",  # on messages
+    "kill",
+    "restart",
+    "down",  # on processes
+)
+
+
+@dataclass(frozen=True, slots=True)
+class FaultItem:
+    """One injected fault: ``key`` relative to the run (``robot/3/obs``, or a process role)."""
+
+    key: str
+    action: str
+    delay_s: float = 0.0
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class FaultReport:
+    """The faults one process injected at one step; ``source`` is ``world`` or ``supervisor``."""
+
+    seq: int
+    step: int
+    t_s: float
+    source: str
+    items: list[FaultItem]
+    wall_ns: int = 0
+
+    def encode(self) -> bytes:
+        return _pack(
+            {
+                "v": FORMAT_VERSION,
+                "seq": self.seq,
+                "step": self.step,
+                "t_s": self.t_s,
+                "wall_ns": self.wall_ns,
+                "source": self.source,
+                "items": [
+                    {"key": f.key, "action": f.action, "delay_s": f.delay_s, "detail": f.detail}
+                    for f in self.items
+                ],
+            }
+        )
+
+
+def decode_fault_report(payload: bytes) -> FaultReport:
+    kind = "faults"
+    obj = _unpack(payload, kind)
+    items_raw = obj.get("items")
+    if not isinstance(items_raw, list):
+        raise MessageError(f"{kind}.items: expected a list")
+    items = []
+    for k, item in enumerate(items_raw):
+        where = f"{kind}.items[{k}]"
+        if not isinstance(item, dict):
+            raise MessageError(f"{where}: expected a map")
+        action = _str(item, "action", where)
+        if action not in FAULT_ACTIONS:
+            raise MessageError(f"{where}.action: {action!r} is not one of {FAULT_ACTIONS}")
+        items.append(
+            FaultItem(
+                key=_str(item, "key", where),
+                action=action,
+                delay_s=_num(item, "delay_s", where),
+                detail=_str(item, "detail", where),
+            )
+        )
+    return FaultReport(
+        seq=_int(obj, "seq", kind),
+        step=_int(obj, "step", kind),
+        t_s=_num(obj, "t_s", kind),
+        wall_ns=_int(obj, "wall_ns", kind),
+        source=_str(obj, "source", kind),
+        items=items,
+    )

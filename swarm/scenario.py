@@ -17,6 +17,7 @@ from typing import Any
 import tomli_w
 
 from swarm.errors import ScenarioError
+from swarm.faults import FaultPlan, FaultPlanError, plan_from_dict
 
 HEADING_POLICIES = ("ccw", "cw", "osc", "osc_decay", "constant")
 FORMATION_RULES = ("reactive", "fixed")
@@ -33,7 +34,7 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class RobotStart:
-    """A robot's initial pose in the static frame; the robot knows only ``theta`` (its odometry origin)."""
+    """Initial pose, static frame; the robot is told only ``theta`` (its odometry origin)."""
 
     x: float
     y: float
@@ -89,6 +90,9 @@ class Scenario:
     dt_s: float = 0.005
     duration_s: float = 30.0
     command_timeout_s: float = 1.0
+    command_hold_s: float = 0.5
+    observation_timeout_s: float = 0.25
+    faults: FaultPlan = field(default_factory=FaultPlan)
 
     @property
     def n(self) -> int:
@@ -96,7 +100,7 @@ class Scenario:
 
     @property
     def steps(self) -> int:
-        return int(round(self.duration_s / self.dt_s))
+        return round(self.duration_s / self.dt_s)
 
     def with_n(self, n: int) -> Scenario:
         """The same scenario with n robots on the start line, 0.5 m apart, centred on TARGET's x.
@@ -115,6 +119,12 @@ class Scenario:
         line_y = self.robots[0].y
         theta = self.robots[0].theta
         return replace(self, robots=start_line(n, self.target.x, line_y, theta))
+
+    def with_faults(self, plan: FaultPlan) -> Scenario:
+        """This scenario with ``plan`` added to its own fault plan (plan's seed wins)."""
+        merged = self.faults.merged(plan)
+        merged.check_robots(self.n)
+        return replace(self, faults=merged)
 
     def with_duration(self, duration_s: float) -> Scenario:
         if not (duration_s > 0 and math.isfinite(duration_s)):
@@ -142,12 +152,15 @@ class Scenario:
         if c.fixed_formation_vectors:
             control["fixed_formation_vectors"] = [list(v) for v in c.fixed_formation_vectors]
         b = self.body
+        extra: dict[str, Any] = {"faults": self.faults.to_dict()} if not self.faults.empty else {}
         return {
             "name": self.name,
             "description": self.description,
             "dt_s": self.dt_s,
             "duration_s": self.duration_s,
             "command_timeout_s": self.command_timeout_s,
+            "command_hold_s": self.command_hold_s,
+            "observation_timeout_s": self.observation_timeout_s,
             "target": {
                 "x": self.target.x,
                 "y": self.target.y,
@@ -163,6 +176,7 @@ class Scenario:
                 "radius_m": b.radius_m,
                 "sensing_range_m": b.sensing_range_m,
             },
+            **extra,
         }
 
     def to_toml(self) -> str:
@@ -199,8 +213,14 @@ class _Fields:
         self.used.add(key)
         return self.table[key]
 
-    def number(self, key: str, default: float | None = None, *, positive: bool = False,
-               non_negative: bool = False) -> float:
+    def number(
+        self,
+        key: str,
+        default: float | None = None,
+        *,
+        positive: bool = False,
+        non_negative: bool = False,
+    ) -> float:
         if key not in self.table:
             if default is None:
                 raise self.fail(key, "missing")
@@ -244,9 +264,13 @@ def _vectors(value: Any, fields: _Fields, key: str, width: int) -> list[tuple[fl
         raise fields.fail(key, f"expected a list of [{'x, y' if width == 2 else 'x, y, theta'}]")
     out = []
     for k, item in enumerate(value):
-        ok = isinstance(item, list) and len(item) == width and all(
-            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-            for c in item
+        ok = (
+            isinstance(item, list)
+            and len(item) == width
+            and all(
+                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                for c in item
+            )
         )
         if not ok:
             raise fields.fail(f"{key}[{k}]", f"expected {width} finite numbers, got {item!r}")
@@ -262,6 +286,8 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     dt_s = top.number("dt_s", 0.005, positive=True)
     duration_s = top.number("duration_s", 30.0, positive=True)
     command_timeout_s = top.number("command_timeout_s", 1.0, positive=True)
+    command_hold_s = top.number("command_hold_s", 0.5, positive=True)
+    observation_timeout_s = top.number("observation_timeout_s", 0.25, positive=True)
 
     t = top.table_of("target")
     target = Target(t.number("x"), t.number("y"), t.number("vx_mps", 0.0), t.number("vy_mps", 0.0))
@@ -275,8 +301,9 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         count = r.number("n", 8.0, positive=True)
         if count != int(count) or count < 2:
             raise r.fail("n", f"must be an integer >= 2, got {count}")
-        robots = start_line(int(count), target.x, r.number("line_y", 5.0), r.number(
-            "theta", -math.pi / 2))
+        robots = start_line(
+            int(count), target.x, r.number("line_y", 5.0), r.number("theta", -math.pi / 2)
+        )
     r.finish()
     if len(robots) < 2:
         raise ScenarioError(f"{source}: robots.start: the chain needs at least 2 robots")
@@ -287,7 +314,9 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     obstacles = []
     for k, item in enumerate(obstacles_raw):
         o = _Fields(item, f"obstacles[{k}]", source)
-        obstacles.append(Obstacle(o.number("x"), o.number("y"), o.number("radius_m", positive=True)))
+        obstacles.append(
+            Obstacle(o.number("x"), o.number("y"), o.number("radius_m", positive=True))
+        )
         o.finish()
 
     c = top.table_of("control")
@@ -296,8 +325,8 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     fixed: tuple[tuple[float, float], ...] = ()
     if c.has("fixed_formation_vectors"):
         fixed = tuple(
-            (v[0], v[1]) for v in _vectors(c.raw("fixed_formation_vectors"), c,
-                                           "fixed_formation_vectors", 2)
+            (v[0], v[1])
+            for v in _vectors(c.raw("fixed_formation_vectors"), c, "fixed_formation_vectors", 2)
         )
     if formation == "fixed" and len(fixed) != len(robots):
         raise c.fail(
@@ -308,8 +337,9 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         tau_chain=c.number("tau_chain", defaults.tau_chain, positive=True),
         tau_target=c.number("tau_target", defaults.tau_target, positive=True),
         delta=c.number("delta", defaults.delta, non_negative=True),
-        repulsion_distance_m=c.number("repulsion_distance_m", defaults.repulsion_distance_m,
-                                      positive=True),
+        repulsion_distance_m=c.number(
+            "repulsion_distance_m", defaults.repulsion_distance_m, positive=True
+        ),
         formation_norm=c.number("formation_norm", defaults.formation_norm, non_negative=True),
         formation=formation,
         fixed_formation_vectors=fixed,
@@ -317,8 +347,9 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         omega_rad_s=c.number("omega_rad_s", defaults.omega_rad_s),
         osc_gain=c.number("osc_gain", defaults.osc_gain, positive=True),
         osc_center_rad=c.number("osc_center_rad", defaults.osc_center_rad),
-        osc_amplitude_rad=c.number("osc_amplitude_rad", defaults.osc_amplitude_rad,
-                                   non_negative=True),
+        osc_amplitude_rad=c.number(
+            "osc_amplitude_rad", defaults.osc_amplitude_rad, non_negative=True
+        ),
         osc_decay_gain=c.number("osc_decay_gain", defaults.osc_decay_gain, non_negative=True),
     )
     c.finish()
@@ -327,12 +358,20 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     body_defaults = Body()
     body = Body(
         wheel_radius_m=b.number("wheel_radius_m", body_defaults.wheel_radius_m, positive=True),
-        half_wheelbase_m=b.number("half_wheelbase_m", body_defaults.half_wheelbase_m,
-                                  positive=True),
+        half_wheelbase_m=b.number(
+            "half_wheelbase_m", body_defaults.half_wheelbase_m, positive=True
+        ),
         radius_m=b.number("radius_m", body_defaults.radius_m, positive=True),
         sensing_range_m=b.number("sensing_range_m", body_defaults.sensing_range_m, positive=True),
     )
     b.finish()
+    faults = FaultPlan()
+    if top.has("faults"):
+        try:
+            faults = plan_from_dict(top.raw("faults"), source)
+            faults.check_robots(len(robots), source)
+        except FaultPlanError as exc:
+            raise ScenarioError(str(exc)) from None
     top.finish()
     if duration_s < dt_s:
         raise ScenarioError(f"{source}: duration_s: shorter than one step dt_s = {dt_s}")
@@ -347,11 +386,15 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         dt_s=dt_s,
         duration_s=duration_s,
         command_timeout_s=command_timeout_s,
+        command_hold_s=command_hold_s,
+        observation_timeout_s=observation_timeout_s,
+        faults=faults,
     )
 
 
-def start_line(n: int, center_x: float, y: float, theta: float, spacing_m: float = 0.5
-               ) -> tuple[RobotStart, ...]:
+def start_line(
+    n: int, center_x: float, y: float, theta: float, spacing_m: float = 0.5
+) -> tuple[RobotStart, ...]:
     """n robots on y, ``spacing_m`` apart, centred on ``center_x``, all heading ``theta``."""
     x0 = center_x - spacing_m * (n - 1) / 2.0
     return tuple(RobotStart(x0 + spacing_m * k, y, theta) for k in range(n))
@@ -360,16 +403,29 @@ def start_line(n: int, center_x: float, y: float, theta: float, spacing_m: float
 # -- the paper's scenarios (SPEC.md's table) ------------------------------------------------
 
 FIG14_FORMATION_VECTORS = (
-    (-2.2, -1.6), (-1.0, 0.8), (-0.6, 1.6), (-0.2, 4.0),
-    (0.2, 4.0), (0.6, 1.6), (1.0, 0.8), (2.2, -1.6),
+    (-2.2, -1.6),
+    (-1.0, 0.8),
+    (-0.6, 1.6),
+    (-0.2, 4.0),
+    (0.2, 4.0),
+    (0.6, 1.6),
+    (1.0, 0.8),
+    (2.2, -1.6),
 )
 
 
-def _paper(name: str, description: str, *, target: Target = Target(3.0, 2.0),
-           obstacles: tuple[Obstacle, ...] = (), heading: str = "ccw",
-           fixed: tuple[tuple[float, float], ...] = ()) -> Scenario:
-    control = Control(heading=heading, formation="fixed" if fixed else "reactive",
-                      fixed_formation_vectors=fixed)
+def _paper(
+    name: str,
+    description: str,
+    *,
+    target: Target = Target(3.0, 2.0),
+    obstacles: tuple[Obstacle, ...] = (),
+    heading: str = "ccw",
+    fixed: tuple[tuple[float, float], ...] = (),
+) -> Scenario:
+    control = Control(
+        heading=heading, formation="fixed" if fixed else "reactive", fixed_formation_vectors=fixed
+    )
     return Scenario(
         name=name,
         description=description,
@@ -386,17 +442,30 @@ BUILTIN: dict[str, Scenario] = {
         _paper("fig7", "static TARGET, robots rotate counter-clockwise (Fig. 7)"),
         _paper("fig8", "static TARGET, robots rotate clockwise (Fig. 8)", heading="cw"),
         _paper("fig9", "static TARGET, robots oscillate their heading (Fig. 9)", heading="osc"),
-        _paper("fig10", "static TARGET, oscillation decays with |v~| (Fig. 10)",
-               heading="osc_decay"),
-        _paper("fig11", "TARGET moves at (-0.1, -0.05) m/s from (4.5, 3.2) (Fig. 11)",
-               target=Target(4.5, 3.2, -0.1, -0.05)),
-        _paper("fig12", "one obstacle hides TARGET from R1 and R2 at the start (Fig. 12)",
-               obstacles=(Obstacle(2.0, 3.5, 0.5),)),
-        _paper("fig13", "the troop passes between two obstacles (Fig. 13)",
-               target=Target(3.0, 1.5),
-               obstacles=(Obstacle(1.5, 4.0, 0.5), Obstacle(4.5, 4.0, 0.5))),
-        _paper("fig14", "fixed formation vectors make a triangle (Fig. 14)",
-               fixed=FIG14_FORMATION_VECTORS),
+        _paper(
+            "fig10", "static TARGET, oscillation decays with |v~| (Fig. 10)", heading="osc_decay"
+        ),
+        _paper(
+            "fig11",
+            "TARGET moves at (-0.1, -0.05) m/s from (4.5, 3.2) (Fig. 11)",
+            target=Target(4.5, 3.2, -0.1, -0.05),
+        ),
+        _paper(
+            "fig12",
+            "one obstacle hides TARGET from R1 and R2 at the start (Fig. 12)",
+            obstacles=(Obstacle(2.0, 3.5, 0.5),),
+        ),
+        _paper(
+            "fig13",
+            "the troop passes between two obstacles (Fig. 13)",
+            target=Target(3.0, 1.5),
+            obstacles=(Obstacle(1.5, 4.0, 0.5), Obstacle(4.5, 4.0, 0.5)),
+        ),
+        _paper(
+            "fig14",
+            "fixed formation vectors make a triangle (Fig. 14)",
+            fixed=FIG14_FORMATION_VECTORS,
+        ),
     )
 }
 
@@ -422,6 +491,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     try:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise ScenarioError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}: "
-                            f"{exc}") from None
+        raise ScenarioError(
+            f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}: {exc}"
+        ) from None
     return scenario_from_dict(data, str(path))

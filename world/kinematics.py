@@ -16,8 +16,9 @@ FloatArray = npt.NDArray[np.float64]
 _SQRT2 = math.sqrt(2.0)
 
 
-def hilare_rates(state: FloatArray, wheels: FloatArray, wheel_radius_m: float,
-                 half_wheelbase_m: float) -> FloatArray:
+def hilare_rates(
+    state: FloatArray, wheels: FloatArray, wheel_radius_m: float, half_wheelbase_m: float
+) -> FloatArray:
     """d/dt of every state row: eq. (5), plus the wheel angles themselves (the encoders)."""
     speed = 0.5 * wheel_radius_m * (wheels[:, 0] + wheels[:, 1])
     turn = wheel_radius_m / (2.0 * half_wheelbase_m) * (wheels[:, 0] - wheels[:, 1])
@@ -30,8 +31,13 @@ def hilare_rates(state: FloatArray, wheels: FloatArray, wheel_radius_m: float,
     return rates
 
 
-def rkg_step(state: FloatArray, wheels: FloatArray, dt_s: float, wheel_radius_m: float,
-             half_wheelbase_m: float) -> FloatArray:
+def rkg_step(
+    state: FloatArray,
+    wheels: FloatArray,
+    dt_s: float,
+    wheel_radius_m: float,
+    half_wheelbase_m: float,
+) -> FloatArray:
     """One Runge-Kutta-Gill step (4th order, Gill's coefficients) of ``hilare_rates``."""
 
     def f(s: FloatArray) -> FloatArray:

@@ -1,36 +1,63 @@
-"""The Zenoh edge of the world: lockstep stepping, ground truth and the commands it waits for.
+"""The Zenoh edge of the world: stepping, ground truth, and the fault plan on the control loop.
 
-Each step: publish ``world/state``, send every live robot its observation, wait for each
-awaited robot's command for that step (or hold its last one after ``command_timeout_s``,
-counted and recorded as a ``held_command`` event), then integrate.
+Lockstep (the default), each step k: publish ``world/state``; pass every live robot's
+observation through the fault plan and send those now due; wait for each robot's command
+answering each fresh observation it was sent (or hold its last one after
+``command_timeout_s``, counted and recorded); pass the commands through the fault plan and
+apply those now due; stop a robot whose last applied command is older than
+``command_hold_s``; integrate. Fault delays are counted in steps, every decision comes from
+the plan's seed, so a run is reproducible bit for bit.
+
+Real time (``--realtime``): the same, on the wall clock at the scenario's step, without
+waiting: robots act on the newest observation and the world applies the newest command.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import queue
 import threading
 import time
 
 import zenoh
 
 from swarm import keys
-from swarm.bus import LivelinessWatch, add_bus_arguments, bus_config_from_args, open_session
+from swarm.bus import (
+    LivelinessWatch,
+    add_bus_arguments,
+    bus_config_from_args,
+    open_session,
+    publisher,
+)
 from swarm.errors import MessageError, SwarmError
-from swarm.messages import Command, WorldEvent, decode_command, wall_ns
+from swarm.faults import Decision, LinkFaults
+from swarm.messages import (
+    Command,
+    FaultItem,
+    FaultReport,
+    WorldEvent,
+    decode_command,
+    wall_ns,
+)
 from swarm.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
 from swarm.scenario import Scenario, load_scenario
+from world.delayline import DelayLine
 from world.sim import WorldSim
+
+Received = tuple[int, Command]
 
 
 class CommandInbox:
-    """Commands for the step being waited on, filled from Zenoh's callback thread."""
+    """Commands from Zenoh's callback thread. In lockstep it is told which (robot, step)
+    answers to wait for; in real time it just collects everything for the next tick."""
 
-    def __init__(self, log: logging.Logger) -> None:
+    def __init__(self, log: logging.Logger, lockstep: bool) -> None:
+        self.lockstep = lockstep
         self._cond = threading.Condition()
-        self._step = -1
-        self._waiting_for: set[int] = set()
-        self._received: dict[int, Command] = {}
+        self._waiting: dict[int, set[int]] = {}
+        self._received: list[Received] = []
+        self._stream: queue.SimpleQueue[Received] = queue.SimpleQueue()
         self.malformed = 0
         self.stale = 0
         self._bad_input = RateLimitedLog(log)
@@ -44,123 +71,338 @@ class CommandInbox:
                 self.malformed += 1
             self._bad_input.warning(f"ignored malformed command from robot {robot_id}: {exc}")
             return
+        if robot_id is None:
+            return
+        if not self.lockstep:
+            self._stream.put((robot_id, command))
+            return
         with self._cond:
-            if robot_id not in self._waiting_for or command.step != self._step:
+            steps = self._waiting.get(robot_id)
+            if steps is None or command.step not in steps:
                 self.stale += 1
                 return
-            self._received[robot_id] = command
-            self._waiting_for.discard(robot_id)
-            if not self._waiting_for:
+            steps.discard(command.step)
+            if not steps:
+                del self._waiting[robot_id]
+            self._received.append((robot_id, command))
+            if not self._waiting:
                 self._cond.notify()
 
-    def expect(self, step: int, robots: set[int]) -> None:
+    def expect(self, answers: dict[int, set[int]]) -> None:
         with self._cond:
-            self._step = step
-            self._waiting_for = set(robots)
-            self._received = {}
+            self._waiting = {robot: set(steps) for robot, steps in answers.items() if steps}
+            self._received = []
 
     def forget(self, robot_id: int) -> None:
         """Stop waiting for a robot that went away."""
         with self._cond:
-            self._waiting_for.discard(robot_id)
-            if not self._waiting_for:
+            self._waiting.pop(robot_id, None)
+            if not self._waiting:
                 self._cond.notify()
 
-    def wait(self, timeout_s: float) -> tuple[dict[int, Command], set[int]]:
-        """The commands received, and the robots still missing at the timeout."""
+    def wait(self, timeout_s: float) -> tuple[list[Received], set[int]]:
+        """Lockstep: the commands received, and the robots still owing one at the timeout."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while self._waiting_for:
+            while self._waiting:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
                 self._cond.wait(remaining)
-            return dict(self._received), set(self._waiting_for)
+            missing = set(self._waiting)
+            self._waiting = {}
+            return list(self._received), missing
+
+    def drain(self) -> list[Received]:
+        """Real time: everything received since the last call."""
+        out = []
+        while True:
+            try:
+                out.append(self._stream.get_nowait())
+            except queue.Empty:
+                return out
 
 
 class WorldNode:
-    def __init__(self, session: zenoh.Session, run: str, scenario: Scenario,
-                 log: logging.Logger) -> None:
-        self.session = session
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run: str,
+        scenario: Scenario,
+        log: logging.Logger,
+        *,
+        realtime: bool = False,
+        await_roles: frozenset[str] = frozenset(),
+    ) -> None:
         self.run = run
         self.sim = WorldSim(scenario)
         self.log = log
-        self.inbox = CommandInbox(log)
+        self.realtime = realtime
+        self.await_roles = await_roles
+        self.inbox = CommandInbox(log, lockstep=not realtime)
         self.held_commands = 0
+        self.duplicates = 0
+        self.missed_periods = 0
         self._seq = 0
         self._event_seq = 0
+        self._fault_seq = 0
         n = scenario.n
-        self._state_pub = session.declare_publisher(keys.world_state(run), express=True)
-        self._event_pub = session.declare_publisher(keys.world_event(run))
-        self._obs_pubs = {i: session.declare_publisher(keys.robot_obs(run, i), express=True)
-                          for i in range(1, n + 1)}
-        self._cmd_sub = session.declare_subscriber(keys.robot_cmd_all(run), self.inbox.on_sample)
+        robots = range(1, n + 1)
+        plan = scenario.faults
+        seed = plan.seed if plan.seed is not None else 0
+        self.obs_faults = {i: LinkFaults(plan, i, "obs", seed, scenario.dt_s) for i in robots}
+        self.cmd_faults = {i: LinkFaults(plan, i, "cmd", seed, scenario.dt_s) for i in robots}
+        self.obs_line: DelayLine[tuple[int, int, bytes]] = DelayLine()
+        self.cmd_line: DelayLine[Received] = DelayLine()
+        self.last_sent_step = dict.fromkeys(robots, -1)
+        self.last_applied_seq = dict.fromkeys(robots, 0)
+        self.last_applied_t = dict.fromkeys(robots, 0.0)
+        self.stopped: set[int] = set()
         self.live: set[int] = set()
+        self._faults: list[FaultItem] = []
+        self._state_pub = publisher(session, keys.world_state(run))
+        self._event_pub = publisher(session, keys.world_event(run), express=False)
+        self._fault_pub = publisher(session, keys.faults(run), express=False)
+        self._obs_pubs = {
+            i: publisher(session, keys.robot_obs(run, i)) for i in robots
+        }
+        self._cmd_sub = session.declare_subscriber(keys.robot_cmd_all(run), self.inbox.on_sample)
+
+    # -- records ------------------------------------------------------------------------------
 
     def event(self, kind: str, robot: int = 0, detail: str = "") -> None:
         self._event_seq += 1
-        counts = {"held_commands": self.held_commands, "malformed_commands": self.inbox.malformed,
-                  "stale_commands": self.inbox.stale}
-        self._event_pub.put(WorldEvent(seq=self._event_seq, step=self.sim.step, t_s=self.sim.t_s,
-                                       kind=kind, robot=robot, detail=detail, counts=counts,
-                                       wall_ns=wall_ns()).encode())
+        counts = {
+            "held_commands": self.held_commands,
+            "malformed_commands": self.inbox.malformed,
+            "stale_commands": self.inbox.stale,
+            "duplicate_commands": self.duplicates,
+            "missed_periods": self.missed_periods,
+        }
+        self._event_pub.put(
+            WorldEvent(
+                seq=self._event_seq,
+                step=self.sim.step,
+                t_s=self.sim.t_s,
+                kind=kind,
+                robot=robot,
+                detail=detail,
+                counts=counts,
+                wall_ns=wall_ns(),
+            ).encode()
+        )
+
+    def _note(self, key: str, decision: Decision) -> None:
+        if decision.dropped:
+            self._faults.append(FaultItem(key, decision.reasons[0] if decision.reasons else "drop"))
+            return
+        for reason in decision.reasons:
+            self._faults.append(FaultItem(key, reason, decision.delays_s[0]))
+
+    def _flush_faults(self) -> None:
+        if not self._faults:
+            return
+        self._fault_seq += 1
+        self._fault_pub.put(
+            FaultReport(
+                seq=self._fault_seq,
+                step=self.sim.step,
+                t_s=self.sim.t_s,
+                source="world",
+                items=self._faults,
+                wall_ns=wall_ns(),
+            ).encode()
+        )
+        self._faults = []
+
+    def publish_state(self) -> None:
+        self._seq += 1
+        self._state_pub.put(self.sim.world_state(self._seq, self.live, self.held_commands).encode())
+
+    # -- the control loop through the fault plan ------------------------------------------------
+
+    def _now(self) -> float:
+        """The clock fault delays count on: the step in lockstep, wall seconds in real time."""
+        return time.monotonic() if self.realtime else float(self.sim.step)
+
+    def _due(self, now: float, delay_s: float) -> float:
+        return now + delay_s if self.realtime else now + round(delay_s / self.sim.scenario.dt_s)
 
     def _update_live(self, alive_roles: set[str]) -> None:
         alive = {i for i in self._obs_pubs if keys.alive_robot(i) in alive_roles}
         for robot_id in sorted(self.live - alive):
             self.log.warning("robot %d lost its liveliness token: no longer waited for", robot_id)
             self.sim.set_wheels(robot_id, 0.0, 0.0)
+            self.stopped.add(robot_id)
             self.inbox.forget(robot_id)
             self.event("robot_lost", robot_id, "liveliness token gone; body stays, stopped")
         for robot_id in sorted(alive - self.live):
+            # A restarted robot counts its steps and sequence numbers afresh.
+            self.last_sent_step[robot_id] = -1
+            self.last_applied_seq[robot_id] = 0
+            self.last_applied_t[robot_id] = self.sim.t_s
             if self.sim.step > 0:
-                self.event("robot_joined", robot_id, "liveliness token back")
+                self.event("robot_joined", robot_id, "liveliness token back; waited for again")
         self.live = alive
 
-    def publish_state(self) -> None:
-        self._seq += 1
-        self._state_pub.put(self.sim.world_state(self._seq, self.live, self.held_commands).encode())
+    def _send_observations(self, now: float) -> dict[int, set[int]]:
+        """Send what is due; return (and in lockstep, await) per robot the fresh steps it will
+        answer."""
+        t_s = self.sim.t_s
+        for robot_id, obs in enumerate(self.sim.observations(), start=1):
+            if robot_id not in self.live:
+                continue
+            decision = self.obs_faults[robot_id].decide(t_s)
+            if decision.reasons:
+                self._note(f"robot/{robot_id}/obs", decision)
+            payload = obs.encode()
+            for delay_s in decision.delays_s:
+                self.obs_line.push(self._due(now, delay_s), (robot_id, obs.step, payload))
+        due = [item for item in self.obs_line.pop_due(now) if item[0] in self.live]
+        answers: dict[int, set[int]] = {}
+        for robot_id, step, _ in due:
+            if step > self.last_sent_step[robot_id]:  # the robot discards anything older
+                self.last_sent_step[robot_id] = step
+                answers.setdefault(robot_id, set()).add(step)
+        if not self.realtime:  # before sending: an answer can come back before put() returns
+            self.inbox.expect(answers)
+        for robot_id, _, payload in due:
+            self._obs_pubs[robot_id].put(payload)
+        return answers
 
-    def step_once(self, watch: LivelinessWatch, timeout_s: float) -> None:
+    def _apply_commands(self, now: float, received: list[Received]) -> None:
+        t_s = self.sim.t_s
+        for robot_id, command in sorted(received, key=lambda rc: (rc[0], rc[1].seq)):
+            if robot_id not in self.cmd_faults:
+                continue
+            decision = self.cmd_faults[robot_id].decide(t_s)
+            if decision.reasons:
+                self._note(f"robot/{robot_id}/cmd", decision)
+            for delay_s in decision.delays_s:
+                self.cmd_line.push(self._due(now, delay_s), (robot_id, command))
+        for robot_id, command in self.cmd_line.pop_due(now):
+            if robot_id not in self.live:
+                continue
+            if command.seq <= self.last_applied_seq[robot_id]:
+                self.duplicates += 1  # a duplicate, or overtaken by a newer command
+                continue
+            self.last_applied_seq[robot_id] = command.seq
+            self.last_applied_t[robot_id] = t_s
+            self.sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
+            self.stopped.discard(robot_id)
+
+    def _enforce_hold_limit(self) -> None:
+        hold_s = self.sim.scenario.command_hold_s
+        for robot_id in sorted(self.live - self.stopped):
+            if self.sim.t_s - self.last_applied_t[robot_id] > hold_s:
+                self.sim.set_wheels(robot_id, 0.0, 0.0)
+                self.stopped.add(robot_id)
+                self.event(
+                    "robot_stopped", robot_id, f"no command applied for {hold_s} s; wheels stopped"
+                )
+
+    def _wait_for_awaited(self, watch: LivelinessWatch, timeout_s: float) -> bool:
+        """Lockstep holds the simulation while an awaited part (the recorder) is down."""
+        missing = self.await_roles - watch.alive()
+        if not missing:
+            return True
+        started = time.monotonic()
+        self.log.warning("paused: waiting for %s", ", ".join(sorted(missing)))
+        still = watch.wait_for(self.await_roles, timeout_s)
+        if still:
+            self.log.error(
+                "gave up after %.0f s waiting for %s", timeout_s, ", ".join(sorted(still))
+            )
+            return False
+        self.event(
+            "resumed",
+            detail=f"held the simulation {time.monotonic() - started:.3f} s "
+            f"while {', '.join(sorted(missing))} was down",
+        )
+        return True
+
+    def step_lockstep(self, watch: LivelinessWatch, timeout_s: float) -> None:
         self._update_live(watch.alive())
         self.publish_state()
-        step = self.sim.step
-        self.inbox.expect(step, self.live)
-        for i, obs in enumerate(self.sim.observations(), start=1):
-            if i in self.live:
-                self._obs_pubs[i].put(obs.encode())
+        now = self._now()
+        self._send_observations(now)
         received, missing = self.inbox.wait(timeout_s)
-        for robot_id, command in received.items():
-            self.sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
+        self._apply_commands(now, received)
         for robot_id in sorted(missing & self.live):
             self.held_commands += 1
-            self.event("held_command", robot_id,
-                       f"no command for step {step} within {timeout_s} s; holding the last one")
+            self.event(
+                "held_command",
+                robot_id,
+                f"no command for step {self.sim.step} within {timeout_s} s; holding the last",
+            )
+        self._enforce_hold_limit()
+        self._flush_faults()
         self.sim.integrate()
 
-    def run_lockstep(self, watch: LivelinessWatch, stop: threading.Event) -> bool:
+    def step_realtime(self, watch: LivelinessWatch) -> None:
+        self._update_live(watch.alive())
+        self.publish_state()
+        now = self._now()
+        self._send_observations(now)
+        self._apply_commands(now, self.inbox.drain())
+        self._enforce_hold_limit()
+        self._flush_faults()
+        self.sim.integrate()
+
+    def run_scenario(
+        self, watch: LivelinessWatch, stop: threading.Event, pause_timeout_s: float
+    ) -> bool:
         """Run the scenario to its end; False if stopped early."""
         scenario = self.sim.scenario
-        self.live = {i for i in self._obs_pubs if keys.alive_robot(i) in watch.alive()}
-        self.event("started", detail=f"{scenario.name}: n={scenario.n}, {scenario.steps} steps")
+        self._update_live(watch.alive())
+        mode = "real time" if self.realtime else "lockstep"
+        self.event(
+            "started", detail=f"{scenario.name}: n={scenario.n}, {scenario.steps} steps, {mode}"
+        )
+        period_s = scenario.dt_s
+        next_tick = time.monotonic()
         while self.sim.step < scenario.steps:
             if stop.is_set():
                 self.event("finished", detail=f"stopped at step {self.sim.step}")
                 return False
-            self.step_once(watch, scenario.command_timeout_s)
+            if self.realtime:
+                self.step_realtime(watch)
+                next_tick += period_s
+                lag = time.monotonic() - next_tick
+                if lag > 0:
+                    self.missed_periods += 1
+                    if lag > period_s:
+                        next_tick = time.monotonic()  # fell far behind: do not try to catch up
+                else:
+                    time.sleep(-lag)
+            else:
+                if not self._wait_for_awaited(watch, pause_timeout_s):
+                    self.event("finished", detail=f"gave up at step {self.sim.step}")
+                    return False
+                self.step_lockstep(watch, scenario.command_timeout_s)
         self.publish_state()
         self.event("finished", detail=f"completed {scenario.steps} steps")
         return True
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m world",
-                                     description="The simulated world of a swarm run.")
+    parser = argparse.ArgumentParser(
+        prog="python -m world", description="The simulated world of a swarm run."
+    )
     parser.add_argument("--run", required=True)
     parser.add_argument("--scenario", default="fig7", help="built-in name or TOML file")
-    parser.add_argument("--await", dest="await_roles", action="append", default=[],
-                        metavar="ROLE", help="start stepping only once ROLE is alive, "
-                        "besides every robot (e.g. recorder); repeatable")
+    parser.add_argument(
+        "--await",
+        dest="await_roles",
+        action="append",
+        default=[],
+        metavar="ROLE",
+        help="step only while ROLE is alive, besides every "
+        "robot at the start (e.g. recorder); repeatable",
+    )
+    parser.add_argument(
+        "--realtime", action="store_true", help="integrate on the wall clock instead of in lockstep"
+    )
     parser.add_argument("--start-timeout", type=float, default=30.0, metavar="S")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -174,22 +416,38 @@ def main(argv: list[str] | None = None) -> int:
     except (SwarmError, ValueError) as exc:
         log.error("%s", exc)
         return 2
+    completed = False
     try:
-        node = WorldNode(session, args.run, scenario, log)
+        node = WorldNode(
+            session,
+            args.run,
+            scenario,
+            log,
+            realtime=args.realtime,
+            await_roles=frozenset(args.await_roles),
+        )
         watch = LivelinessWatch(session, args.run)
         token = session.liveliness().declare_token(keys.alive(args.run, "world"))
         wanted = {keys.alive_robot(i) for i in range(1, scenario.n + 1)} | set(args.await_roles)
         missing = watch.wait_for(wanted, args.start_timeout)
         if missing:
-            log.error("gave up after %.0f s waiting for %s", args.start_timeout,
-                      ", ".join(sorted(missing)))
+            log.error(
+                "gave up after %.0f s waiting for %s",
+                args.start_timeout,
+                ", ".join(sorted(missing)),
+            )
             return 3
         started = time.monotonic()
-        completed = node.run_lockstep(watch, stop)
+        completed = node.run_scenario(watch, stop, args.start_timeout)
         wall_s = time.monotonic() - started
-        log.info("%s %d steps in %.2f s wall (%.0f steps/s), %d held commands",
-                 "completed" if completed else "stopped", node.sim.step, wall_s,
-                 node.sim.step / max(wall_s, 1e-9), node.held_commands)
+        log.info(
+            "%s %d steps in %.2f s wall (%.0f steps/s), %d held commands",
+            "completed" if completed else "stopped",
+            node.sim.step,
+            wall_s,
+            node.sim.step / max(wall_s, 1e-9),
+            node.held_commands,
+        )
         token.undeclare()
     finally:
         session.close()

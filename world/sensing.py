@@ -40,8 +40,13 @@ def _to_local(vectors: FloatArray, cos_t: FloatArray, sin_t: FloatArray) -> Floa
     return np.stack((c * x + s * y, -s * x + c * y), axis=-1)
 
 
-def sense(positions: FloatArray, headings: FloatArray, target: FloatArray, obstacles: FloatArray,
-          sensing_range_m: float) -> Senses:
+def sense(
+    positions: FloatArray,
+    headings: FloatArray,
+    target: FloatArray,
+    obstacles: FloatArray,
+    sensing_range_m: float,
+) -> Senses:
     """positions (n x 2, m), headings (n, rad), target (2,), obstacles (m x 3: x, y, radius)."""
     n = positions.shape[0]
     cos_t, sin_t = np.cos(headings), np.sin(headings)
@@ -60,8 +65,10 @@ def sense(positions: FloatArray, headings: FloatArray, target: FloatArray, obsta
 
         to_target = target[None, :] - positions
         seg_len2 = np.maximum(np.sum(to_target**2, axis=1), 1e-12)
-        along = np.sum((centres[None, :, :] - positions[:, None, :]) * to_target[:, None, :],
-                       axis=2) / seg_len2[:, None]
+        along = (
+            np.sum((centres[None, :, :] - positions[:, None, :]) * to_target[:, None, :], axis=2)
+            / seg_len2[:, None]
+        )
         along = np.clip(along, 0.0, 1.0)
         closest = positions[:, None, :] + along[..., None] * to_target[:, None, :]
         gap = np.hypot(closest[..., 0] - centres[None, :, 0], closest[..., 1] - centres[None, :, 1])

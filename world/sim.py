@@ -39,9 +39,14 @@ class WorldSim:
         return np.array([tg.x + tg.vx_mps * self.t_s, tg.y + tg.vy_mps * self.t_s])
 
     def observations(self) -> list[Observation]:
-        """Every robot's observation now (list index = robot id - 1); one per step, so seq = step + 1."""
-        senses = sense(self.state[:, :2], self.state[:, 2], self.target(), self.obstacles,
-                       self.scenario.body.sensing_range_m)
+        """Every robot's observation now (index = robot id - 1); one a step, so seq = step + 1."""
+        senses = sense(
+            self.state[:, :2],
+            self.state[:, 2],
+            self.target(),
+            self.obstacles,
+            self.scenario.body.sensing_range_m,
+        )
         obstacles = [_points(senses.obstacles[i]) for i in range(self.n)]
         targets = senses.target.tolist()
         encoders = self.state[:, 3:5].tolist()
@@ -71,8 +76,9 @@ class WorldSim:
     def integrate(self) -> None:
         """Advance one step with the wheel speeds held constant over it."""
         body = self.scenario.body
-        self.state = rkg_step(self.state, self.wheels, self.scenario.dt_s, body.wheel_radius_m,
-                              body.half_wheelbase_m)
+        self.state = rkg_step(
+            self.state, self.wheels, self.scenario.dt_s, body.wheel_radius_m, body.half_wheelbase_m
+        )
         self.step += 1
 
     def world_state(self, seq: int, live: set[int], held_commands: int) -> WorldState:
@@ -80,11 +86,25 @@ class WorldSim:
         rows = self.state.tolist()
         wheels = self.wheels.tolist()
         robots = [
-            RobotPose(id=i + 1, x=rows[i][0], y=rows[i][1], theta=rows[i][2],
-                      phi1_dot=wheels[i][0], phi2_dot=wheels[i][1], live=(i + 1) in live)
+            RobotPose(
+                id=i + 1,
+                x=rows[i][0],
+                y=rows[i][1],
+                theta=rows[i][2],
+                phi1_dot=wheels[i][0],
+                phi2_dot=wheels[i][1],
+                live=(i + 1) in live,
+            )
             for i in range(self.n)
         ]
         target_v = (self.scenario.target.vx_mps, self.scenario.target.vy_mps)
-        return WorldState(seq=seq, step=self.step, t_s=self.t_s, robots=robots,
-                          target=(float(tg[0]), float(tg[1])), target_velocity=target_v,
-                          held_commands=held_commands, wall_ns=wall_ns())
+        return WorldState(
+            seq=seq,
+            step=self.step,
+            t_s=self.t_s,
+            robots=robots,
+            target=(float(tg[0]), float(tg[1])),
+            target_velocity=target_v,
+            held_commands=held_commands,
+            wall_ns=wall_ns(),
+        )

@@ -1,0 +1,183 @@
+"""The Zenoh edge of the recorder, its main loop and ``main()``.
+
+Zenoh calls :func:`enqueuer`'s callback on its own threads; it only stamps the receive time and
+enqueues ``(key, payload, recv_ns)``. The main thread drains the queue into the
+:class:`~recorder.recording.Recording` (so the mcap Writer is used by one thread only) and
+every ``FLUSH_INTERVAL_S`` closes the current chunk and flushes the file, so a SIGKILL loses
+well under a second. SIGINT or SIGTERM: stop listening, drain, write the summary, exit 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+
+import zenoh
+
+from recorder.recording import Recording, swarm_version
+from recorder.writer import McapLog
+from swarm import keys
+from swarm.bus import add_bus_arguments, bus_config_from_args, open_session
+from swarm.errors import SwarmError
+from swarm.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
+from swarm.scenario import load_scenario
+
+FLUSH_INTERVAL_S = 0.25  # the brief asks for at most 0.5 s; half of it leaves room for a slow write
+BATCH = 1000  # samples written between two looks at the clock
+BACKLOG_WARNING = 50_000  # queued samples that mean the recorder is falling behind
+ROLE = "recorder"
+
+Received = tuple[str, bytes, int]
+Inbox = queue.SimpleQueue[Received]
+
+
+def enqueuer(inbox: Inbox) -> Callable[[zenoh.Sample], None]:
+    """The subscriber callback: stamp, copy the payload out, enqueue; nothing else."""
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        recv_ns = time.time_ns()
+        inbox.put((str(sample.key_expr), sample.payload.to_bytes(), recv_ns))
+
+    return on_sample
+
+
+def drain(inbox: Inbox, recording: Recording, limit: int | None = None) -> int:
+    """Write up to ``limit`` queued samples (all of them if None); return how many."""
+    count = 0
+    while limit is None or count < limit:
+        try:
+            key, payload, recv_ns = inbox.get_nowait()
+        except queue.Empty:
+            break
+        recording.add(key, payload, recv_ns)
+        count += 1
+    return count
+
+
+def pump(
+    inbox: Inbox,
+    recording: Recording,
+    stop: threading.Event,
+    log: logging.Logger,
+    flush_interval_s: float = FLUSH_INTERVAL_S,
+) -> int:
+    """Write samples as they come until ``stop`` is set, flushing every ``flush_interval_s``.
+
+    Returns the largest backlog seen (samples still queued after a batch).
+    """
+    behind = RateLimitedLog(log, interval_s=5.0)
+    max_backlog = 0
+    next_flush = time.monotonic() + flush_interval_s
+    while not stop.is_set():
+        try:
+            key, payload, recv_ns = inbox.get(timeout=max(0.0, next_flush - time.monotonic()))
+        except queue.Empty:
+            pass
+        else:
+            recording.add(key, payload, recv_ns)
+            drain(inbox, recording, BATCH)
+            backlog = inbox.qsize()
+            if backlog > max_backlog:
+                max_backlog = backlog
+            if backlog > BACKLOG_WARNING:
+                behind.warning(f"falling behind: {backlog} samples queued")
+        now = time.monotonic()
+        if now >= next_flush:
+            recording.mcap.flush()
+            next_flush = now + flush_interval_s
+    return max_backlog
+
+
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m recorder",
+        description="Records everything a swarm run publishes to one MCAP file.",
+    )
+    parser.add_argument("--run", required=True, help="run id (records swarm/<run>/**)")
+    parser.add_argument(
+        "--scenario",
+        default="fig7",
+        help="built-in name or TOML file (stored as metadata, drawn in /scene)",
+    )
+    parser.add_argument(
+        "--output",
+        required=True,
+        metavar="PATH.mcap",
+        help="the MCAP file to write (replaced if it exists)",
+    )
+    add_bus_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def _finish(mcap: McapLog, inbox: Inbox, recording: Recording, log: logging.Logger) -> bool:
+    """Write what is still queued, then the summary; False if the file could not be written."""
+    ok = True
+    try:
+        drain(inbox, recording)
+    except OSError as exc:
+        log.error("writing %s failed: %s", mcap.path, exc)
+        ok = False
+    try:
+        mcap.finish()
+    except OSError as exc:
+        log.error("finishing %s failed: %s", mcap.path, exc)
+        ok = False
+    return ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse_args(argv)
+    log = setup_logging("recorder")
+    bind_to_parent()
+    stop = stop_event()
+    started_wall_ns = time.time_ns()
+    try:
+        keys.check_run_id(args.run)
+        scenario = load_scenario(args.scenario)
+        bus = bus_config_from_args(args)
+    except (SwarmError, ValueError) as exc:
+        log.error("%s", exc)
+        return 2
+    try:
+        mcap = McapLog(args.output, library=f"swarm-recorder {swarm_version()}")
+        recording = Recording(mcap, args.run, scenario, log, started_wall_ns)
+        mcap.flush()  # header and metadata on disk before anything else happens
+    except OSError as exc:
+        log.error("cannot write %s: %s", args.output, exc)
+        return 2
+    try:
+        session = open_session(bus)
+    except SwarmError as exc:
+        log.error("%s", exc)
+        mcap.finish()
+        return 2
+    inbox: Inbox = queue.SimpleQueue()
+    ok = True
+    max_backlog = 0
+    try:
+        subscriber = session.declare_subscriber(keys.run_all(args.run), enqueuer(inbox))
+        # Declared only now: whoever waits for this token knows our subscriber is in place,
+        # so the first message of the run is recorded.
+        token = session.liveliness().declare_token(keys.alive(args.run, ROLE))
+        log.info("recording %s to %s", keys.run_all(args.run), args.output)
+        try:
+            max_backlog = pump(inbox, recording, stop, log)
+        except OSError as exc:
+            log.error("writing %s failed: %s", args.output, exc)
+            ok = False
+        finally:
+            token.undeclare()
+            subscriber.undeclare()
+            ok = _finish(mcap, inbox, recording, log) and ok
+    finally:
+        session.close()
+    log.info(
+        "recorded %s (largest backlog %d) to %s", recording.summary(), max_backlog, args.output
+    )
+    for key, count in sorted(recording.counts().items()):
+        log.debug("  %s: %d", key, count)
+    return 0 if ok else 1

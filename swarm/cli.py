@@ -1,0 +1,208 @@
+"""The ``swarm`` command: a thin typer layer over swarm.launch, swarm.runlog and swarm.analysis."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from swarm import __version__
+from swarm.analysis import analyze
+from swarm.errors import SwarmError
+from swarm.launch import make_spec, run_swarm
+from swarm.runlog import read_run
+from swarm.scenario import BUILTIN, load_scenario
+
+app = typer.Typer(
+    help="Distributed cooperative hunting (Yamaguchi 2003) over Eclipse Zenoh.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err = Console(stderr=True)
+
+
+def _fail(message: str, code: int = 2) -> typer.Exit:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    return typer.Exit(code)
+
+
+def _version(value: bool) -> None:
+    if value:
+        console.print(f"swarm {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+) -> None:
+    """Distributed cooperative hunting (Yamaguchi 2003) over Eclipse Zenoh."""
+
+
+@app.command()
+def up(
+    n: Annotated[
+        int | None, typer.Option("-n", help="Number of robots (default: the scenario's own).")
+    ] = None,
+    scenario: Annotated[
+        str, typer.Option("--scenario", "-s", help="Built-in name or TOML file.")
+    ] = "fig7",
+    record: Annotated[Path | None, typer.Option(help="Where to write the MCAP log.")] = None,
+    duration: Annotated[float | None, typer.Option(help="Simulated seconds.")] = None,
+    seed: Annotated[
+        int, typer.Option(help="Seed, recorded with the run (faults draw from it).")
+    ] = 0,
+    runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
+    run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Start the world, the recorder and one process per robot; run the scenario to its end."""
+    try:
+        chosen = load_scenario(scenario)
+        if n is not None:
+            chosen = chosen.with_n(n)
+        if duration is not None:
+            chosen = chosen.with_duration(duration)
+        spec = make_spec(chosen, record, runs_dir, run_id)
+    except (SwarmError, ValueError) as exc:
+        raise _fail(str(exc)) from None
+    spec.extra_env["SWARM_SEED"] = str(seed)
+    if not quiet:
+        console.print(
+            f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
+            f"{chosen.duration_s:g} s simulated, {chosen.n + 2} processes"
+        )
+    show = not quiet and console.is_terminal
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.1f}/{task.total:.1f} s sim"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not show,
+    ) as progress:
+        task = progress.add_task("simulating", total=chosen.duration_s)
+        result = run_swarm(spec, lambda t: progress.update(task, completed=t))
+    if result.failures:
+        for line in result.failures:
+            err.print(f"[bold red]error:[/] {line}", highlight=False)
+        raise typer.Exit(1)
+    factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
+    console.print(
+        f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
+        f"({factor:.2f}x real time)"
+    )
+    console.print(f"recorded to {result.record_path}")
+    if result.interrupted:
+        err.print("interrupted: children stopped, log finished")
+        raise typer.Exit(130)
+    if not result.completed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def scenarios(
+    show: Annotated[str | None, typer.Option(help="Print this scenario as TOML.")] = None,
+) -> None:
+    """List the built-in scenarios (or print one as a TOML file to start from)."""
+    if show is not None:
+        try:
+            console.print(load_scenario(show).to_toml(), markup=False, highlight=False)
+        except SwarmError as exc:
+            raise _fail(str(exc)) from None
+        return
+    table = Table("name", "n", "heading", "formation", "TARGET", "obstacles", "description")
+    for s in BUILTIN.values():
+        target = f"({s.target.x:g}, {s.target.y:g})"
+        if s.target.vx_mps or s.target.vy_mps:
+            target += f" v=({s.target.vx_mps:g}, {s.target.vy_mps:g})"
+        table.add_row(
+            s.name,
+            str(s.n),
+            s.control.heading,
+            s.control.formation,
+            target,
+            str(len(s.obstacles)),
+            s.description,
+        )
+    console.print(table)
+
+
+@app.command("analyze")
+def analyze_cmd(
+    paths: Annotated[
+        list[Path], typer.Argument(help="The run's MCAP file (or its parts, in order).")
+    ],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable report.")] = False,
+) -> None:
+    """Check a recorded run against the paper: final formation, eq. (20), collisions."""
+    try:
+        report = analyze(read_run(paths))
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+    if as_json:
+        sys.stdout.write(json.dumps(report, indent=2) + "\n")
+        return
+    _print_report(report)
+
+
+def _print_report(report: dict[str, object]) -> None:
+    final = report["final"]
+    predicted = report["predicted"]
+    assert isinstance(final, dict) and isinstance(predicted, dict)
+    paper = report.get("paper")
+    table = Table(
+        "robot",
+        "final x, y (m)",
+        "eq. (20) x, y (m)",
+        "d x, y (static)",
+        *(["paper x, y (m)"] if isinstance(paper, dict) else []),
+        title=f"{report['scenario']} run {report['run']}: relative to TARGET",
+    )
+    for name, pos in final["relative_positions"].items():
+        row = [
+            name,
+            _pair(pos),
+            _pair(predicted["relative_positions"][name]),
+            _pair(final["formation_vectors"][name]),
+        ]
+        if isinstance(paper, dict):
+            row.append(_pair(paper["relative_positions"][name]))
+        table.add_row(*row)
+    console.print(table)
+    lines = [
+        f"error against eq. (20): {predicted['max_error_m']} m",
+        f"converged: {report['converged']} (at {report['convergence_time_s']} s)",
+        f"min pair distance: {report['min_pair_distance_m']} m",
+        f"missed (held) commands: {report['missed_commands']}",
+    ]
+    if isinstance(paper, dict):
+        lines.insert(
+            1,
+            f"error against the paper (eq. 27): {paper['max_error_m']} m raw, "
+            f"{paper['max_error_rotated_m']} m after rotating "
+            f"{paper['rotation_deg']} deg about TARGET",
+        )
+    if "min_obstacle_distance_m" in report:
+        lines.append(f"min obstacle distance: {report['min_obstacle_distance_m']} m")
+    if report.get("truncated"):
+        lines.append("log truncated (its writer was killed): read up to the cut")
+    for line in lines:
+        console.print(line, highlight=False)
+
+
+def _pair(value: object) -> str:
+    assert isinstance(value, list)
+    return f"{value[0]:+.3f}, {value[1]:+.3f}"

@@ -1,0 +1,190 @@
+"""Read a run's MCAP log into numpy arrays, also a file whose writer was killed (no summary).
+
+One streaming pass over the records: world states become arrays, telemetry is kept per robot,
+everything else is counted per topic with its send-to-receive latency.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Metadata
+from mcap.stream_reader import StreamReader
+
+from swarm import keys
+from swarm.errors import LogError, MessageError, ScenarioError
+from swarm.messages import (
+    Telemetry,
+    WorldEvent,
+    decode_telemetry,
+    decode_world_event,
+    decode_world_state,
+)
+from swarm.scenario import Scenario, scenario_from_dict
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass
+class TopicStats:
+    count: int = 0
+    latencies_ns: list[int] = field(default_factory=list)
+
+
+@dataclass
+class RunLog:
+    """A run as arrays. ``poses[i, k]`` = (x, y, theta) of robot i+1 at ``t_s[k]``."""
+
+    paths: list[Path]
+    scenario: Scenario
+    run: str
+    t_s: FloatArray
+    steps: npt.NDArray[np.int64]
+    poses: FloatArray
+    wheels: FloatArray
+    target: FloatArray
+    held_commands: int
+    telemetry: dict[int, list[Telemetry]]
+    events: list[WorldEvent]
+    topics: dict[str, TopicStats]
+    metadata: dict[str, dict[str, str]]
+    malformed: int
+    truncated: bool
+
+    @property
+    def n(self) -> int:
+        return self.scenario.n
+
+    def message_counts(self) -> dict[str, int]:
+        """Messages per topic, named relative to the run (``robot/3/cmd``)."""
+        return {keys.relative(self.run, topic): s.count for topic, s in sorted(self.topics.items())}
+
+
+class _FileRecords:
+    """Every record of one file; a truncated tail (killed writer) ends the iteration and sets
+    ``truncated`` instead of raising."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.truncated = False
+
+    def __iter__(self) -> Iterator[object]:
+        try:
+            with self.path.open("rb") as stream:
+                try:
+                    yield from StreamReader(stream, record_size_limit=1 << 30).records
+                except (McapError, EOFError, ValueError):
+                    self.truncated = True
+        except OSError as exc:
+            raise LogError(f"{self.path}: cannot read: {exc.strerror}") from None
+
+
+def _is_mcap(path: Path) -> None:
+    try:
+        with path.open("rb") as stream:
+            head = stream.read(8)
+    except OSError as exc:
+        raise LogError(f"{path}: cannot open: {exc.strerror}") from None
+    if head[:5] != b"\x89MCAP":
+        raise LogError(f"{path}: not an MCAP file")
+
+
+def read_run(paths: str | Path | list[Path]) -> RunLog:
+    """Read one MCAP file, or the parts of one run in order, as a single RunLog."""
+    path_list = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
+    for path in path_list:
+        if not path.exists():
+            raise LogError(f"{path}: no such file")
+        _is_mcap(path)
+
+    channels: dict[int, str] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    topics: dict[str, TopicStats] = defaultdict(TopicStats)
+    states: dict[
+        int,
+        tuple[
+            float,
+            list[tuple[float, float, float]],
+            list[tuple[float, float]],
+            tuple[float, float],
+            int,
+        ],
+    ] = {}
+    telemetry: dict[int, dict[int, Telemetry]] = defaultdict(dict)
+    events: dict[int, WorldEvent] = {}
+    malformed = 0
+    truncated = False
+    for path in path_list:
+        channels = {}
+        records = _FileRecords(path)
+        for record in records:
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Metadata):
+                metadata.setdefault(record.name, dict(record.metadata))
+            elif isinstance(record, Message):
+                topic = channels.get(record.channel_id, "?")
+                stats = topics[topic]
+                stats.count += 1
+                if record.publish_time and record.publish_time != record.log_time:
+                    stats.latencies_ns.append(record.log_time - record.publish_time)
+                try:
+                    if topic.endswith("/world/state"):
+                        s = decode_world_state(record.data)
+                        states[s.step] = (
+                            s.t_s,
+                            [(r.x, r.y, r.theta) for r in s.robots],
+                            [(r.phi1_dot, r.phi2_dot) for r in s.robots],
+                            s.target,
+                            s.held_commands,
+                        )
+                    elif topic.endswith("/telemetry"):
+                        robot_id = keys.robot_id_of_key(topic)
+                        if robot_id is not None:
+                            tm = decode_telemetry(record.data)
+                            telemetry[robot_id][tm.step] = tm
+                    elif topic.endswith("/world/event"):
+                        ev = decode_world_event(record.data)
+                        events[ev.seq] = ev
+                except MessageError:
+                    malformed += 1
+        truncated = truncated or records.truncated
+
+    if "scenario" not in metadata or "json" not in metadata["scenario"]:
+        raise LogError(f"{path_list[0]}: no scenario metadata (not a swarm run log?)")
+    try:
+        scenario = scenario_from_dict(
+            json.loads(metadata["scenario"]["json"]), f"{path_list[0]} metadata"
+        )
+    except (ScenarioError, json.JSONDecodeError) as exc:
+        raise LogError(f"{path_list[0]}: bad scenario metadata: {exc}") from None
+    if not states:
+        raise LogError(f"{path_list[0]}: no world/state messages")
+    ordered = [states[k] for k in sorted(states)]
+    n = scenario.n
+    poses = np.array([s[1] for s in ordered if len(s[1]) == n]).transpose(1, 0, 2)
+    wheels = np.array([s[2] for s in ordered if len(s[2]) == n]).transpose(1, 0, 2)
+    return RunLog(
+        paths=path_list,
+        scenario=scenario,
+        run=metadata.get("run", {}).get("run", ""),
+        t_s=np.array([s[0] for s in ordered]),
+        steps=np.array(sorted(states), dtype=np.int64),
+        poses=poses,
+        wheels=wheels,
+        target=np.array([s[3] for s in ordered]),
+        held_commands=max(s[4] for s in ordered),
+        telemetry={i: [tm[k] for k in sorted(tm)] for i, tm in sorted(telemetry.items())},
+        events=[events[k] for k in sorted(events)],
+        topics=dict(topics),
+        metadata=metadata,
+        malformed=malformed,
+        truncated=truncated,
+    )

@@ -1,0 +1,59 @@
+"""Shared fixtures: unique run ids, and no process of a test's run may outlive the test."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+
+def processes_of_run(run: str) -> list[int]:
+    """PIDs of every process whose command line carries ``--run <run>`` or ``--run-id <run>``."""
+    pids = []
+    needles = (f"--run\0{run}\0".encode(), f"--run-id\0{run}\0".encode())
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if any(needle in cmdline for needle in needles):
+            pids.append(int(entry.name))
+    return pids
+
+
+def kill_run(run: str) -> list[int]:
+    """SIGKILL whatever is left of a run; return the PIDs that were still there."""
+    left = processes_of_run(run)
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return left
+
+
+def wait_until_gone(run: str, timeout_s: float = 10.0) -> list[int]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        left = processes_of_run(run)
+        if not left:
+            return []
+        time.sleep(0.1)
+    return processes_of_run(run)
+
+
+@pytest.fixture
+def run_id() -> Iterator[str]:
+    """A unique run id; every process of it is killed at teardown, and orphans fail the test."""
+    run = f"t{uuid.uuid4().hex[:12]}"
+    yield run
+    orphans = wait_until_gone(run, timeout_s=10.0)
+    kill_run(run)
+    assert not orphans, f"processes of run {run} outlived the test: {orphans}"

@@ -1,0 +1,193 @@
+"""The recorder as a real process on a real Zenoh bus: round trip, SIGTERM, SIGKILL, bad args."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+
+import msgpack
+import zenoh
+from tests.recorder.recorder_testlib import (
+    RecorderProcess,
+    read_finished,
+    read_streaming,
+    schema_errors,
+    streaming_metadata,
+    world_state,
+)
+
+from swarm import keys
+from swarm.messages import Command, decode_command, decode_world_state
+from swarm.scenario import BUILTIN, scenario_from_dict
+
+MALFORMED = b"\xc1garbage"
+BLOCK = zenoh.CongestionControl.BLOCK
+
+
+def _wait_recorded(recorder: RecorderProcess, run: str, count: int, timeout_s: float) -> int:
+    """Poll the file being written until it holds ``count`` run messages; how many it holds."""
+    prefix = keys.run_prefix(run) + "/"
+    deadline = time.monotonic() + timeout_s
+    seen = 0
+    while time.monotonic() < deadline:
+        if recorder.output.exists():
+            messages, _ = read_streaming(recorder.output)
+            seen = sum(1 for _, c, _ in messages if c.topic.startswith(prefix))
+            if seen >= count:
+                return seen
+        time.sleep(0.1)
+    return seen
+
+
+def test_round_trip(
+    start_recorder: Callable[..., RecorderProcess],
+    connect: Callable[[RecorderProcess, str], zenoh.Session],
+    run_id: str,
+) -> None:
+    began_ns = time.time_ns()
+    recorder = start_recorder(run_id, scenario="fig13")
+    session = connect(recorder, run_id)
+    published: dict[str, list[bytes]] = defaultdict(list)
+
+    def put(key: str, payload: bytes) -> None:
+        session.put(key, payload, congestion_control=BLOCK)
+        published[key].append(payload)
+
+    steps = 31  # t = 0 .. 0.150 s: scene updates at 0, 0.05, 0.10, 0.15
+    for step in range(steps):
+        state = world_state(step)
+        put(keys.world_state(run_id), state.encode())
+        for i in range(1, 9):
+            command = Command(
+                seq=step + 1,
+                step=step,
+                t_s=state.t_s,
+                phi1_dot=0.1 * i,
+                phi2_dot=-0.1 * i,
+                wall_ns=time.time_ns(),
+            )
+            put(keys.robot_cmd(run_id, i), command.encode())
+    put(keys.world_state(run_id), MALFORMED)
+    put(keys.robot_telemetry(run_id, 3), MALFORMED)
+    put(keys.world_event(run_id), msgpack.packb({"note": "no wall_ns here"}))
+    total = sum(len(v) for v in published.values())
+
+    assert _wait_recorded(recorder, run_id, total, 15.0) == total, recorder.log()
+    assert recorder.stop(signal.SIGTERM) == 0, recorder.log()
+    assert "recorded" in recorder.log()
+    ended_ns = time.time_ns()
+
+    rec = read_finished(recorder.output)
+    # every payload, byte for byte, in order, on a channel named by its full key
+    for key, payloads in published.items():
+        assert [m.data for m in rec.on(key)] == payloads, key
+        channel = rec.channel(key)
+        assert channel.message_encoding == "msgpack"
+        assert channel.schema_id == 0
+    assert set(published) == {c.topic for _, c, _ in rec.messages} - {"/scene"}
+    for _, channel, message in rec.messages:
+        assert began_ns <= message.log_time <= ended_ns
+        if channel.topic == "/scene":
+            continue
+        if message.data == MALFORMED or channel.topic == keys.world_event(run_id):
+            assert message.publish_time == message.log_time
+        elif channel.topic == keys.world_state(run_id):
+            assert message.publish_time == decode_world_state(message.data).wall_ns
+        else:
+            assert message.publish_time == decode_command(message.data).wall_ns
+
+    # /scene: JSON SceneUpdates at 20 Hz of simulated time, under our JSON Schema
+    scenes = rec.on("/scene")
+    channel = rec.channel("/scene")
+    schema = rec.schema("/scene")
+    assert channel.message_encoding == "json"
+    assert schema is not None
+    assert (schema.name, schema.encoding) == ("foxglove.SceneUpdate", "jsonschema")
+    schema_json = json.loads(schema.data)
+    updates = [json.loads(m.data) for m in scenes]
+    stamps = [u["entities"][0]["timestamp"] for u in updates]
+    assert [(s["sec"], s["nsec"]) for s in stamps] == [(0, k * 50_000_000) for k in range(4)]
+    for update in updates:
+        assert schema_errors(schema_json, update) == []
+        ids = {e["id"] for e in update["entities"]}
+        assert ids == {f"robot/{i}" for i in range(1, 9)} | {
+            "chain",
+            "target",
+            "obstacle/1",
+            "obstacle/2",
+        }
+    state_log_times = {m.log_time for m in rec.on(keys.world_state(run_id))}
+    assert all(m.log_time in state_log_times for m in scenes)
+
+    # metadata and summary
+    scenario = rec.metadata["scenario"]
+    assert scenario["name"] == "fig13"
+    assert scenario_from_dict(tomllib.loads(scenario["toml"]), "toml") == BUILTIN["fig13"]
+    assert json.loads(scenario["json"]) == BUILTIN["fig13"].to_dict()
+    run = rec.metadata["run"]
+    assert run["run"] == run_id
+    assert run["swarm_version"]
+    assert began_ns <= int(run["started_wall_ns"]) <= ended_ns
+    assert rec.summary is not None
+    assert rec.summary.statistics.message_count == total + len(scenes)
+    assert rec.summary.statistics.channel_count == len(published) + 1
+
+
+def test_sigkill_keeps_all_but_the_last_second(
+    start_recorder: Callable[..., RecorderProcess],
+    connect: Callable[[RecorderProcess, str], zenoh.Session],
+    run_id: str,
+) -> None:
+    recorder = start_recorder(run_id)
+    session = connect(recorder, run_id)
+    key = keys.robot_cmd(run_id, 1)
+    sent: list[tuple[int, float]] = []
+    seq = 0
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end:
+        seq += 1
+        command = Command(
+            seq=seq, step=seq, t_s=seq * 0.005, phi1_dot=1.0, phi2_dot=1.0, wall_ns=time.time_ns()
+        )
+        session.put(key, command.encode(), congestion_control=BLOCK)
+        sent.append((seq, time.monotonic()))
+        time.sleep(0.002)
+    killed_at = time.monotonic()
+    os.killpg(recorder.popen.pid, signal.SIGKILL)
+    assert recorder.popen.wait(timeout=10) == -signal.SIGKILL
+
+    messages, error = read_streaming(recorder.output)
+    assert error is not None, "a killed recorder cannot have written the summary and footer"
+    got = {decode_command(m.data).seq for _, c, m in messages if c.topic == key}
+    old = [s for s, t in sent if t < killed_at - 1.5]
+    assert len(old) > 100
+    missing = sorted(set(old) - got)
+    assert not missing, f"{len(missing)} of {len(old)} old messages lost, first {missing[:5]}"
+    assert streaming_metadata(recorder.output)["scenario"]["name"] == "fig13"
+
+
+def test_bad_arguments_exit_2(tmp_path: Path) -> None:
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "recorder", *args],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            cwd=tmp_path,
+        )
+
+    bad_run = run("--run", "no spaces", "--output", str(tmp_path / "a.mcap"))
+    assert bad_run.returncode == 2 and "run id" in bad_run.stderr
+    bad_scenario = run("--run", "r1", "--scenario", "nope", "--output", str(tmp_path / "b.mcap"))
+    assert bad_scenario.returncode == 2 and "nope" in bad_scenario.stderr
+    bad_path = run("--run", "r1", "--output", str(tmp_path / "missing" / "c.mcap"))
+    assert bad_path.returncode == 2 and "cannot write" in bad_path.stderr
+    assert run("--output", "x.mcap").returncode == 2  # argparse: --run is required

@@ -1,0 +1,216 @@
+"""McapLog, Recording and the main loop, in process (no Zenoh)."""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import queue
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import msgpack
+from mcap.reader import NonSeekingReader
+from mcap.writer import Writer
+from tests.recorder.recorder_testlib import (
+    TRUNCATION_ERRORS,
+    read_finished,
+    read_streaming,
+    streaming_metadata,
+    world_state,
+)
+
+from recorder.node import Inbox, drain, pump
+from recorder.recording import SCENE_TOPIC, Recording
+from recorder.writer import McapLog, close_chunk_and_flush
+from swarm import keys
+from swarm.messages import Command
+from swarm.scenario import BUILTIN, scenario_from_dict
+
+RUN = "unit-run"
+LOG = logging.getLogger("test-recorder")
+
+
+def _recording(path: Path) -> Recording:
+    return Recording(McapLog(str(path), library="test"), RUN, BUILTIN["fig13"], LOG, 123)
+
+
+def _streamed(stream: io.BytesIO) -> list[bytes]:
+    data = []
+    try:
+        for _, _, message in NonSeekingReader(io.BytesIO(stream.getvalue())).iter_messages(
+            log_time_order=False
+        ):
+            data.append(message.data)
+    except TRUNCATION_ERRORS:  # an unfinished file ends without a footer
+        pass
+    return data
+
+
+# -- closing the chunk ----------------------------------------------------------------------
+
+
+def _writer_with(count: int) -> tuple[Writer, io.BytesIO]:
+    stream = io.BytesIO()
+    writer = Writer(stream, chunk_size=1 << 20)
+    writer.start()
+    channel = writer.register_channel("t", "msgpack", 0)
+    for k in range(count):
+        writer.add_message(channel, k, b"m%d" % k, k)
+    return writer, stream
+
+
+def test_messages_reach_the_file_only_once_the_chunk_is_closed() -> None:
+    writer, stream = _writer_with(10)
+    assert _streamed(stream) == []
+    close_chunk_and_flush(writer, stream)
+    assert _streamed(stream) == [b"m%d" % k for k in range(10)]
+
+
+def test_close_chunk_falls_back_to_the_private_method() -> None:
+    class OldWriter:
+        """An mcap Writer as in releases without the public flush()."""
+
+        def __init__(self, inner: Writer) -> None:
+            self.inner = inner
+
+        def _Writer__finalize_chunk(self) -> None:
+            self.inner._Writer__finalize_chunk()  # type: ignore[attr-defined]
+
+    assert hasattr(Writer, "_Writer__finalize_chunk"), "mcap renamed its private method"
+    writer, stream = _writer_with(3)
+    close_chunk_and_flush(OldWriter(writer), stream)
+    assert _streamed(stream) == [b"m0", b"m1", b"m2"]
+
+
+def test_close_chunk_without_either_method_still_flushes_the_stream() -> None:
+    flushed = []
+
+    class Stream(io.BytesIO):
+        def flush(self) -> None:
+            flushed.append(True)
+
+    close_chunk_and_flush(object(), Stream())
+    assert flushed == [True]
+
+
+# -- what gets recorded ------------------------------------------------------------------
+
+
+def test_raw_payloads_times_and_channels(tmp_path: Path) -> None:
+    path = tmp_path / "r.mcap"
+    recording = _recording(path)
+    command = Command(seq=1, step=0, t_s=0.0, phi1_dot=1.0, phi2_dot=2.0, wall_ns=1_000)
+    cmd_key = keys.robot_cmd(RUN, 2)
+    event_key = keys.world_event(RUN)
+    recording.add(cmd_key, command.encode(), 5_000)
+    recording.add(cmd_key, b"\xc1garbage", 6_000)
+    recording.add(event_key, msgpack.packb({"v": 1}), 7_000)  # no wall_ns
+    recording.add(event_key, msgpack.packb({"wall_ns": -5}), 8_000)  # not a uint64
+    recording.add(event_key, msgpack.packb({"wall_ns": True}), 9_000)
+    recording.add(event_key, b"", -1)  # empty payload, impossible receive time
+    recording.mcap.finish()
+
+    rec = read_finished(path)
+    assert [(m.data, m.log_time, m.publish_time) for m in rec.on(cmd_key)] == [
+        (command.encode(), 5_000, 1_000),
+        (b"\xc1garbage", 6_000, 6_000),
+    ]
+    assert [(m.log_time, m.publish_time) for m in rec.on(event_key)] == [
+        (7_000, 7_000),
+        (8_000, 8_000),
+        (9_000, 9_000),
+        (0, 0),
+    ]
+    assert [m.sequence for m in rec.on(event_key)] == [0, 1, 2, 3]
+    for topic in (cmd_key, event_key):
+        assert rec.channel(topic).message_encoding == "msgpack"
+        assert rec.channel(topic).schema_id == 0
+    assert recording.counts() == {cmd_key: 2, event_key: 4}
+    assert recording.messages == 6
+    assert "6 messages" in recording.summary() and "2 topics" in recording.summary()
+
+
+def test_world_state_feeds_a_downsampled_scene(tmp_path: Path) -> None:
+    path = tmp_path / "s.mcap"
+    recording = _recording(path)
+    key = keys.world_state(RUN)
+    states = [world_state(step) for step in range(25)]
+    for k, state in enumerate(states):
+        recording.add(key, state.encode(), 10_000 + k)
+    recording.add(key, b"\xc1garbage", 20_000)
+    recording.add(key, msgpack.packb({"v": 1, "robots": "no"}), 20_001)
+    recording.mcap.finish()
+
+    assert recording.bad_world_states == 2
+    assert recording.scene_updates == 3  # t = 0, 0.05, 0.10
+    rec = read_finished(path)
+    raw = rec.on(key)
+    assert [m.data for m in raw[:25]] == [s.encode() for s in states]
+    assert [m.publish_time for m in raw[:25]] == [s.wall_ns for s in states]
+    assert [m.data for m in raw[25:]] == [b"\xc1garbage", msgpack.packb({"v": 1, "robots": "no"})]
+    scenes = rec.on(SCENE_TOPIC)
+    assert [m.log_time for m in scenes] == [10_000, 10_010, 10_020]
+    assert [m.publish_time for m in scenes] == [states[k].wall_ns for k in (0, 10, 20)]
+    assert [json.loads(m.data)["entities"][0]["timestamp"]["nsec"] for m in scenes] == [
+        0,
+        50_000_000,
+        100_000_000,
+    ]
+
+
+def test_metadata_is_written_at_start(tmp_path: Path) -> None:
+    path = tmp_path / "m.mcap"
+    recording = _recording(path)
+    recording.mcap.flush()  # no finish: a streaming reader must already see it
+    found = streaming_metadata(path)
+    assert set(found) == {"scenario", "run"}
+    assert scenario_from_dict(tomllib.loads(found["scenario"]["toml"]), "t") == BUILTIN["fig13"]
+    assert found["run"] == {
+        "run": RUN,
+        "swarm_version": found["run"]["swarm_version"],
+        "started_wall_ns": "123",
+    }
+    recording.mcap.finish()
+
+
+# -- the main loop -----------------------------------------------------------------------
+
+
+def test_pump_flushes_while_running_and_drain_empties_the_queue(tmp_path: Path) -> None:
+    path = tmp_path / "p.mcap"
+    recording = _recording(path)
+    inbox: Inbox = queue.SimpleQueue()
+    stop = threading.Event()
+    key = keys.robot_telemetry(RUN, 1)
+    loop = threading.Thread(target=pump, args=(inbox, recording, stop, LOG, 0.05))
+    loop.start()
+    try:
+        for k in range(100):
+            inbox.put((key, b"p%d" % k, time.time_ns()))
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            if len(read_streaming(path)[0]) == 100:
+                break
+            time.sleep(0.02)
+        assert [m.data for _, _, m in read_streaming(path)[0]] == [b"p%d" % k for k in range(100)]
+    finally:
+        stop.set()
+        loop.join(timeout=5)
+    assert not loop.is_alive()
+    for k in range(100, 150):
+        inbox.put((key, b"p%d" % k, time.time_ns()))
+    assert drain(inbox, recording, limit=20) == 20
+    assert drain(inbox, recording) == 30
+    assert drain(inbox, recording) == 0
+    recording.mcap.finish()
+    assert [m.data for m in read_finished(path).on(key)] == [b"p%d" % k for k in range(150)]
+
+
+def test_finish_twice_is_harmless(tmp_path: Path) -> None:
+    log = McapLog(str(tmp_path / "f.mcap"), library="test")
+    log.finish()
+    log.finish()
+    assert read_finished(tmp_path / "f.mcap").summary is not None

@@ -1,0 +1,124 @@
+"""robot_agent.controller.Controller: one observation in, command and telemetry out."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from robot_agent.control import Gains
+from robot_agent.controller import Controller, RobotConfig
+from robot_agent.heading import HeadingPolicy
+from swarm.messages import Observation
+from swarm.scenario import BUILTIN
+
+GAINS = Gains(4.0, 2.0, 200.0, 0.3, 3.0)
+R, W = 0.02, 0.05
+OMEGA = 2 * math.pi / 2.5
+SQRT5 = math.sqrt(5.0)
+
+
+def config(heading="ccw", fixed=None, theta0=-math.pi / 2):
+    return RobotConfig(gains=GAINS, heading=HeadingPolicy(heading), fixed_formation_static=fixed,
+                       wheel_radius_m=R, half_wheelbase_m=W, theta0_rad=theta0)
+
+
+def obs(step, neighbors=((1.0, 0.0),), target=(0.0, -2.0), encoders=(0.0, 0.0), t_s=None):
+    return Observation(seq=step + 1, step=step, t_s=step * 0.005 if t_s is None else t_s,
+                       encoders_rad=encoders, neighbors=list(neighbors), others=[], obstacles=[],
+                       target=target)
+
+
+def test_step_returns_command_and_telemetry_hand_computed():
+    c = Controller(config())
+    result = c.step(obs(0))
+    assert result is not None
+    command, telemetry = result
+    # end robot: p_j = (1, 0), p_t = (0, -2) -> d = (-6/sqrt5, 3/sqrt5) (see test_control)
+    d = (-6 / SQRT5, 3 / SQRT5)
+    # v~ = 4*(1, 0) + 2*(0, -2) + d = (4 - 6/sqrt5, -4 + 3/sqrt5)
+    v = (4 - 6 / SQRT5, -4 + 3 / SQRT5)
+    # ccw: theta_dot = 2pi/2.5; phi1,2 = (u +- W theta_dot)/R with u = v~_x
+    phi1 = (v[0] + W * OMEGA) / R
+    phi2 = (v[0] - W * OMEGA) / R
+    assert telemetry.formation == pytest.approx(d)
+    assert telemetry.v_desired == pytest.approx(v)
+    assert telemetry.role == "end"
+    assert telemetry.target_seen is True
+    assert telemetry.theta_odom_rad == pytest.approx(-math.pi / 2)
+    assert telemetry.theta_dot_rad_s == pytest.approx(OMEGA)
+    assert (telemetry.seq, telemetry.step, telemetry.rx_stale) == (1, 0, 0)
+    assert (command.seq, command.step, command.t_s) == (1, 0, 0.0)
+    assert (command.phi1_dot, command.phi2_dot) == pytest.approx((phi1, phi2))
+
+
+def test_non_end_and_target_unseen():
+    c = Controller(config())
+    _, tel = c.step(obs(0, neighbors=[(1.0, 0.0), (-1.0, 0.0)], target=None))
+    # no TARGET: d = 0, tau_i = 0; chain: 4*(1, 0) + 4*(-1, 0) = (0, 0)
+    assert tel.role == "non-end"
+    assert tel.target_seen is False
+    assert tel.formation == (0.0, 0.0)
+    assert tel.v_desired == pytest.approx((0.0, 0.0))
+
+
+def test_stale_steps_are_ignored_and_counted():
+    c = Controller(config())
+    assert c.step(obs(0)) is not None
+    assert c.step(obs(0)) is None          # repeated: same seq, a duplicate
+    assert (c.rx_duplicate, c.rx_stale) == (1, 0)
+    result = c.step(obs(1))
+    assert result is not None
+    assert result[0].seq == 2 and result[0].step == 1
+    assert c.step(obs(1)) is None          # repeated
+    assert c.step(obs(0)) is None          # older: out of order, stale
+    assert (c.rx_duplicate, c.rx_stale) == (2, 1)
+    assert c.last_step == 1
+    command, telemetry = c.step(obs(5))    # a gap is fine
+    assert command.seq == 3 and command.step == 5
+    assert (telemetry.rx_duplicate, telemetry.rx_stale) == (2, 1)
+
+
+def test_fixed_formation_uses_odometry_heading():
+    # theta0 = 0; encoders (1.25 pi, -1.25 pi): R/(2W)*(2.5 pi) = 0.2*2.5 pi = pi/2
+    c = Controller(config(heading="constant", fixed=(1.0, 0.0), theta0=0.0))
+    _, tel = c.step(obs(0, neighbors=[], target=None, encoders=(1.25 * math.pi, -1.25 * math.pi)))
+    assert tel.theta_odom_rad == pytest.approx(math.pi / 2)
+    # static (1, 0) seen from heading pi/2 is (0, -1); nothing else in v~
+    assert tel.formation == pytest.approx((0.0, -1.0))
+    assert tel.v_desired == pytest.approx((0.0, -1.0))
+
+
+def test_fixed_formation_without_turn_and_wheel_command():
+    # static (0, 1), encoders say heading pi/2: local (1, 0); v~ = (1, 0); constant heading:
+    # phi1 = phi2 = u/R = 1/0.02 = 50
+    c = Controller(config(heading="constant", fixed=(0.0, 1.0), theta0=0.0))
+    cmd, tel = c.step(obs(0, neighbors=[], target=None, encoders=(1.25 * math.pi, -1.25 * math.pi)))
+    assert tel.formation == pytest.approx((1.0, 0.0))
+    assert (cmd.phi1_dot, cmd.phi2_dot) == pytest.approx((50.0, 50.0))
+    # encoders (0, 0): heading theta0 = 0, static (0, 1) stays (0, 1): u = 0
+    c = Controller(config(heading="constant", fixed=(0.0, 1.0), theta0=0.0))
+    cmd, tel = c.step(obs(0, neighbors=[], target=None))
+    assert tel.formation == pytest.approx((0.0, 1.0))
+    assert (cmd.phi1_dot, cmd.phi2_dot) == pytest.approx((0.0, 0.0))
+
+
+def test_osc_decay_uses_norm_of_v_desired():
+    # neighbours (1, 0), (-1, 0), no TARGET: v~ = 0, so A = 0 and theta_dot = 4*(-pi/2 - theta)
+    c = Controller(config(heading="osc_decay", theta0=0.0))
+    _, tel = c.step(obs(0, neighbors=[(1.0, 0.0), (-1.0, 0.0)], target=None, t_s=0.625))
+    assert tel.theta_dot_rad_s == pytest.approx(-2 * math.pi)
+
+
+def test_config_from_scenario():
+    fig14 = BUILTIN["fig14"]
+    cfg = RobotConfig.from_scenario(fig14, 1)
+    assert cfg.fixed_formation_static == (-2.2, -1.6)
+    assert cfg.theta0_rad == pytest.approx(-math.pi / 2)
+    assert RobotConfig.from_scenario(fig14, 8).fixed_formation_static == (2.2, -1.6)
+    assert RobotConfig.from_scenario(BUILTIN["fig7"], 3).fixed_formation_static is None
+    assert RobotConfig.from_scenario(BUILTIN["fig9"], 3).heading.kind == "osc"
+    with pytest.raises(ValueError):
+        RobotConfig.from_scenario(fig14, 9)
+    with pytest.raises(ValueError):
+        RobotConfig.from_scenario(fig14, 0)
