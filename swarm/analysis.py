@@ -16,10 +16,40 @@ from swarm.scenario import (
 from swarm.theory import best_rotation, max_coordinate_error, predicted_relative_positions, rotate
 
 SETTLE_M = 0.02
-"""Converged: positions relative to TARGET stay this close (m) to their final values."""
+"""Converged: the troop's shape stays this close (m) to its final values."""
 
-FINAL_WINDOW_S = 1.0
-"""The final formation is the mean over this last stretch of the run (robots keep turning)."""
+
+def heading_period_s(log: RunLog) -> float:
+    """One period of the heading policy: robots turning keep a ripple at this period, so
+    convergence is judged on averages over it (the averaged system of Section 3.5)."""
+    c = log.scenario.control
+    return (
+        1.0 if c.heading == "constant" or c.omega_rad_s == 0 else 2 * math.pi / abs(c.omega_rad_s)
+    )
+
+
+def moving_average(series: FloatArray, window: int) -> FloatArray:
+    """Trailing means over ``window`` samples along axis 0 (first window-1 samples dropped)."""
+    window = max(1, min(window, series.shape[0]))
+    c = np.cumsum(np.concatenate([np.zeros((1, *series.shape[1:])), series]), axis=0)
+    return np.asarray((c[window:] - c[:-window]) / window, dtype=np.float64)
+
+
+def shape_of(relative: FloatArray) -> FloatArray:
+    """Rotation-invariant shape per sample (steps x (2n-1)): every robot's distance to TARGET
+    and every chain link's length."""
+    to_target = np.hypot(relative[..., 0], relative[..., 1]).T
+    links = relative[1:] - relative[:-1]
+    return np.concatenate([to_target, np.hypot(links[..., 0], links[..., 1]).T], axis=1)
+
+
+def settle_time_s(t_s: FloatArray, deviation: FloatArray) -> float | None:
+    """Earliest time from which ``deviation`` stays within SETTLE_M; None if it never does."""
+    outside = np.flatnonzero(deviation > SETTLE_M)
+    if outside.size == 0:
+        return float(t_s[0])
+    last_out = int(outside[-1])
+    return None if last_out + 1 >= len(t_s) else float(t_s[last_out + 1])
 
 
 def _labelled(points: FloatArray) -> dict[str, list[float]]:
@@ -50,18 +80,6 @@ def final_formation_vectors(log: RunLog) -> FloatArray:
     return out
 
 
-def convergence_time_s(log: RunLog, relative: FloatArray, final: FloatArray) -> float | None:
-    """Earliest time from which every robot stays within SETTLE_M of its final position."""
-    deviation = np.max(np.hypot(*(relative - final[:, None, :]).transpose(2, 0, 1)), axis=0)
-    outside = np.flatnonzero(deviation > SETTLE_M)
-    if outside.size == 0:
-        return float(log.t_s[0])
-    last_out = int(outside[-1])
-    if last_out + 1 >= len(log.t_s):
-        return None
-    return float(log.t_s[last_out + 1])
-
-
 def min_pair_distance(log: RunLog) -> tuple[float, float, tuple[int, int]]:
     """Smallest centre-to-centre distance between two robots over the run: (m, t_s, (i, j))."""
     p = log.poses[:, :, :2]
@@ -87,6 +105,16 @@ def min_obstacle_distance(log: RunLog) -> tuple[float, float] | None:
         if d[k] < best[0]:
             best = (float(d[k]), float(log.t_s[k[1]]))
     return best
+
+
+def rotation_drift_deg_per_s(averaged: FloatArray, t_s: FloatArray, span_s: float = 5.0) -> float:
+    """How fast the (period-averaged) arc still turns about TARGET over the last ``span_s``:
+    the law is rotation invariant, so a chasing troop's arc may keep drifting."""
+    k = int(np.searchsorted(t_s, t_s[-1] - span_s))
+    if k >= len(t_s) - 1:
+        return 0.0
+    angle = best_rotation(averaged[-1], averaged[k])
+    return math.degrees(angle) / float(t_s[-1] - t_s[k])
 
 
 def _percentiles_ms(values: list[int]) -> dict[str, float] | None:
@@ -119,12 +147,20 @@ def analyze(log: RunLog) -> dict[str, Any]:
     """The report behind ``swarm analyze --json``."""
     s = log.scenario
     relative = relative_to_target(log)
-    window = log.t_s >= log.t_s[-1] - FINAL_WINDOW_S
-    final = relative[:, window].mean(axis=1)
+    period_s = heading_period_s(log)
+    window = max(1, round(period_s / s.dt_s))
+    averaged_t = log.t_s[window - 1 :] if len(log.t_s) >= window else log.t_s[-1:]
+    averaged = moving_average(relative.transpose(1, 0, 2), window)  # steps x n x 2
+    final = averaged[-1]
+    shape = moving_average(shape_of(relative), window)
+    t_conv = settle_time_s(averaged_t, np.max(np.abs(shape - shape[-1]), axis=1))
+    t_still = settle_time_s(
+        averaged_t, np.max(np.hypot(*(averaged - final).transpose(2, 0, 1)), axis=1)
+    )
     formation = final_formation_vectors(log)
     predicted = predicted_relative_positions(formation, s.control.tau_chain, s.control.tau_target)
-    t_conv = convergence_time_s(log, relative, final)
     pair_m, pair_t, pair = min_pair_distance(log)
+    end_s = float(log.t_s[-1])
     report: dict[str, Any] = {
         "scenario": s.name,
         "run": log.run,
@@ -140,8 +176,11 @@ def analyze(log: RunLog) -> dict[str, Any]:
             "relative_positions": _labelled(predicted),
             "max_error_m": round(max_coordinate_error(final, predicted), 4),
         },
-        "converged": t_conv is not None and t_conv <= float(log.t_s[-1]) - FINAL_WINDOW_S,
+        "converged": t_conv is not None and t_conv <= end_s - period_s,
         "convergence_time_s": None if t_conv is None else round(t_conv, 3),
+        "settled_time_s": None if t_still is None else round(t_still, 3),
+        "rotation_drift_deg_per_s": round(rotation_drift_deg_per_s(averaged, averaged_t), 4),
+        "averaging_period_s": round(period_s, 4),
         "min_pair_distance_m": round(pair_m, 4),
         "min_pair": {"robots": list(pair), "t_s": round(pair_t, 3)},
         "messages": log.message_counts(),

@@ -15,9 +15,11 @@ from rich.table import Table
 from swarm import __version__
 from swarm.analysis import analyze
 from swarm.errors import SwarmError
+from swarm.faults import FaultPlan, load_plan, parse_duration_s, plan_from_dict
 from swarm.launch import make_spec, run_swarm
 from swarm.runlog import read_run
 from swarm.scenario import BUILTIN, load_scenario
+from swarm.sweep import Cell, run_sweep, summarize
 
 app = typer.Typer(
     help="Distributed cooperative hunting (Yamaguchi 2003) over Eclipse Zenoh.",
@@ -51,6 +53,23 @@ def main(
     """Distributed cooperative hunting (Yamaguchi 2003) over Eclipse Zenoh."""
 
 
+def fault_flags_plan(
+    drop: float | None, delay: str | None, jitter: str | None, on: str, seed: int | None
+) -> FaultPlan:
+    """The plan the short flags describe: one rule on ``on``."""
+    rule: dict[str, object] = {"on": on}
+    if drop is not None:
+        rule["drop"] = drop
+    if delay is not None:
+        rule["delay_ms"] = parse_duration_s(delay) * 1e3
+    if jitter is not None:
+        rule["jitter_ms"] = parse_duration_s(jitter) * 1e3
+    data: dict[str, object] = {"rules": [rule]} if len(rule) > 1 else {}
+    if seed is not None:
+        data["seed"] = seed
+    return plan_from_dict(data, "command line")
+
+
 @app.command()
 def up(
     n: Annotated[
@@ -62,8 +81,26 @@ def up(
     record: Annotated[Path | None, typer.Option(help="Where to write the MCAP log.")] = None,
     duration: Annotated[float | None, typer.Option(help="Simulated seconds.")] = None,
     seed: Annotated[
-        int, typer.Option(help="Seed, recorded with the run (faults draw from it).")
-    ] = 0,
+        int | None,
+        typer.Option(help="Seed of every fault decision (default: the plan's, or 0)."),
+    ] = None,
+    faults: Annotated[
+        Path | None, typer.Option(help="Fault plan TOML (rules, partitions, events).")
+    ] = None,
+    drop: Annotated[
+        float | None, typer.Option(help="Drop probability on --on traffic.", min=0.0, max=1.0)
+    ] = None,
+    delay: Annotated[str | None, typer.Option(help="Delay on --on traffic, e.g. 50ms.")] = None,
+    jitter: Annotated[str | None, typer.Option(help="Delay jitter, e.g. 10ms.")] = None,
+    on: Annotated[
+        str, typer.Option(help="Keys --drop/--delay act on, relative to the run.")
+    ] = "robot/**",
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Integrate on the wall clock, not in lockstep.")
+    ] = False,
+    restart: Annotated[
+        str, typer.Option(help="Restart crashed robots and recorder: never or on-failure.")
+    ] = "never",
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
@@ -75,14 +112,17 @@ def up(
             chosen = chosen.with_n(n)
         if duration is not None:
             chosen = chosen.with_duration(duration)
-        spec = make_spec(chosen, record, runs_dir, run_id)
+        if faults is not None:
+            chosen = chosen.with_faults(load_plan(faults))
+        chosen = chosen.with_faults(fault_flags_plan(drop, delay, jitter, on, seed))
+        spec = make_spec(chosen, record, runs_dir, run_id, realtime=realtime, restart=restart)
     except (SwarmError, ValueError) as exc:
         raise _fail(str(exc)) from None
-    spec.extra_env["SWARM_SEED"] = str(seed)
     if not quiet:
+        mode = "real time" if realtime else "lockstep"
         console.print(
             f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
-            f"{chosen.duration_s:g} s simulated, {chosen.n + 2} processes"
+            f"{chosen.duration_s:g} s simulated ({mode}), {chosen.n + 2} processes"
         )
     show = not quiet and console.is_terminal
     with Progress(
@@ -95,6 +135,8 @@ def up(
     ) as progress:
         task = progress.add_task("simulating", total=chosen.duration_s)
         result = run_swarm(spec, lambda t: progress.update(task, completed=t))
+    for line in result.restarts:
+        err.print(f"note: {line}", highlight=False)
     if result.failures:
         for line in result.failures:
             err.print(f"[bold red]error:[/] {line}", highlight=False)
@@ -104,7 +146,7 @@ def up(
         f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
         f"({factor:.2f}x real time)"
     )
-    console.print(f"recorded to {result.record_path}")
+    console.print(f"recorded to {', '.join(map(str, result.record_paths))}")
     if result.interrupted:
         err.print("interrupted: children stopped, log finished")
         raise typer.Exit(130)
@@ -206,3 +248,76 @@ def _print_report(report: dict[str, object]) -> None:
 def _pair(value: object) -> str:
     assert isinstance(value, list)
     return f"{value[0]:+.3f}, {value[1]:+.3f}"
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise _fail(f"{what} {text!r}: expected comma-separated numbers") from None
+
+
+@app.command()
+def sweep(
+    scenario: Annotated[str, typer.Option("--scenario", "-s")] = "fig7",
+    drops: Annotated[
+        str, typer.Option("--drop", help="Drop probabilities, comma-separated.")
+    ] = "0,0.2,0.4,0.6",
+    delays: Annotated[
+        str, typer.Option("--delay", help="Delays in ms, comma-separated.")
+    ] = "0,50,100,150",
+    seeds: Annotated[str, typer.Option(help="Seeds, comma-separated.")] = "1,2",
+    on: Annotated[str, typer.Option(help="Keys the faults act on.")] = "robot/**",
+    duration: Annotated[float | None, typer.Option(help="Simulated seconds per run.")] = None,
+    runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs/sweep"),
+    as_json: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Run a grid of drop rate x delay across seeds; print the outcome of each setting."""
+    seed_list = [int(v) for v in _floats(seeds, "--seeds")]
+
+    def progress(cell: Cell) -> None:
+        if not as_json:
+            state = "failed" if cell.failed else ("converged" if cell.converged else "no")
+            err.print(
+                f"drop {cell.drop:g} delay {cell.delay_ms:g} ms seed {cell.seed}: {state}, "
+                f"error {cell.error_m} m, closest pair {cell.min_pair_m} m",
+                highlight=False,
+            )
+
+    try:
+        cells = run_sweep(
+            scenario,
+            _floats(drops, "--drop"),
+            _floats(delays, "--delay"),
+            seed_list,
+            on=on,
+            duration_s=duration,
+            workdir=runs_dir,
+            on_cell=progress,
+        )
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+    rows = summarize(cells)
+    if as_json:
+        sys.stdout.write(json.dumps(rows, indent=2) + "\n")
+        return
+    table = Table(
+        "drop",
+        "delay (ms)",
+        "converged",
+        "mean error (m)",
+        "worst error (m)",
+        "closest pair (m)",
+        title=f"{scenario}: outcome against loss and delay "
+        "(error after the best rotation about TARGET)",
+    )
+    for row in rows:
+        table.add_row(
+            f"{row['drop']:g}",
+            f"{row['delay_ms']:g}",
+            f"{row['converged']}/{row['runs']}",
+            str(row["mean_error_m"]),
+            str(row["max_error_m"]),
+            str(row["min_pair_m"]),
+        )
+    console.print(table)

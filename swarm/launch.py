@@ -1,9 +1,11 @@
-"""Start a run's processes, watch them, and stop them all: the library behind ``swarm up``.
+"""Start a run's processes, watch them, carry out the fault plan's process events, and stop
+them all: the library behind ``swarm up``.
 
 Every child runs in its own session (process group) with SWARM_PARENT_PID set, so it gets
 SIGTERM if this supervisor dies, and is killed with its group when the run stops. The
-supervisor's own Zenoh session is the hub the children connect to; it also follows
-``world/state`` (newest sample only) to report progress.
+supervisor's own Zenoh session is the hub the children connect to; it follows
+``world/state`` (newest sample only) for progress and for the fault plan's clock, and
+publishes the process faults it injects on ``faults``.
 """
 
 from __future__ import annotations
@@ -15,21 +17,25 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FrameType
 
 import zenoh
 
 from swarm import keys
-from swarm.bus import BusConfig, open_session
+from swarm.bus import BusConfig, LivelinessWatch, open_session, publisher
 from swarm.errors import LaunchError, MessageError
-from swarm.messages import decode_world_state
+from swarm.faults import FaultPlanError, ProcessEvent
+from swarm.messages import FaultItem, FaultReport, decode_world_state, wall_ns
 from swarm.process import PARENT_PID_ENV
 from swarm.scenario import Scenario
 
 STOP_GRACE_S = 5.0
+RESTART_POLICIES = ("never", "on-failure")
 
 
 def free_tcp_port() -> int:
@@ -43,6 +49,13 @@ def new_run_id(scenario_name: str) -> str:
     return keys.check_run_id(f"{scenario_name}-{stamp}-{secrets.token_hex(2)}")
 
 
+def part_path(record_path: Path, part: int) -> Path:
+    """Where a restarted recorder writes: ``run.mcap``, then ``run.part2.mcap``, ..."""
+    if part == 1:
+        return record_path
+    return record_path.with_name(f"{record_path.stem}.part{part}{record_path.suffix}")
+
+
 @dataclass
 class Child:
     name: str
@@ -50,9 +63,12 @@ class Child:
     log_path: Path
     process: subprocess.Popen[bytes] | None = None
     expected_exit: bool = False
+    starts: int = 0
 
     def start(self, env: dict[str, str]) -> None:
-        with self.log_path.open("wb") as log:
+        self.starts += 1
+        self.expected_exit = False
+        with self.log_path.open("ab") as log:
             self.process = subprocess.Popen(
                 self.argv,
                 stdin=subprocess.DEVNULL,
@@ -68,6 +84,9 @@ class Child:
 
     def poll(self) -> int | None:
         return self.process.poll() if self.process else None
+
+    def running(self) -> bool:
+        return self.process is not None and self.process.poll() is None
 
     def signal_group(self, signum: int) -> None:
         if self.process is None:
@@ -85,13 +104,16 @@ class Child:
 
 @dataclass
 class RunSpec:
-    """What to run: the scenario (already validated), where to record, how to reach the bus."""
+    """What to run: the scenario (already validated, fault plan included), where to record,
+    how to reach the bus, and how to treat crashed children."""
 
     scenario: Scenario
     run: str
     record_path: Path
     run_dir: Path
     listen_endpoint: str
+    realtime: bool = False
+    restart: str = "never"
     python: str = sys.executable
     extra_env: dict[str, str] = field(default_factory=dict)
 
@@ -99,15 +121,30 @@ class RunSpec:
 @dataclass
 class RunResult:
     run: str
-    record_path: Path
+    record_paths: list[Path]
     completed: bool
     wall_s: float
     sim_s: float
     failures: list[str]
+    restarts: list[str] = field(default_factory=list)
     interrupted: bool = False
+
+    @property
+    def record_path(self) -> Path:
+        return self.record_paths[0]
 
 
 ProgressFn = Callable[[float], None]
+
+
+def check_events(scenario: Scenario) -> None:
+    """Process events the supervisor cannot carry out are refused before anything starts."""
+    for k, event in enumerate(scenario.faults.events):
+        if event.target == "world" and event.action == "restart":
+            raise FaultPlanError(
+                f"faults.events[{k}]: restarting the world is not supported: its state lives "
+                "only in its process"
+            )
 
 
 class Supervisor:
@@ -129,24 +166,28 @@ class Supervisor:
                 logs / f"{name.replace(' ', '')}.log",
             )
 
+        self.record_parts = [spec.record_path]
         self.recorder = child("recorder", "recorder", "--output", str(spec.record_path))
+        robot_args = ["--await", "world", "--await", "recorder"]
+        if spec.realtime:
+            robot_args += ["--watchdog-s", str(spec.scenario.observation_timeout_s)]
         self.robots = [
-            child(
-                f"robot {i}",
-                "robot_agent",
-                "--id",
-                str(i),
-                "--await",
-                "world",
-                "--await",
-                "recorder",
-            )
+            child(f"robot {i}", "robot_agent", "--id", str(i), *robot_args)
             for i in range(1, spec.scenario.n + 1)
         ]
-        self.world = child("world", "world", "--await", "recorder")
+        world_args = ["--await", "recorder", *(["--realtime"] if spec.realtime else [])]
+        self.world = child("world", "world", *world_args)
         self.children = [self.recorder, *self.robots, self.world]
+        self.restarts: list[str] = []
         self._session: zenoh.Session | None = None
         self._state_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
+        self._fault_pub: zenoh.Publisher | None = None
+        self._watch: LivelinessWatch | None = None
+        self._reports: list[FaultReport] = []
+        self._unrecorded_from = 0  # index into _reports of the first the recorder may lack
+        self.sim_t_s = 0.0
+        self.sim_step = 0
+        self._sim_moved_at = time.monotonic()
 
     def _env(self) -> dict[str, str]:
         env = dict(os.environ)
@@ -154,42 +195,105 @@ class Supervisor:
         env.update(self.spec.extra_env)
         return env
 
+    def child_named(self, target: str) -> Child:
+        if target == "world":
+            return self.world
+        if target == "recorder":
+            return self.recorder
+        return self.robots[int(target.split("/")[1]) - 1]
+
     def start(self) -> None:
         self._session = open_session(BusConfig(listen=(self.spec.listen_endpoint,)))
         self._state_sub = self._session.declare_subscriber(
             keys.world_state(self.spec.run), zenoh.handlers.RingChannel(1)
         )
+        self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
+        self._watch = LivelinessWatch(self._session, self.spec.run)
         env = self._env()
         for c in self.children:
             c.start(env)
 
-    def sim_time_s(self) -> float | None:
+    def poll_sim_time(self) -> float | None:
+        """The newest simulated time seen on ``world/state``, or None if nothing new."""
         if self._state_sub is None:
             return None
         sample = self._state_sub.try_recv()
         if sample is None:
             return None
         try:
-            return decode_world_state(sample.payload.to_bytes()).t_s
+            state = decode_world_state(sample.payload.to_bytes())
         except MessageError:
             return None
+        if state.step != self.sim_step:
+            self._sim_moved_at = time.monotonic()
+        self.sim_t_s, self.sim_step = state.t_s, state.step
+        return state.t_s
 
-    def unexpected_exits(self) -> list[str]:
+    def sim_held_s(self) -> float:
+        """How long simulated time has stood still (lockstep holds it while no recorder)."""
+        return time.monotonic() - self._sim_moved_at
+
+    # -- faults on processes ------------------------------------------------------------------
+
+    def report(self, items: list[FaultItem]) -> None:
+        if self._fault_pub is None:
+            return
+        fault = FaultReport(
+            seq=len(self._reports) + 1,
+            step=self.sim_step,
+            t_s=self.sim_t_s,
+            source="supervisor",
+            items=items,
+            wall_ns=wall_ns(),
+        )
+        self._reports.append(fault)
+        self._fault_pub.put(fault.encode())
+
+    def kill(self, child: Child, why: str) -> None:
+        child.expected_exit = True
+        child.signal_group(signal.SIGKILL)
+        if child.process is not None:
+            child.process.wait()
+        if child is self.recorder:
+            self._unrecorded_from = len(self._reports)
+        self.report([FaultItem(_role(child), "kill", detail=why)])
+
+    def restart(self, child: Child, why: str) -> None:
+        """Start a child again; a recorder continues the run in a new part file."""
+        if child is self.recorder:
+            part = part_path(self.spec.record_path, len(self.record_parts) + 1)
+            self.record_parts.append(part)
+            at = child.argv.index("--output") + 1
+            child.argv[at] = str(part)
+        child.start(self._env())
+        self.restarts.append(f"{child.name} restarted ({why})")
+        self.report([FaultItem(_role(child), "restart", detail=why)])
+        if child is self.recorder:
+            self._replay_to_new_recorder()
+
+    def _replay_to_new_recorder(self) -> None:
+        """Re-publish the supervisor's reports the dead recorder may have lost (the analysis
+        drops repeats by (source, seq)), once the new recorder listens."""
+        if self._watch is None or self._fault_pub is None:
+            return
+        if self._watch.wait_for({"recorder"}, 30.0):
+            return
+        for fault in self._reports[self._unrecorded_from :]:
+            self._fault_pub.put(fault.encode())
+
+    def unexpected_exits(self) -> list[Child]:
         out = []
         for c in self.children:
             code = c.poll()
             if code is not None and not c.expected_exit and not (c is self.world and code == 0):
-                out.append(f"{c.name} (pid {c.pid}) exited with {_describe(code)}")
+                out.append(c)
         return out
 
-    def stop(self, children: list[Child] | None = None) -> None:
-        """SIGTERM the given children (default: all, world and robots before the recorder so it
-        records to the end), wait, then SIGKILL any group still there."""
-        targets = children if children is not None else [self.world, *self.robots, self.recorder]
-        for group in (
-            [c for c in targets if c is not self.recorder],
-            [c for c in targets if c is self.recorder],
-        ):
+    def stop(self) -> None:
+        """SIGTERM every child (world and robots before the recorder so it records to the
+        end), wait, then SIGKILL any group still there."""
+        others = [c for c in [self.world, *self.robots] if c.process is not None]
+        for group in (others, [self.recorder]):
             for c in group:
                 c.expected_exit = True
                 c.signal_group(signal.SIGTERM)
@@ -203,12 +307,19 @@ class Supervisor:
                 c.process.wait()
 
     def close(self) -> None:
+        if self._watch is not None:
+            self._watch.undeclare()
+            self._watch = None
         if self._session is not None:
             self._session.close()
             self._session = None
 
 
-def _describe(code: int) -> str:
+def _role(child: Child) -> str:
+    return child.name.replace(" ", "/")
+
+
+def describe_exit(code: int) -> str:
     if code < 0:
         try:
             return f"signal {signal.Signals(-code).name}"
@@ -217,60 +328,121 @@ def _describe(code: int) -> str:
     return f"code {code}"
 
 
+class _Events:
+    """The plan's process events still to do, in time order."""
+
+    def __init__(self, events: tuple[ProcessEvent, ...]) -> None:
+        self.pending = sorted(events, key=lambda e: e.at_s)
+
+    def due(self, supervisor: Supervisor) -> list[ProcessEvent]:
+        out = []
+        for event in list(self.pending):
+            child = supervisor.child_named(event.target)
+            # Lockstep holds simulated time while the recorder is down, so a recorder restart
+            # cannot wait for its at_s: it happens as soon as the world is seen waiting.
+            held = (
+                event.target == "recorder"
+                and event.action == "restart"
+                and not child.running()
+                and supervisor.sim_held_s() > 0.2
+            )
+            if supervisor.sim_t_s >= event.at_s or held:
+                out.append(event)
+                self.pending.remove(event)
+        return out
+
+
 def run_swarm(
-    spec: RunSpec, on_progress: ProgressFn | None = None, poll_s: float = 0.1
+    spec: RunSpec, on_progress: ProgressFn | None = None, poll_s: float = 0.02
 ) -> RunResult:
-    """Run to the end (world exits 0), to a child's unexpected death, or to Ctrl-C."""
+    """Run to the end (world exits 0), to a child's unexpected death, or to Ctrl-C/SIGTERM."""
+    check_events(spec.scenario)
     supervisor = Supervisor(spec)
+    events = _Events(spec.scenario.faults.events)
     started = time.monotonic()
-    sim_s = 0.0
     failures: list[str] = []
     interrupted = False
     completed = False
+    restore = _sigterm_as_interrupt()
     try:
         supervisor.start()
         while True:
-            t = supervisor.sim_time_s()
-            if t is not None:
-                sim_s = t
-                if on_progress:
-                    on_progress(t)
-            failures = supervisor.unexpected_exits()
+            t = supervisor.poll_sim_time()
+            if t is not None and on_progress:
+                on_progress(t)
+            for event in events.due(supervisor):
+                child = supervisor.child_named(event.target)
+                if event.action == "kill":
+                    supervisor.kill(child, f"fault plan: kill at t = {event.at_s} s")
+                elif not child.running():
+                    supervisor.restart(child, f"fault plan: restart at t = {event.at_s} s")
+            for child in supervisor.unexpected_exits():
+                code = describe_exit(child.poll() or 0)
+                if spec.restart == "on-failure" and child is not supervisor.world:
+                    supervisor.report([FaultItem(_role(child), "down", detail=f"exited: {code}")])
+                    supervisor.restart(child, f"--restart on-failure after {code}")
+                else:
+                    failures.append(f"{child.name} (pid {child.pid}) exited with {code}")
             if failures:
                 break
             if supervisor.world.poll() == 0:
                 completed = True
-                sim_s = spec.scenario.duration_s
                 if on_progress:
-                    on_progress(sim_s)
+                    on_progress(spec.scenario.duration_s)
                 break
             time.sleep(poll_s)
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        restore()
         wall_s = time.monotonic() - started
         supervisor.stop()
         supervisor.close()
-    if failures:
-        for c in supervisor.children:
-            if any(f.startswith(c.name + " ") for f in failures):
-                tail = c.log_tail()
-                if tail:
-                    failures.append(f"last lines of {c.log_path}:\n{tail}")
+    for c in supervisor.children:
+        if any(f.startswith(c.name + " ") for f in failures):
+            tail = c.log_tail()
+            if tail:
+                failures.append(f"last lines of {c.log_path}:\n{tail}")
     return RunResult(
         run=spec.run,
-        record_path=spec.record_path,
+        record_paths=supervisor.record_parts,
         completed=completed,
         wall_s=wall_s,
-        sim_s=sim_s,
+        sim_s=spec.scenario.duration_s if completed else supervisor.sim_t_s,
         failures=failures,
+        restarts=supervisor.restarts,
         interrupted=interrupted,
     )
 
 
+def _sigterm_as_interrupt() -> Callable[[], None]:
+    """Make SIGTERM stop the run like Ctrl-C (children stopped, log finished); returns the undo."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handle(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handle)
+
+    def undo() -> None:
+        signal.signal(signal.SIGTERM, previous)
+
+    return undo
+
+
 def make_spec(
-    scenario: Scenario, record: Path | None, runs_dir: Path, run: str | None = None
+    scenario: Scenario,
+    record: Path | None,
+    runs_dir: Path,
+    run: str | None = None,
+    *,
+    realtime: bool = False,
+    restart: str = "never",
 ) -> RunSpec:
+    if restart not in RESTART_POLICIES:
+        raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
+    check_events(scenario)
     run_id = keys.check_run_id(run) if run else new_run_id(scenario.name)
     run_dir = runs_dir / run_id
     record_path = record if record is not None else run_dir / f"{scenario.name}.mcap"
@@ -282,4 +454,6 @@ def make_spec(
         record_path=record_path,
         run_dir=run_dir,
         listen_endpoint=f"tcp/127.0.0.1:{free_tcp_port()}",
+        realtime=realtime,
+        restart=restart,
     )

@@ -21,8 +21,10 @@ from mcap.stream_reader import StreamReader
 from swarm import keys
 from swarm.errors import LogError, MessageError, ScenarioError
 from swarm.messages import (
+    FaultReport,
     Telemetry,
     WorldEvent,
+    decode_fault_report,
     decode_telemetry,
     decode_world_event,
     decode_world_state,
@@ -53,6 +55,7 @@ class RunLog:
     held_commands: int
     telemetry: dict[int, list[Telemetry]]
     events: list[WorldEvent]
+    faults: list[FaultReport]
     topics: dict[str, TopicStats]
     metadata: dict[str, dict[str, str]]
     malformed: int
@@ -96,9 +99,21 @@ def _is_mcap(path: Path) -> None:
         raise LogError(f"{path}: not an MCAP file")
 
 
+def run_parts(path: Path) -> list[Path]:
+    """``run.mcap`` and the parts a restarted recorder wrote beside it (``run.part2.mcap``...)."""
+    parts = [path]
+    k = 2
+    while (part := path.with_name(f"{path.stem}.part{k}{path.suffix}")).exists():
+        parts.append(part)
+        k += 1
+    return parts
+
+
 def read_run(paths: str | Path | list[Path]) -> RunLog:
     """Read one MCAP file, or the parts of one run in order, as a single RunLog."""
-    path_list = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
+    path_list = (
+        run_parts(Path(paths)) if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
+    )
     for path in path_list:
         if not path.exists():
             raise LogError(f"{path}: no such file")
@@ -119,6 +134,7 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
     ] = {}
     telemetry: dict[int, dict[int, Telemetry]] = defaultdict(dict)
     events: dict[int, WorldEvent] = {}
+    faults: dict[tuple[str, int], FaultReport] = {}
     malformed = 0
     truncated = False
     for path in path_list:
@@ -153,6 +169,10 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
                     elif topic.endswith("/world/event"):
                         ev = decode_world_event(record.data)
                         events[ev.seq] = ev
+                    elif topic.endswith("/faults"):
+                        # the supervisor re-sends what a restarted recorder missed: keep one
+                        fr = decode_fault_report(record.data)
+                        faults[(fr.source, fr.seq)] = fr
                 except MessageError:
                     malformed += 1
         truncated = truncated or records.truncated
@@ -183,6 +203,7 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
         held_commands=max(s[4] for s in ordered),
         telemetry={i: [tm[k] for k in sorted(tm)] for i, tm in sorted(telemetry.items())},
         events=[events[k] for k in sorted(events)],
+        faults=sorted(faults.values(), key=lambda f: (f.step, f.source, f.seq)),
         topics=dict(topics),
         metadata=metadata,
         malformed=malformed,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import time
@@ -32,10 +33,8 @@ def kill_run(run: str) -> list[int]:
     """SIGKILL whatever is left of a run; return the PIDs that were still there."""
     left = processes_of_run(run)
     for pid in left:
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
     return left
 
 

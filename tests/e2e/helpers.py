@@ -18,8 +18,20 @@ RUNNER = CliRunner()
 def swarm_up(tmp_path: Path, run_id: str, *args: str) -> tuple[int, str, Path]:
     """``swarm up`` in-process (its children are real processes); returns (exit, output, mcap)."""
     record = tmp_path / f"{run_id}.mcap"
-    result = RUNNER.invoke(app, ["up", "--run-id", run_id, "--runs-dir", str(tmp_path / "runs"),
-                                 "--record", str(record), "--quiet", *args])
+    result = RUNNER.invoke(
+        app,
+        [
+            "up",
+            "--run-id",
+            run_id,
+            "--runs-dir",
+            str(tmp_path / "runs"),
+            "--record",
+            str(record),
+            "--quiet",
+            *args,
+        ],
+    )
     return result.exit_code, result.output, record
 
 
@@ -34,7 +46,22 @@ def swarm_up_process(tmp_path: Path, run_id: str, *args: str) -> subprocess.Pope
     """``swarm up`` as its own process (for tests that kill its children from outside)."""
     record = tmp_path / f"{run_id}.mcap"
     return subprocess.Popen(
-        [sys.executable, "-c", "from swarm.cli import app; app()", "up", "--run-id", run_id,
-         "--runs-dir", str(tmp_path / "runs"), "--record", str(record), "--quiet", *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        [
+            sys.executable,
+            "-c",
+            "from swarm.cli import app; app()",
+            "up",
+            "--run-id",
+            run_id,
+            "--runs-dir",
+            str(tmp_path / "runs"),
+            "--record",
+            str(record),
+            "--quiet",
+            *args,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
     )

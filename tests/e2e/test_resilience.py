@@ -10,7 +10,6 @@ import time
 from pathlib import Path
 
 import msgpack
-import pytest
 
 from swarm import keys
 from swarm.bus import BusConfig, LivelinessWatch, open_session
@@ -82,8 +81,17 @@ BAD_PAYLOADS = [
     b"\xc1 not msgpack",
     msgpack.packb([1, 2, 3]),
     msgpack.packb({"v": 1, "seq": "one", "step": 0}),
-    msgpack.packb({"v": 1, "seq": 1, "step": 5, "t_s": math.nan, "wall_ns": 0,
-                   "phi1_dot": math.nan, "phi2_dot": 0.0}),
+    msgpack.packb(
+        {
+            "v": 1,
+            "seq": 1,
+            "step": 5,
+            "t_s": math.nan,
+            "wall_ns": 0,
+            "phi1_dot": math.nan,
+            "phi2_dot": 0.0,
+        }
+    ),
     msgpack.packb({"v": 99}),
 ]
 
@@ -113,5 +121,6 @@ def test_malformed_input_is_counted_and_never_crashes(tmp_path: Path, run_id: st
     assert max(t.rx_malformed for t in log.telemetry[2]) >= len(BAD_PAYLOADS) - 1
     # the bad payloads themselves are in the log, byte for byte
     assert log.topics[keys.robot_cmd(run_id, 2)].count >= log.topics[
-        keys.robot_cmd(run_id, 1)].count + len(BAD_PAYLOADS)
+        keys.robot_cmd(run_id, 1)
+    ].count + len(BAD_PAYLOADS)
     assert log.held_commands == 0

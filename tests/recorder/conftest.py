@@ -16,10 +16,10 @@ from typing import IO
 
 import pytest
 import zenoh
-from tests.recorder.recorder_testlib import RecorderProcess, free_port, wait_listening
 
 from swarm.bus import BusConfig, LivelinessWatch, open_session
 from swarm.process import PARENT_PID_ENV
+from tests.recorder.recorder_testlib import RecorderProcess, free_port, wait_listening
 
 START_TIMEOUT_S = 20.0
 

@@ -15,6 +15,10 @@ from pathlib import Path
 
 import msgpack
 import zenoh
+
+from swarm import keys
+from swarm.messages import Command, decode_command, decode_world_state
+from swarm.scenario import BUILTIN, scenario_from_dict
 from tests.recorder.recorder_testlib import (
     RecorderProcess,
     read_finished,
@@ -23,10 +27,6 @@ from tests.recorder.recorder_testlib import (
     streaming_metadata,
     world_state,
 )
-
-from swarm import keys
-from swarm.messages import Command, decode_command, decode_world_state
-from swarm.scenario import BUILTIN, scenario_from_dict
 
 MALFORMED = b"\xc1garbage"
 BLOCK = zenoh.CongestionControl.BLOCK

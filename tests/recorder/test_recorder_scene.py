@@ -8,12 +8,12 @@ import math
 from typing import Any
 
 import pytest
-from tests.recorder.recorder_testlib import schema_errors, world_state
 
 from recorder.recording import SceneSampler
 from recorder.scene import encode_scene, scene_update, sim_time
 from recorder.scene_schema import LINE_STRIP, SCENE_UPDATE_SCHEMA, schema_bytes
 from swarm.scenario import BUILTIN
+from tests.recorder.recorder_testlib import schema_errors, world_state
 
 FIG13 = BUILTIN["fig13"]
 

@@ -14,13 +14,6 @@ from pathlib import Path
 import msgpack
 from mcap.reader import NonSeekingReader
 from mcap.writer import Writer
-from tests.recorder.recorder_testlib import (
-    TRUNCATION_ERRORS,
-    read_finished,
-    read_streaming,
-    streaming_metadata,
-    world_state,
-)
 
 from recorder.node import Inbox, drain, pump
 from recorder.recording import SCENE_TOPIC, Recording
@@ -28,6 +21,13 @@ from recorder.writer import McapLog, close_chunk_and_flush
 from swarm import keys
 from swarm.messages import Command
 from swarm.scenario import BUILTIN, scenario_from_dict
+from tests.recorder.recorder_testlib import (
+    TRUNCATION_ERRORS,
+    read_finished,
+    read_streaming,
+    streaming_metadata,
+    world_state,
+)
 
 RUN = "unit-run"
 LOG = logging.getLogger("test-recorder")

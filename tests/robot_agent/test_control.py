@@ -19,8 +19,7 @@ from robot_agent.control import (
     wheel_speeds,
 )
 
-G = Gains(tau_chain=4.0, tau_target=2.0, delta=200.0, repulsion_distance_m=0.3,
-          formation_norm=3.0)
+G = Gains(tau_chain=4.0, tau_target=2.0, delta=200.0, repulsion_distance_m=0.3, formation_norm=3.0)
 ZERO = (0.0, 0.0)
 SQRT5 = math.sqrt(5.0)
 
@@ -143,8 +142,8 @@ def test_reactive_end_one_side():
     # -p_t = (0, 2): (-2, 1).(0, 2) = 2 > 0, so n = (-2, 1)/sqrt5, d = (-6/sqrt5, 3/sqrt5)
     d = reactive_formation([(1.0, 0.0)], (0.0, -2.0), 3.0)
     assert d == approx((-6.0 / SQRT5, 3.0 / SQRT5))
-    assert d[0] * 1.0 + d[1] * 2.0 == approx(0.0)          # perpendicular to p_j - p_t
-    assert d[0] * 0.0 + d[1] * 2.0 > 0.0                    # n . (-p_t) > 0
+    assert d[0] * 1.0 + d[1] * 2.0 == approx(0.0)  # perpendicular to p_j - p_t
+    assert d[0] * 0.0 + d[1] * 2.0 > 0.0  # n . (-p_t) > 0
     assert math.hypot(*d) == approx(3.0)
 
 
@@ -202,11 +201,14 @@ def test_wheel_speeds_hand_computed():
     assert 0.02 / (2 * 0.05) * (phi1 - phi2) == approx(2.0)
 
 
-@pytest.mark.parametrize("v, theta_dot, r, w", [
-    ((-1.3, 0.7), -2.513, 0.02, 0.05),
-    ((0.0, 4.0), 0.0, 0.05, 0.2),
-    ((2.5, -1.0), 6.0, 0.1, 0.15),
-])
+@pytest.mark.parametrize(
+    "v, theta_dot, r, w",
+    [
+        ((-1.3, 0.7), -2.513, 0.02, 0.05),
+        ((0.0, 4.0), 0.0, 0.05, 0.2),
+        ((2.5, -1.0), 6.0, 0.1, 0.15),
+    ],
+)
 def test_wheel_speeds_reproduce_u_and_theta_dot(v, theta_dot, r, w):
     phi1, phi2 = wheel_speeds(v, theta_dot, r, w)
     assert r / 2 * (phi1 + phi2) == approx(v[0], 1e-12)

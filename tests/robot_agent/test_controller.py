@@ -19,14 +19,27 @@ SQRT5 = math.sqrt(5.0)
 
 
 def config(heading="ccw", fixed=None, theta0=-math.pi / 2):
-    return RobotConfig(gains=GAINS, heading=HeadingPolicy(heading), fixed_formation_static=fixed,
-                       wheel_radius_m=R, half_wheelbase_m=W, theta0_rad=theta0)
+    return RobotConfig(
+        gains=GAINS,
+        heading=HeadingPolicy(heading),
+        fixed_formation_static=fixed,
+        wheel_radius_m=R,
+        half_wheelbase_m=W,
+        theta0_rad=theta0,
+    )
 
 
 def obs(step, neighbors=((1.0, 0.0),), target=(0.0, -2.0), encoders=(0.0, 0.0), t_s=None):
-    return Observation(seq=step + 1, step=step, t_s=step * 0.005 if t_s is None else t_s,
-                       encoders_rad=encoders, neighbors=list(neighbors), others=[], obstacles=[],
-                       target=target)
+    return Observation(
+        seq=step + 1,
+        step=step,
+        t_s=step * 0.005 if t_s is None else t_s,
+        encoders_rad=encoders,
+        neighbors=list(neighbors),
+        others=[],
+        obstacles=[],
+        target=target,
+    )
 
 
 def test_step_returns_command_and_telemetry_hand_computed():
@@ -65,16 +78,16 @@ def test_non_end_and_target_unseen():
 def test_stale_steps_are_ignored_and_counted():
     c = Controller(config())
     assert c.step(obs(0)) is not None
-    assert c.step(obs(0)) is None          # repeated: same seq, a duplicate
+    assert c.step(obs(0)) is None  # repeated: same seq, a duplicate
     assert (c.rx_duplicate, c.rx_stale) == (1, 0)
     result = c.step(obs(1))
     assert result is not None
     assert result[0].seq == 2 and result[0].step == 1
-    assert c.step(obs(1)) is None          # repeated
-    assert c.step(obs(0)) is None          # older: out of order, stale
+    assert c.step(obs(1)) is None  # repeated
+    assert c.step(obs(0)) is None  # older: out of order, stale
     assert (c.rx_duplicate, c.rx_stale) == (2, 1)
     assert c.last_step == 1
-    command, telemetry = c.step(obs(5))    # a gap is fine
+    command, telemetry = c.step(obs(5))  # a gap is fine
     assert command.seq == 3 and command.step == 5
     assert (telemetry.rx_duplicate, telemetry.rx_stale) == (2, 1)
 

@@ -9,16 +9,17 @@ import pytest
 from robot_agent.heading import HeadingPolicy, odometry_heading
 
 PI = math.pi
-OMEGA = 2 * PI / 2.5          # 2.513274... rad/s
-QUARTER = 0.625               # omega * 0.625 = pi/2: sin = 1
-THREE_QUARTERS = 1.875        # omega * 1.875 = 3pi/2: sin = -1
+OMEGA = 2 * PI / 2.5  # 2.513274... rad/s
+QUARTER = 0.625  # omega * 0.625 = pi/2: sin = 1
+THREE_QUARTERS = 1.875  # omega * 1.875 = 3pi/2: sin = -1
 
 
 def test_defaults_are_section_5():
     p = HeadingPolicy("osc")
     assert p.omega_rad_s == pytest.approx(OMEGA)
     assert (p.gain, p.center_rad, p.amplitude_rad, p.decay_gain) == pytest.approx(
-        (4.0, -PI / 2, PI, 10.0))
+        (4.0, -PI / 2, PI, 10.0)
+    )
 
 
 @pytest.mark.parametrize("t, theta", [(0.0, 0.0), (1.3, -2.0), (17.0, 40.0)])

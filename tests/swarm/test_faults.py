@@ -111,8 +111,10 @@ def test_full_plan_from_toml_file(tmp_path):
     assert r2.robots is None and r2.from_s == 0.0 and math.isinf(r2.until_s)
     assert r2.burst is None and r2.drop == r2.duplicate == r2.reorder == 0.0
     assert plan.partitions == (Partition(frozenset({3, 4}), 10.0, 15.0),)
-    assert plan.events == (ProcessEvent("kill", "robot/4", 5.0),
-                           ProcessEvent("restart", "recorder", 6.5))
+    assert plan.events == (
+        ProcessEvent("kill", "robot/4", 5.0),
+        ProcessEvent("restart", "recorder", 6.5),
+    )
 
 
 def test_plan_from_dict_matches_load_plan(tmp_path):
@@ -125,8 +127,7 @@ def test_plan_from_dict_matches_load_plan(tmp_path):
 
 def test_faults_section_of_a_scenario_like_file_is_found(tmp_path):
     sections = FULL_TOML.replace("seed = 7\n", "").replace("[[", "[[faults.")
-    text = ('name = "mine"\nn = 8\n[target]\nx = 3.0\ny = 2.0\n'
-            '[faults]\nseed = 7\n' + sections)
+    text = 'name = "mine"\nn = 8\n[target]\nx = 3.0\ny = 2.0\n[faults]\nseed = 7\n' + sections
     path = tmp_path / "scenario.toml"
     path.write_text(text, encoding="utf-8")
     own = tmp_path / "plan.toml"
@@ -136,8 +137,7 @@ def test_faults_section_of_a_scenario_like_file_is_found(tmp_path):
 
 def test_faults_section_errors_name_the_field(tmp_path):
     path = tmp_path / "scenario.toml"
-    path.write_text('name = "mine"\n[[faults.rules]]\non = "**"\ndorp = 0.2\n',
-                    encoding="utf-8")
+    path.write_text('name = "mine"\n[[faults.rules]]\non = "**"\ndorp = 0.2\n', encoding="utf-8")
     with pytest.raises(FaultPlanError) as info:
         load_plan(path)
     assert str(info.value) == f"{path}: rules[0].dorp: unknown field"
@@ -157,18 +157,34 @@ def test_to_dict_round_trips():
     assert plan_from_dict(plan.to_dict(), "y") == plan
 
 
-@pytest.mark.parametrize("on", ["robot/*/obs", "robot/*/cmd", "robot/3/obs", "robot/12/cmd",
-                                "robot/*/*", "robot/5/*", "robot/**", "**"])
+@pytest.mark.parametrize(
+    "on",
+    [
+        "robot/*/obs",
+        "robot/*/cmd",
+        "robot/3/obs",
+        "robot/12/cmd",
+        "robot/*/*",
+        "robot/5/*",
+        "robot/**",
+        "**",
+    ],
+)
 def test_accepted_on_keys(on):
     assert _plan(on=on).rules[0].on == on
 
 
 def test_events_all_targets_and_actions():
-    plan = plan_from_dict({"events": [
-        {"action": "kill", "target": "world", "at_s": 0.0},
-        {"action": "restart", "target": "recorder", "at_s": 1},
-        {"action": "kill", "target": "robot/8", "at_s": 2.5},
-    ]}, "x")
+    plan = plan_from_dict(
+        {
+            "events": [
+                {"action": "kill", "target": "world", "at_s": 0.0},
+                {"action": "restart", "target": "recorder", "at_s": 1},
+                {"action": "kill", "target": "robot/8", "at_s": 2.5},
+            ]
+        },
+        "x",
+    )
     assert [e.target for e in plan.events] == ["world", "recorder", "robot/8"]
     assert plan.events[1].at_s == 1.0
 
@@ -207,11 +223,14 @@ def test_typo_in_top_level_field():
 
 def test_typo_in_burst_partition_and_event():
     assert "rules[0].burst.penter: unknown field" in _error(
-        {"rules": [{"on": "**", "burst": {"penter": 0.1}}]})
+        {"rules": [{"on": "**", "burst": {"penter": 0.1}}]}
+    )
     assert "partitions[0].robot: unknown field" in _error(
-        {"partitions": [{"robots": [1], "robot": [2]}]})
+        {"partitions": [{"robots": [1], "robot": [2]}]}
+    )
     assert "events[0].time: unknown field" in _error(
-        {"events": [{"action": "kill", "target": "world", "at_s": 1.0, "time": 2}]})
+        {"events": [{"action": "kill", "target": "world", "at_s": 1.0, "time": 2}]}
+    )
 
 
 @pytest.mark.parametrize("name", ["drop", "duplicate", "reorder"])
@@ -245,12 +264,21 @@ def test_negative_times_rejected(name):
 
 @pytest.mark.parametrize("value", ["0.2", True, [0.2]])
 def test_probability_wrong_type(value):
-    assert "rules[0].drop: expected a number" in _error(
-        {"rules": [{"on": "**", "drop": value}]})
+    assert "rules[0].drop: expected a number" in _error({"rules": [{"on": "**", "drop": value}]})
 
 
-@pytest.mark.parametrize("on", ["robot/*/cmdd", "robot/x/obs", "robot/*", "world/*/obs",
-                                "robot/1/obs/extra", "", "robot/-1/obs"])
+@pytest.mark.parametrize(
+    "on",
+    [
+        "robot/*/cmdd",
+        "robot/x/obs",
+        "robot/*",
+        "world/*/obs",
+        "robot/1/obs/extra",
+        "",
+        "robot/-1/obs",
+    ],
+)
 def test_unknown_on_key(on):
     msg = _error({"rules": [{"on": on}]})
     assert "rules[0].on:" in msg
@@ -267,28 +295,29 @@ def test_unknown_action():
     assert "events[0].action:" in msg and "'pause'" in msg
 
 
-@pytest.mark.parametrize("target", ["robot", "robot/x", "robots/1", "recorders", "world/1",
-                                    "robot/1/obs"])
+@pytest.mark.parametrize(
+    "target", ["robot", "robot/x", "robots/1", "recorders", "world/1", "robot/1/obs"]
+)
 def test_bad_target(target):
     msg = _error({"events": [{"action": "kill", "target": target, "at_s": 1.0}]})
     assert "events[0].target:" in msg
 
 
 def test_event_at_s_missing_or_negative():
-    assert "events[0].at_s: missing" in _error(
-        {"events": [{"action": "kill", "target": "world"}]})
+    assert "events[0].at_s: missing" in _error({"events": [{"action": "kill", "target": "world"}]})
     assert "events[0].at_s:" in _error(
-        {"events": [{"action": "kill", "target": "world", "at_s": -1.0}]})
+        {"events": [{"action": "kill", "target": "world", "at_s": -1.0}]}
+    )
 
 
-@pytest.mark.parametrize("window", [{"from_s": 5.0, "until_s": 5.0},
-                                    {"from_s": 5.0, "until_s": 4.0},
-                                    {"until_s": 0.0}])
+@pytest.mark.parametrize(
+    "window", [{"from_s": 5.0, "until_s": 5.0}, {"from_s": 5.0, "until_s": 4.0}, {"until_s": 0.0}]
+)
 def test_until_not_after_from(window):
-    assert "rules[0].until_s: must be after from_s" in _error(
-        {"rules": [{"on": "**", **window}]})
+    assert "rules[0].until_s: must be after from_s" in _error({"rules": [{"on": "**", **window}]})
     assert "partitions[0].until_s: must be after from_s" in _error(
-        {"partitions": [{"robots": [1], **window}]})
+        {"partitions": [{"robots": [1], **window}]}
+    )
 
 
 @pytest.mark.parametrize("robots", [[], [1.5], ["1"], 3, [True]])
@@ -314,7 +343,7 @@ def test_sections_of_the_wrong_shape():
 
 def test_invalid_toml(tmp_path):
     path = tmp_path / "bad.toml"
-    path.write_text("[[rules]]\non = \"**\"\ndrop = \n", encoding="utf-8")
+    path.write_text('[[rules]]\non = "**"\ndrop = \n', encoding="utf-8")
     with pytest.raises(FaultPlanError) as info:
         load_plan(path)
     message = str(info.value)
@@ -329,7 +358,7 @@ def test_missing_file(tmp_path):
 
 def test_load_plan_error_names_the_file(tmp_path):
     path = tmp_path / "p.toml"
-    path.write_text("[[rules]]\non = \"**\"\ndorp = 0.2\n", encoding="utf-8")
+    path.write_text('[[rules]]\non = "**"\ndorp = 0.2\n', encoding="utf-8")
     with pytest.raises(FaultPlanError) as info:
         load_plan(path)
     assert str(info.value) == f"{path}: rules[0].dorp: unknown field"
@@ -384,31 +413,44 @@ def test_check_robots_partitions():
     plan = plan_from_dict({"partitions": [{"robots": [1]}, {"robots": [3, 12]}]}, "x")
     msg = _check_fails(plan, 8, "partitions[1].robots")
     assert "12" in msg
-    _check_fails(plan_from_dict({"partitions": [{"robots": [0]}]}, "x"), 8,
-                 "partitions[0].robots")
+    _check_fails(plan_from_dict({"partitions": [{"robots": [0]}]}, "x"), 8, "partitions[0].robots")
 
 
 def test_check_robots_events():
-    plan = plan_from_dict({"events": [{"action": "kill", "target": "robot/9", "at_s": 1.0}]},
-                          "x")
+    plan = plan_from_dict({"events": [{"action": "kill", "target": "robot/9", "at_s": 1.0}]}, "x")
     _check_fails(plan, 8, "events[0].target")
     plan.check_robots(9)
 
 
 def test_check_robots_ignores_process_targets():
-    plan = plan_from_dict({"events": [{"action": "kill", "target": "world", "at_s": 1.0},
-                                      {"action": "kill", "target": "recorder", "at_s": 1.0}]},
-                          "x")
+    plan = plan_from_dict(
+        {
+            "events": [
+                {"action": "kill", "target": "world", "at_s": 1.0},
+                {"action": "kill", "target": "recorder", "at_s": 1.0},
+            ]
+        },
+        "x",
+    )
     plan.check_robots(1)
 
 
 # -- parse_duration_s ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("text", "seconds"), [
-    ("50ms", 0.05), ("0.05s", 0.05), ("50", 0.05), ("2s", 2.0), ("0ms", 0.0),
-    (".5s", 0.5), (" 50 ms ", 0.05), ("1.5", 0.0015),
-])
+@pytest.mark.parametrize(
+    ("text", "seconds"),
+    [
+        ("50ms", 0.05),
+        ("0.05s", 0.05),
+        ("50", 0.05),
+        ("2s", 2.0),
+        ("0ms", 0.0),
+        (".5s", 0.5),
+        (" 50 ms ", 0.05),
+        ("1.5", 0.0015),
+    ],
+)
 def test_parse_duration(text, seconds):
     assert parse_duration_s(text) == pytest.approx(seconds)
 
@@ -572,8 +614,9 @@ def test_reorder_rate():
 
 
 def test_partition_drops_in_window_only():
-    plan = plan_from_dict({"partitions": [{"robots": [3, 4], "from_s": 10.0,
-                                           "until_s": 15.0}]}, "x")
+    plan = plan_from_dict(
+        {"partitions": [{"robots": [3, 4], "from_s": 10.0, "until_s": 15.0}]}, "x"
+    )
     for robot in (3, 4):
         for kind in ("obs", "cmd"):
             link = _link(plan, robot, kind)
@@ -588,8 +631,9 @@ def test_partition_drops_in_window_only():
 
 
 def test_partition_beats_rules():
-    plan = plan_from_dict({"rules": [{"on": "**", "delay_ms": 10.0}],
-                           "partitions": [{"robots": [1]}]}, "x")
+    plan = plan_from_dict(
+        {"rules": [{"on": "**", "delay_ms": 10.0}], "partitions": [{"robots": [1]}]}, "x"
+    )
     d = _link(plan, 1).decide(0.0)
     assert d.dropped and d.reasons == ("partition",)
     assert _link(plan, 2).decide(0.0).delays_s == (pytest.approx(0.01),)
@@ -611,8 +655,7 @@ def _runs(lost: np.ndarray) -> list[int]:
 @pytest.mark.parametrize("seed", [0, 7])
 def test_gilbert_elliott_burst(seed):
     p_enter, p_exit = 0.1, 0.5
-    plan = _plan(burst={"p_enter": p_enter, "p_exit": p_exit, "loss_bad": 1.0,
-                        "loss_good": 0.0})
+    plan = _plan(burst={"p_enter": p_enter, "p_exit": p_exit, "loss_bad": 1.0, "loss_good": 0.0})
     decisions = _decisions(_link(plan, seed=seed), 40000)
     lost = _dropped(decisions)
     assert all(d.reasons == ("burst",) for d in decisions if d.dropped)
@@ -632,12 +675,16 @@ def test_independent_drop_is_not_bursty():
 
 def test_burst_loss_good_and_bad_rates():
     # Never leaves the good state: loss is loss_good.
-    lost = _dropped(_decisions(_link(_plan(burst={"p_enter": 0.0, "loss_good": 0.3}),
-                                     seed=3), 10000))
+    lost = _dropped(
+        _decisions(_link(_plan(burst={"p_enter": 0.0, "loss_good": 0.3}), seed=3), 10000)
+    )
     assert lost.mean() == pytest.approx(0.3, abs=0.02)
     # Enters at once and never leaves: loss is loss_bad.
-    lost = _dropped(_decisions(_link(_plan(burst={"p_enter": 1.0, "p_exit": 0.0,
-                                                  "loss_bad": 0.6}), seed=3), 10000))
+    lost = _dropped(
+        _decisions(
+            _link(_plan(burst={"p_enter": 1.0, "p_exit": 0.0, "loss_bad": 0.6}), seed=3), 10000
+        )
+    )
     assert lost.mean() == pytest.approx(0.6, abs=0.02)
 
 

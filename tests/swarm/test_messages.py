@@ -23,22 +23,66 @@ from swarm.messages import (
     peek_wall_ns,
 )
 
-OBS = Observation(seq=3, step=2, t_s=0.01, encoders_rad=(1.5, -0.25),
-                  neighbors=[(0.0, 0.5), (0.1, -0.5)], others=[(1.0, 0.0)],
-                  obstacles=[(-1.2, 0.0), (2.0, 3.0)], target=(3.0, 1.75), wall_ns=123)
-OBS_NO_TARGET = Observation(seq=1, step=0, t_s=0.0, encoders_rad=(0.0, 0.0), neighbors=[(0.0, 1.0)],
-                            others=[], obstacles=[], target=None, wall_ns=0)
+OBS = Observation(
+    seq=3,
+    step=2,
+    t_s=0.01,
+    encoders_rad=(1.5, -0.25),
+    neighbors=[(0.0, 0.5), (0.1, -0.5)],
+    others=[(1.0, 0.0)],
+    obstacles=[(-1.2, 0.0), (2.0, 3.0)],
+    target=(3.0, 1.75),
+    wall_ns=123,
+)
+OBS_NO_TARGET = Observation(
+    seq=1,
+    step=0,
+    t_s=0.0,
+    encoders_rad=(0.0, 0.0),
+    neighbors=[(0.0, 1.0)],
+    others=[],
+    obstacles=[],
+    target=None,
+    wall_ns=0,
+)
 CMD = Command(seq=9, step=8, t_s=0.04, phi1_dot=20.5, phi2_dot=-10.25, wall_ns=456)
-TEL = Telemetry(seq=4, step=3, t_s=0.015, v_desired=(1.0, -2.0), formation=(-2.683, 1.342),
-                role="end", target_seen=True, theta_odom_rad=-1.5, theta_dot_rad_s=2.5,
-                rx_malformed=1, rx_stale=2, wall_ns=789)
+TEL = Telemetry(
+    seq=4,
+    step=3,
+    t_s=0.015,
+    v_desired=(1.0, -2.0),
+    formation=(-2.683, 1.342),
+    role="end",
+    target_seen=True,
+    theta_odom_rad=-1.5,
+    theta_dot_rad_s=2.5,
+    rx_malformed=1,
+    rx_stale=2,
+    wall_ns=789,
+)
 STATE = WorldState(
-    seq=5, step=4, t_s=0.02,
-    robots=[RobotPose(1, 1.25, 5.0, -1.57, 1.0, 2.0, True),
-            RobotPose(2, 1.75, 5.0, -1.57, 0.0, 0.0, False)],
-    target=(3.0, 2.0), target_velocity=(-0.1, -0.05), held_commands=1, wall_ns=111)
-EVENT = WorldEvent(seq=2, step=10, t_s=0.05, kind="held_command", robot=3, detail="late",
-                   counts={"held_commands": 1, "malformed_commands": 0}, wall_ns=222)
+    seq=5,
+    step=4,
+    t_s=0.02,
+    robots=[
+        RobotPose(1, 1.25, 5.0, -1.57, 1.0, 2.0, True),
+        RobotPose(2, 1.75, 5.0, -1.57, 0.0, 0.0, False),
+    ],
+    target=(3.0, 2.0),
+    target_velocity=(-0.1, -0.05),
+    held_commands=1,
+    wall_ns=111,
+)
+EVENT = WorldEvent(
+    seq=2,
+    step=10,
+    t_s=0.05,
+    kind="held_command",
+    robot=3,
+    detail="late",
+    counts={"held_commands": 1, "malformed_commands": 0},
+    wall_ns=222,
+)
 
 CASES = [
     (OBS, decode_observation),
@@ -48,8 +92,13 @@ CASES = [
     (STATE, decode_world_state),
     (EVENT, decode_world_event),
 ]
-DECODERS = [decode_observation, decode_command, decode_telemetry, decode_world_state,
-            decode_world_event]
+DECODERS = [
+    decode_observation,
+    decode_command,
+    decode_telemetry,
+    decode_world_state,
+    decode_world_event,
+]
 
 
 @pytest.mark.parametrize("message, decode", CASES)
@@ -83,7 +132,7 @@ DELETE = object()
 @pytest.mark.parametrize("decode", DECODERS)
 def test_not_msgpack(decode):
     with pytest.raises(MessageError, match="not msgpack"):
-        decode(b"\xc1")                      # 0xc1 is never used by msgpack
+        decode(b"\xc1")  # 0xc1 is never used by msgpack
 
 
 @pytest.mark.parametrize("decode", DECODERS)
@@ -126,55 +175,64 @@ def test_bool_or_float_is_not_version_1():
     assert accepted == []
 
 
-@pytest.mark.parametrize("message, decode, field", [
-    (OBS, decode_observation, "t_s"),
-    (OBS, decode_observation, "step"),
-    (OBS, decode_observation, "encoders_rad"),
-    (OBS, decode_observation, "neighbors"),
-    (CMD, decode_command, "phi1_dot"),
-    (CMD, decode_command, "seq"),
-    (TEL, decode_telemetry, "role"),
-    (TEL, decode_telemetry, "target_seen"),
-    (TEL, decode_telemetry, "v_desired"),
-    (STATE, decode_world_state, "robots"),
-    (STATE, decode_world_state, "target"),
-    (EVENT, decode_world_event, "kind"),
-])
+@pytest.mark.parametrize(
+    "message, decode, field",
+    [
+        (OBS, decode_observation, "t_s"),
+        (OBS, decode_observation, "step"),
+        (OBS, decode_observation, "encoders_rad"),
+        (OBS, decode_observation, "neighbors"),
+        (CMD, decode_command, "phi1_dot"),
+        (CMD, decode_command, "seq"),
+        (TEL, decode_telemetry, "role"),
+        (TEL, decode_telemetry, "target_seen"),
+        (TEL, decode_telemetry, "v_desired"),
+        (STATE, decode_world_state, "robots"),
+        (STATE, decode_world_state, "target"),
+        (EVENT, decode_world_event, "kind"),
+    ],
+)
 def test_missing_field_is_named(message, decode, field):
     with pytest.raises(MessageError, match=field):
         decode(tamper(message, **{field: DELETE}))
 
 
-@pytest.mark.parametrize("message, decode, field, value", [
-    (OBS, decode_observation, "t_s", "0.01"),          # string instead of number
-    (CMD, decode_command, "phi1_dot", "20.5"),
-    (CMD, decode_command, "phi2_dot", True),            # bool instead of number
-    (OBS, decode_observation, "step", False),
-    (OBS, decode_observation, "step", 2.0),             # float instead of integer
-    (TEL, decode_telemetry, "theta_dot_rad_s", True),
-    (TEL, decode_telemetry, "target_seen", 1),
-    (TEL, decode_telemetry, "role", "middle"),
-    (TEL, decode_telemetry, "formation", [1.0]),
-    (OBS, decode_observation, "neighbors", [[0.0, "a"]]),
-    (OBS, decode_observation, "others", [[True, 0.0]]),
-    (OBS, decode_observation, "target", "ahead"),
-    (STATE, decode_world_state, "robots", "none"),
-    (EVENT, decode_world_event, "kind", "exploded"),
-    (EVENT, decode_world_event, "counts", {"held_commands": "1"}),
-])
+@pytest.mark.parametrize(
+    "message, decode, field, value",
+    [
+        (OBS, decode_observation, "t_s", "0.01"),  # string instead of number
+        (CMD, decode_command, "phi1_dot", "20.5"),
+        (CMD, decode_command, "phi2_dot", True),  # bool instead of number
+        (OBS, decode_observation, "step", False),
+        (OBS, decode_observation, "step", 2.0),  # float instead of integer
+        (TEL, decode_telemetry, "theta_dot_rad_s", True),
+        (TEL, decode_telemetry, "target_seen", 1),
+        (TEL, decode_telemetry, "role", "middle"),
+        (TEL, decode_telemetry, "formation", [1.0]),
+        (OBS, decode_observation, "neighbors", [[0.0, "a"]]),
+        (OBS, decode_observation, "others", [[True, 0.0]]),
+        (OBS, decode_observation, "target", "ahead"),
+        (STATE, decode_world_state, "robots", "none"),
+        (EVENT, decode_world_event, "kind", "exploded"),
+        (EVENT, decode_world_event, "counts", {"held_commands": "1"}),
+    ],
+)
 def test_wrong_type_is_named(message, decode, field, value):
     with pytest.raises(MessageError, match=field):
         decode(tamper(message, **{field: value}))
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-@pytest.mark.parametrize("message, decode, field", [
-    (OBS, decode_observation, "t_s"),
-    (CMD, decode_command, "phi1_dot"),
-    (CMD, decode_command, "phi2_dot"),
-    (TEL, decode_telemetry, "theta_odom_rad"),
-    (STATE, decode_world_state, "t_s"),
-])
+@pytest.mark.parametrize(
+    "message, decode, field",
+    [
+        (OBS, decode_observation, "t_s"),
+        (CMD, decode_command, "phi1_dot"),
+        (CMD, decode_command, "phi2_dot"),
+        (TEL, decode_telemetry, "theta_odom_rad"),
+        (STATE, decode_world_state, "t_s"),
+    ],
+)
 def test_non_finite_numbers(message, decode, field, bad):
     with pytest.raises(MessageError, match=field):
         decode(tamper(message, **{field: bad}))

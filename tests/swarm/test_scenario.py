@@ -18,8 +18,16 @@ from swarm.scenario import (
 
 NAMES = ["fig7", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14"]
 START_X = [1.25, 1.75, 2.25, 2.75, 3.25, 3.75, 4.25, 4.75]
-FIG14 = [(-2.2, -1.6), (-1.0, 0.8), (-0.6, 1.6), (-0.2, 4.0),
-         (0.2, 4.0), (0.6, 1.6), (1.0, 0.8), (2.2, -1.6)]
+FIG14 = [
+    (-2.2, -1.6),
+    (-1.0, 0.8),
+    (-0.6, 1.6),
+    (-0.2, 4.0),
+    (0.2, 4.0),
+    (0.6, 1.6),
+    (1.0, 0.8),
+    (2.2, -1.6),
+]
 
 
 def test_exactly_the_eight_builtins():
@@ -36,33 +44,51 @@ def test_common_parameters(name):
     assert all(r.theta == pytest.approx(-math.pi / 2) for r in s.robots)
     c = s.control
     assert (c.tau_chain, c.tau_target, c.delta, c.repulsion_distance_m, c.formation_norm) == (
-        4.0, 2.0, 200.0, 0.3, 3.0)
+        4.0,
+        2.0,
+        200.0,
+        0.3,
+        3.0,
+    )
     assert c.omega_rad_s == pytest.approx(2 * math.pi / 2.5)
-    assert (c.osc_gain, c.osc_center_rad, c.osc_amplitude_rad, c.osc_decay_gain) == \
-        pytest.approx((4.0, -math.pi / 2, math.pi, 10.0))
+    assert (c.osc_gain, c.osc_center_rad, c.osc_amplitude_rad, c.osc_decay_gain) == pytest.approx(
+        (4.0, -math.pi / 2, math.pi, 10.0)
+    )
     assert s.dt_s == 0.005
     assert s.duration_s == 30.0
     assert s.steps == 6000
 
 
-@pytest.mark.parametrize("name, heading", [
-    ("fig7", "ccw"), ("fig8", "cw"), ("fig9", "osc"), ("fig10", "osc_decay"), ("fig11", "ccw"),
-    ("fig12", "ccw"), ("fig13", "ccw"), ("fig14", "ccw"),
-])
+@pytest.mark.parametrize(
+    "name, heading",
+    [
+        ("fig7", "ccw"),
+        ("fig8", "cw"),
+        ("fig9", "osc"),
+        ("fig10", "osc_decay"),
+        ("fig11", "ccw"),
+        ("fig12", "ccw"),
+        ("fig13", "ccw"),
+        ("fig14", "ccw"),
+    ],
+)
 def test_heading_policies(name, heading):
     assert BUILTIN[name].control.heading == heading
 
 
-@pytest.mark.parametrize("name, target, obstacles", [
-    ("fig7", Target(3.0, 2.0), ()),
-    ("fig8", Target(3.0, 2.0), ()),
-    ("fig9", Target(3.0, 2.0), ()),
-    ("fig10", Target(3.0, 2.0), ()),
-    ("fig11", Target(4.5, 3.2, -0.1, -0.05), ()),
-    ("fig12", Target(3.0, 2.0), (Obstacle(2.0, 3.5, 0.5),)),
-    ("fig13", Target(3.0, 1.5), (Obstacle(1.5, 4.0, 0.5), Obstacle(4.5, 4.0, 0.5))),
-    ("fig14", Target(3.0, 2.0), ()),
-])
+@pytest.mark.parametrize(
+    "name, target, obstacles",
+    [
+        ("fig7", Target(3.0, 2.0), ()),
+        ("fig8", Target(3.0, 2.0), ()),
+        ("fig9", Target(3.0, 2.0), ()),
+        ("fig10", Target(3.0, 2.0), ()),
+        ("fig11", Target(4.5, 3.2, -0.1, -0.05), ()),
+        ("fig12", Target(3.0, 2.0), (Obstacle(2.0, 3.5, 0.5),)),
+        ("fig13", Target(3.0, 1.5), (Obstacle(1.5, 4.0, 0.5), Obstacle(4.5, 4.0, 0.5))),
+        ("fig14", Target(3.0, 2.0), ()),
+    ],
+)
 def test_target_and_obstacles(name, target, obstacles):
     assert BUILTIN[name].target == target
     assert BUILTIN[name].obstacles == obstacles
@@ -104,7 +130,7 @@ def test_load_scenario_builtin_and_file(tmp_path):
     assert s.obstacles == (Obstacle(0.0, 0.0, 0.25),)
     assert s.control.heading == "osc"
     assert s.control.tau_target == 1.0
-    assert s.control.tau_chain == 4.0          # default
+    assert s.control.tau_chain == 4.0  # default
     assert s.steps == 400
 
 
@@ -117,20 +143,25 @@ def test_load_scenario_written_by_to_toml(tmp_path):
 BASE = 'name = "bad"\n[target]\nx = 3.0\ny = 2.0\n[robots]\nn = 3\n'
 
 
-@pytest.mark.parametrize("extra, field", [
-    ("[control]\ntua_chain = 4.0\n", "control.tua_chain"),
-    ('[control]\ntau_chain = "four"\n', "control.tau_chain"),
-    ("[control]\ntau_chain = true\n", "control.tau_chain"),
-    ("[[obstacles]]\nx = 1.0\ny = 1.0\nradius_m = -0.5\n", "obstacles[0].radius_m"),
-    ('[control]\nheading = "spin"\n', "control.heading"),
-    ('[control]\nformation = "fixed"\nfixed_formation_vectors = [[1.0, 0.0], [0.0, 1.0]]\n',
-     "control.fixed_formation_vectors"),
-    ('[control]\nformation = "fixed"\n', "control.fixed_formation_vectors"),
-    ('[control]\nformation = "mesh"\n', "control.formation"),
-    ("[body]\nsensing_range_m = 0.0\n", "body.sensing_range_m"),
-    ("[body]\nwheel_radius = 0.02\n", "body.wheel_radius"),
-    ("colour = 3\n", "colour"),
-])
+@pytest.mark.parametrize(
+    "extra, field",
+    [
+        ("[control]\ntua_chain = 4.0\n", "control.tua_chain"),
+        ('[control]\ntau_chain = "four"\n', "control.tau_chain"),
+        ("[control]\ntau_chain = true\n", "control.tau_chain"),
+        ("[[obstacles]]\nx = 1.0\ny = 1.0\nradius_m = -0.5\n", "obstacles[0].radius_m"),
+        ('[control]\nheading = "spin"\n', "control.heading"),
+        (
+            '[control]\nformation = "fixed"\nfixed_formation_vectors = [[1.0, 0.0], [0.0, 1.0]]\n',
+            "control.fixed_formation_vectors",
+        ),
+        ('[control]\nformation = "fixed"\n', "control.fixed_formation_vectors"),
+        ('[control]\nformation = "mesh"\n', "control.formation"),
+        ("[body]\nsensing_range_m = 0.0\n", "body.sensing_range_m"),
+        ("[body]\nwheel_radius = 0.02\n", "body.wheel_radius"),
+        ("colour = 3\n", "colour"),
+    ],
+)
 def test_bad_fields_are_named(tmp_path, extra, field):
     # the top-level key must precede the tables, so put top-level extras first
     text = extra + BASE if not extra.startswith("[") else BASE + extra

@@ -32,9 +32,7 @@ POINTS = np.array([[1.0, 0.0], [0.5, 2.0], [-1.5, 0.7], [-0.2, -1.1], [2.0, 1.0]
 
 
 def test_chain_matrix_n3_by_hand():
-    expected = np.array([[-4.0, 4.0, 0.0],
-                         [4.0, -8.0, 4.0],
-                         [0.0, 4.0, -4.0]])
+    expected = np.array([[-4.0, 4.0, 0.0], [4.0, -8.0, 4.0], [0.0, 4.0, -4.0]])
     np.testing.assert_array_equal(chain_matrix(3, 4.0), expected)
 
 
@@ -93,11 +91,13 @@ def test_prediction_by_hand_n2():
 
 def test_prediction_is_linear_and_rotation_equivariant():
     theta = predicted_relative_positions(FIG7_D, 4.0, 2.0)
-    np.testing.assert_allclose(predicted_relative_positions(2.0 * FIG7_D, 4.0, 2.0),
-                               2.0 * theta)
+    np.testing.assert_allclose(predicted_relative_positions(2.0 * FIG7_D, 4.0, 2.0), 2.0 * theta)
     angle = math.radians(40.0)
-    np.testing.assert_allclose(predicted_relative_positions(rotate(FIG7_D, angle), 4.0, 2.0),
-                               rotate(theta, angle), atol=1e-12)
+    np.testing.assert_allclose(
+        predicted_relative_positions(rotate(FIG7_D, angle), 4.0, 2.0),
+        rotate(theta, angle),
+        atol=1e-12,
+    )
 
 
 def test_zero_formation_gives_target():
@@ -109,11 +109,15 @@ def test_zero_formation_gives_target():
 
 
 def test_rotate_by_hand():
-    np.testing.assert_allclose(rotate(np.array([[1.0, 0.0], [0.0, 2.0]]), math.pi / 2),
-                               [[0.0, 1.0], [-2.0, 0.0]], atol=1e-15)
+    np.testing.assert_allclose(
+        rotate(np.array([[1.0, 0.0], [0.0, 2.0]]), math.pi / 2),
+        [[0.0, 1.0], [-2.0, 0.0]],
+        atol=1e-15,
+    )
     c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
-    np.testing.assert_allclose(rotate(np.array([[2.0, 1.0]]), math.radians(30)),
-                               [[2 * c - s, 2 * s + c]])
+    np.testing.assert_allclose(
+        rotate(np.array([[2.0, 1.0]]), math.radians(30)), [[2 * c - s, 2 * s + c]]
+    )
 
 
 def test_rotate_preserves_norms_and_composes():

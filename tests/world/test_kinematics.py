@@ -10,7 +10,7 @@ import pytest
 
 from world.kinematics import hilare_rates, rkg_step
 
-R, W = 0.02, 0.05      # R/2 = 0.01, R/(2W) = 0.2
+R, W = 0.02, 0.05  # R/2 = 0.01, R/(2W) = 0.2
 
 
 def integrate(state, wheels, dt, steps):
@@ -22,15 +22,18 @@ def integrate(state, wheels, dt, steps):
 
 
 def arc(x0, y0, th0, v, w, t):
-    return (x0 + v / w * (math.sin(th0 + w * t) - math.sin(th0)),
-            y0 - v / w * (math.cos(th0 + w * t) - math.cos(th0)),
-            th0 + w * t)
+    return (
+        x0 + v / w * (math.sin(th0 + w * t) - math.sin(th0)),
+        y0 - v / w * (math.cos(th0 + w * t) - math.cos(th0)),
+        th0 + w * t,
+    )
 
 
 def test_rates_are_eq_5():
     # phi = (30, 20): speed 0.01*50 = 0.5, turn 0.2*10 = 2; theta = pi/3
-    rates = hilare_rates(np.array([[0.0, 0.0, math.pi / 3, 0.0, 0.0]]), np.array([[30.0, 20.0]]),
-                         R, W)
+    rates = hilare_rates(
+        np.array([[0.0, 0.0, math.pi / 3, 0.0, 0.0]]), np.array([[30.0, 20.0]]), R, W
+    )
     assert rates[0] == pytest.approx([0.25, 0.5 * math.sqrt(3) / 2, 2.0, 30.0, 20.0])
 
 
@@ -46,16 +49,19 @@ def test_constant_wheels_follow_circular_arc():
 
 def test_clockwise_arc_and_rows_are_independent():
     # row 0: phi = (10, 40): v = 0.5, w = 0.2*(-30) = -6 rad/s; row 1 straight; row 2 rotation
-    start = [[0.5, 0.5, -math.pi / 2, 0.0, 0.0],
-             [2.0, 1.0, 0.7, 0.0, 0.0],
-             [-1.0, 3.0, 1.0, 0.0, 0.0]]
+    start = [
+        [0.5, 0.5, -math.pi / 2, 0.0, 0.0],
+        [2.0, 1.0, 0.7, 0.0, 0.0],
+        [-1.0, 3.0, 1.0, 0.0, 0.0],
+    ]
     wheels = [[10.0, 40.0], [25.0, 25.0], [10.0, -10.0]]
-    s = integrate(start, wheels, 0.005, 600)          # 3 s
+    s = integrate(start, wheels, 0.005, 600)  # 3 s
     x, y, th = arc(0.5, 0.5, -math.pi / 2, 0.5, -6.0, 3.0)
     assert np.abs(s[0, :3] - [x, y, th]).max() < 1e-9
     # straight line: phi1 = phi2 = 25 -> v = 0.5, w = 0: (2 + 1.5 cos 0.7, 1 + 1.5 sin 0.7)
-    assert np.abs(s[1, :3] - [2.0 + 1.5 * math.cos(0.7), 1.0 + 1.5 * math.sin(0.7), 0.7]).max() \
-        < 1e-9
+    assert (
+        np.abs(s[1, :3] - [2.0 + 1.5 * math.cos(0.7), 1.0 + 1.5 * math.sin(0.7), 0.7]).max() < 1e-9
+    )
     # pure rotation: phi1 = -phi2 = 10 -> v = 0, w = 0.2*20 = 4: position fixed, theta 1 + 12
     assert np.abs(s[2, :3] - [-1.0, 3.0, 13.0]).max() < 1e-9
 

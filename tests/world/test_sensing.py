@@ -1,8 +1,8 @@
 """world.sensing on a hand-made layout of five robots, two obstacles and TARGET.
 
-    R1 (0, 0)   heading pi/2      R2 (3, 0)    heading pi
-    R3 (3, 0.5) heading 0         R4 (0.5, 0)  heading 0      R5 (3.5, 0.5) heading 0
-    TARGET (0, -3); O1 centre (0, -1.5) r 0.3; O2 centre (-1, -4) r 0.3; range 1 m.
+R1 (0, 0)   heading pi/2      R2 (3, 0)    heading pi
+R3 (3, 0.5) heading 0         R4 (0.5, 0)  heading 0      R5 (3.5, 0.5) heading 0
+TARGET (0, -3); O1 centre (0, -1.5) r 0.3; O2 centre (-1, -4) r 0.3; range 1 m.
 """
 
 from __future__ import annotations
@@ -60,8 +60,7 @@ def test_obstacle_nearest_surface_point(senses):
     assert senses.obstacles[3, 0] == pytest.approx(-out * (1 - 0.3 / math.sqrt(2.5)), abs=1e-12)
     # R3 (3, 0.5) heading 0, O2 (-1, -4): out = (4, 4.5), |out| = sqrt(36.25)
     out = np.array([4.0, 4.5])
-    assert senses.obstacles[2, 1] == pytest.approx(-out * (1 - 0.3 / math.sqrt(36.25)),
-                                                   abs=1e-12)
+    assert senses.obstacles[2, 1] == pytest.approx(-out * (1 - 0.3 / math.sqrt(36.25)), abs=1e-12)
     # distance to the surface = distance to the centre - radius, for every pair
     for i in range(5):
         for k in range(2):

@@ -17,16 +17,19 @@ def test_fig7_initial_observations():
     assert [len(o.neighbors) for o in observations] == [1, 2, 2, 2, 2, 2, 2, 1]
     assert all(o.target is not None for o in observations)
     assert all(o.obstacles == [] for o in observations)
-    assert all((o.seq, o.step, o.t_s, o.encoders_rad) == (1, 0, 0.0, (0.0, 0.0))
-               for o in observations)
+    assert all(
+        (o.seq, o.step, o.t_s, o.encoders_rad) == (1, 0, 0.0, (0.0, 0.0)) for o in observations
+    )
     r1 = observations[0]
     # R1 at (1.25, 5) heading -pi/2 (c = 0, s = -1): local = (c x + s y, -s x + c y) = (-y, x)
     # R2 static (0.5, 0) -> local (0, 0.5); TARGET static (1.75, -3) -> local (3, 1.75)
     assert r1.neighbors[0] == pytest.approx((0.0, 0.5), abs=1e-12)
     assert r1.target == pytest.approx((3.0, 1.75), abs=1e-12)
     # R2: neighbours R1 (-0.5, 0) -> (0, -0.5) and R3 (0.5, 0) -> (0, 0.5), in chain order
-    assert observations[1].neighbors == [pytest.approx((0.0, -0.5), abs=1e-12),
-                                         pytest.approx((0.0, 0.5), abs=1e-12)]
+    assert observations[1].neighbors == [
+        pytest.approx((0.0, -0.5), abs=1e-12),
+        pytest.approx((0.0, 0.5), abs=1e-12),
+    ]
     # others: the robot two places away, exactly 1.0 m (the default sensing range)
     assert [len(o.others) for o in observations] == [1, 1, 2, 2, 2, 2, 1, 1]
     assert r1.others[0] == pytest.approx((0.0, 1.0), abs=1e-12)

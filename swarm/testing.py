@@ -1,0 +1,81 @@
+"""Run a scenario with a fault plan from Python (e.g. in your own pytest suite) and get the
+analysis back: the same report as ``swarm analyze --json``.
+
+    from swarm.testing import run_scenario
+
+    def test_capture_survives_twenty_percent_loss(tmp_path):
+        report = run_scenario("fig7", faults={"rules": [{"on": "robot/**", "drop": 0.2}]},
+                              seed=1, workdir=tmp_path)
+        assert report["converged"]
+
+Every process of the run is stopped before this returns or raises, also when the caller's
+test fails or is interrupted.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from swarm.analysis import analyze
+from swarm.errors import LaunchError
+from swarm.faults import FaultPlan, load_plan, plan_from_dict
+from swarm.launch import RunResult, make_spec, run_swarm
+from swarm.runlog import read_run
+from swarm.scenario import Scenario, load_scenario
+
+
+class RunFailed(LaunchError):
+    """The run did not complete; ``result`` says which child failed and how."""
+
+    def __init__(self, result: RunResult) -> None:
+        super().__init__("; ".join(result.failures) or "run did not complete")
+        self.result = result
+
+
+def _plan(faults: FaultPlan | dict[str, Any] | str | Path | None) -> FaultPlan:
+    if faults is None:
+        return FaultPlan()
+    if isinstance(faults, FaultPlan):
+        return faults
+    if isinstance(faults, dict):
+        return plan_from_dict(faults, "faults argument")
+    return load_plan(faults)
+
+
+def run_scenario(
+    scenario: str | Scenario = "fig7",
+    *,
+    faults: FaultPlan | dict[str, Any] | str | Path | None = None,
+    seed: int | None = None,
+    n: int | None = None,
+    duration_s: float | None = None,
+    realtime: bool = False,
+    restart: str = "never",
+    workdir: str | Path | None = None,
+) -> dict[str, Any]:
+    """Run to the end as separate processes over Zenoh and return the analysis report.
+
+    Raises RunFailed if a child died (and no restart was planned), SwarmError subclasses for
+    a bad scenario or plan (before anything starts).
+    """
+    chosen = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if n is not None:
+        chosen = chosen.with_n(n)
+    if duration_s is not None:
+        chosen = chosen.with_duration(duration_s)
+    plan = _plan(faults)
+    if seed is not None:
+        plan = plan.merged(FaultPlan(seed=seed))
+    chosen = chosen.with_faults(plan)
+    with tempfile.TemporaryDirectory(prefix="swarm-run-") as scratch:
+        base = Path(workdir) if workdir is not None else Path(scratch)
+        spec = make_spec(chosen, None, base / "runs", realtime=realtime, restart=restart)
+        result = run_swarm(spec)
+        if not result.completed:
+            raise RunFailed(result)
+        report = analyze(read_run(result.record_paths))
+    report["record_paths"] = [str(p) for p in result.record_paths] if workdir else []
+    report["wall_s"] = round(result.wall_s, 3)
+    return report
