@@ -321,3 +321,60 @@ def sweep(
             str(row["min_pair_m"]),
         )
     console.print(table)
+
+
+@app.command()
+def bench(
+    sizes: Annotated[str, typer.Option(help="Robot counts, comma-separated.")] = "8,16,32,64",
+    sim_s: Annotated[float, typer.Option(help="Simulated seconds per lockstep run.")] = 3.0,
+    realtime_s: Annotated[float, typer.Option(help="Seconds of the real-time run.")] = 10.0,
+    recorder_messages: Annotated[
+        int, typer.Option(help="Messages for the recorder alone.")
+    ] = 100_000,
+    as_json: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Measure the runtime on this machine: Zenoh round trip, lockstep steps/s by n, real-time
+    latency, recorder throughput, memory per robot."""
+    from swarm.bench import run_bench
+
+    n_list = [int(v) for v in _floats(sizes, "--sizes")]
+    result = run_bench(
+        n_list,
+        sim_s,
+        realtime_s,
+        recorder_messages,
+        report=None if as_json else lambda line: err.print(line),
+    )
+    if as_json:
+        sys.stdout.write(json.dumps(result, indent=2) + "\n")
+        return
+    rtt = result["round_trip_ms"]
+    console.print(
+        f"{result['cpu_count']} CPUs; zenoh round trip p50 {rtt['p50']} ms, "
+        f"p99 {rtt['p99']} ms ({rtt['payload_bytes']} B)"
+    )
+    table = Table(
+        "n", "recorder", "steps/s", "ms/step", "x round trip", "ms/step/robot", "robot RSS (MB)"
+    )
+    for row in result["lockstep"]:
+        table.add_row(
+            str(row["n"]),
+            "on" if row["recorder"] else "off",
+            f"{row['steps_per_s']:.0f}",
+            f"{row['ms_per_step']:.3f}",
+            f"{row['ms_per_step_over_round_trip']:.1f}",
+            f"{row['ms_per_step_per_robot']:.4f}",
+            str(row["robot_rss_mb_max"]),
+        )
+    console.print(table)
+    rt = result["realtime"]
+    console.print(
+        f"real time n={rt['n']} at {rt['rate_hz']} Hz: obs->cmd latency "
+        f"{rt['obs_to_cmd_latency_ms']} ms, missed {rt['missed_periods']} of "
+        f"{rt['periods']} periods ({rt['missed_share']:.3%})"
+    )
+    rec = result["recorder"]
+    console.print(
+        f"recorder alone: {rec['record_rate_per_s']} messages/s recorded, "
+        f"{rec['lost']} lost of {rec['published']}"
+    )

@@ -30,7 +30,13 @@ from swarm import keys
 from swarm.bus import BusConfig, LivelinessWatch, open_session, publisher
 from swarm.errors import LaunchError, MessageError
 from swarm.faults import FaultPlanError, ProcessEvent
-from swarm.messages import FaultItem, FaultReport, decode_world_state, wall_ns
+from swarm.messages import (
+    FaultItem,
+    FaultReport,
+    decode_world_event,
+    decode_world_state,
+    wall_ns,
+)
 from swarm.process import PARENT_PID_ENV
 from swarm.scenario import Scenario
 
@@ -114,6 +120,7 @@ class RunSpec:
     listen_endpoint: str
     realtime: bool = False
     restart: str = "never"
+    record: bool = True
     python: str = sys.executable
     extra_env: dict[str, str] = field(default_factory=dict)
 
@@ -128,6 +135,8 @@ class RunResult:
     failures: list[str]
     restarts: list[str] = field(default_factory=list)
     interrupted: bool = False
+    stepping_s: float | None = None
+    """Wall time the world spent stepping (from its ``finished`` event), start-up excluded."""
 
     @property
     def record_path(self) -> Path:
@@ -166,18 +175,19 @@ class Supervisor:
                 logs / f"{name.replace(' ', '')}.log",
             )
 
-        self.record_parts = [spec.record_path]
+        self.record_parts = [spec.record_path] if spec.record else []
         self.recorder = child("recorder", "recorder", "--output", str(spec.record_path))
-        robot_args = ["--await", "world", "--await", "recorder"]
+        awaited = ["--await", "recorder"] if spec.record else []
+        robot_args = ["--await", "world", *awaited]
         if spec.realtime:
             robot_args += ["--watchdog-s", str(spec.scenario.observation_timeout_s)]
         self.robots = [
             child(f"robot {i}", "robot_agent", "--id", str(i), *robot_args)
             for i in range(1, spec.scenario.n + 1)
         ]
-        world_args = ["--await", "recorder", *(["--realtime"] if spec.realtime else [])]
+        world_args = [*awaited, *(["--realtime"] if spec.realtime else [])]
         self.world = child("world", "world", *world_args)
-        self.children = [self.recorder, *self.robots, self.world]
+        self.children = [*([self.recorder] if spec.record else []), *self.robots, self.world]
         self.restarts: list[str] = []
         self._session: zenoh.Session | None = None
         self._state_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
@@ -187,6 +197,8 @@ class Supervisor:
         self._unrecorded_from = 0  # index into _reports of the first the recorder may lack
         self.sim_t_s = 0.0
         self.sim_step = 0
+        self.stepping_s: float | None = None
+        self._event_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
         self._sim_moved_at = time.monotonic()
 
     def _env(self) -> dict[str, str]:
@@ -209,9 +221,20 @@ class Supervisor:
         )
         self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
         self._watch = LivelinessWatch(self._session, self.spec.run)
+        self._event_sub = self._session.declare_subscriber(
+            keys.world_event(self.spec.run), self._on_world_event
+        )
         env = self._env()
         for c in self.children:
             c.start(env)
+
+    def _on_world_event(self, sample: zenoh.Sample) -> None:
+        try:
+            event = decode_world_event(sample.payload.to_bytes())
+        except MessageError:
+            return
+        if event.kind == "finished" and "stepping_us" in event.counts:
+            self.stepping_s = event.counts["stepping_us"] / 1e6
 
     def poll_sim_time(self) -> float | None:
         """The newest simulated time seen on ``world/state``, or None if nothing new."""
@@ -293,7 +316,7 @@ class Supervisor:
         """SIGTERM every child (world and robots before the recorder so it records to the
         end), wait, then SIGKILL any group still there."""
         others = [c for c in [self.world, *self.robots] if c.process is not None]
-        for group in (others, [self.recorder]):
+        for group in (others, [c for c in [self.recorder] if c.process is not None]):
             for c in group:
                 c.expected_exit = True
                 c.signal_group(signal.SIGTERM)
@@ -353,7 +376,10 @@ class _Events:
 
 
 def run_swarm(
-    spec: RunSpec, on_progress: ProgressFn | None = None, poll_s: float = 0.02
+    spec: RunSpec,
+    on_progress: ProgressFn | None = None,
+    poll_s: float = 0.02,
+    monitor: Callable[[Supervisor], None] | None = None,
 ) -> RunResult:
     """Run to the end (world exits 0), to a child's unexpected death, or to Ctrl-C/SIGTERM."""
     check_events(spec.scenario)
@@ -370,6 +396,8 @@ def run_swarm(
             t = supervisor.poll_sim_time()
             if t is not None and on_progress:
                 on_progress(t)
+            if monitor is not None:
+                monitor(supervisor)
             for event in events.due(supervisor):
                 child = supervisor.child_named(event.target)
                 if event.action == "kill":
@@ -412,6 +440,7 @@ def run_swarm(
         failures=failures,
         restarts=supervisor.restarts,
         interrupted=interrupted,
+        stepping_s=supervisor.stepping_s,
     )
 
 
@@ -439,6 +468,7 @@ def make_spec(
     *,
     realtime: bool = False,
     restart: str = "never",
+    record_log: bool = True,
 ) -> RunSpec:
     if restart not in RESTART_POLICIES:
         raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
@@ -456,4 +486,5 @@ def make_spec(
         listen_endpoint=f"tcp/127.0.0.1:{free_tcp_port()}",
         realtime=realtime,
         restart=restart,
+        record=record_log,
     )

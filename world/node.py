@@ -163,16 +163,16 @@ class WorldNode:
         self._state_pub = publisher(session, keys.world_state(run))
         self._event_pub = publisher(session, keys.world_event(run), express=False)
         self._fault_pub = publisher(session, keys.faults(run), express=False)
-        self._obs_pubs = {
-            i: publisher(session, keys.robot_obs(run, i)) for i in robots
-        }
+        self._obs_pubs = {i: publisher(session, keys.robot_obs(run, i)) for i in robots}
         self._cmd_sub = session.declare_subscriber(keys.robot_cmd_all(run), self.inbox.on_sample)
 
     # -- records ------------------------------------------------------------------------------
 
-    def event(self, kind: str, robot: int = 0, detail: str = "") -> None:
+    def event(
+        self, kind: str, robot: int = 0, detail: str = "", extra: dict[str, int] | None = None
+    ) -> None:
         self._event_seq += 1
-        counts = {
+        counts = (extra or {}) | {
             "held_commands": self.held_commands,
             "malformed_commands": self.inbox.malformed,
             "stale_commands": self.inbox.stale,
@@ -360,7 +360,7 @@ class WorldNode:
             "started", detail=f"{scenario.name}: n={scenario.n}, {scenario.steps} steps, {mode}"
         )
         period_s = scenario.dt_s
-        next_tick = time.monotonic()
+        started = next_tick = time.monotonic()
         while self.sim.step < scenario.steps:
             if stop.is_set():
                 self.event("finished", detail=f"stopped at step {self.sim.step}")
@@ -381,7 +381,12 @@ class WorldNode:
                     return False
                 self.step_lockstep(watch, scenario.command_timeout_s)
         self.publish_state()
-        self.event("finished", detail=f"completed {scenario.steps} steps")
+        stepping_us = round((time.monotonic() - started) * 1e6)
+        self.event(
+            "finished",
+            detail=f"completed {scenario.steps} steps",
+            extra={"steps": scenario.steps, "stepping_us": stepping_us},
+        )
         return True
 
 

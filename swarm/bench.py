@@ -1,0 +1,280 @@
+"""``swarm bench``: the runtime's speed against Zenoh's own round trip, on this machine.
+
+Every figure comes from real processes over real Zenoh sessions: a two-process echo for the
+baseline, full lockstep runs (world, robots, optionally the recorder) for steps per second, a
+real-time run for control latency, and a recorder fed as fast as a publisher can go.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import numpy as np
+import zenoh
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
+
+from swarm import keys
+from swarm.bus import BusConfig, LivelinessWatch, open_session, publisher
+from swarm.echo_peer import ping_key, pong_key
+from swarm.launch import Supervisor, free_tcp_port, make_spec, run_swarm
+from swarm.messages import Observation
+from swarm.process import PARENT_PID_ENV
+from swarm.runlog import read_run
+from swarm.scenario import load_scenario
+
+Report = Callable[[str], None]
+
+
+def _percentiles_ms(values_s: Sequence[float]) -> dict[str, float]:
+    arr = np.asarray(values_s) * 1e3
+    return {
+        "p50": round(float(np.percentile(arr, 50)), 4),
+        "p99": round(float(np.percentile(arr, 99)), 4),
+    }
+
+
+def _typical_observation() -> bytes:
+    """An observation the size the runtime sends at n = 8 (two neighbours, one other robot)."""
+    return Observation(
+        seq=1,
+        step=1,
+        t_s=0.005,
+        encoders_rad=(1.0, 2.0),
+        neighbors=[(0.5, 0.1), (-0.5, 0.2)],
+        others=[(1.0, 0.0)],
+        obstacles=[],
+        target=(0.1, -2.9),
+        wall_ns=time.time_ns(),
+    ).encode()
+
+
+def _child(argv: list[str]) -> subprocess.Popen[bytes]:
+    env = dict(os.environ)
+    env[PARENT_PID_ENV] = str(os.getpid())
+    return subprocess.Popen(
+        argv,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+        env=env,
+    )
+
+
+def _stop(process: subprocess.Popen[bytes]) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGTERM)
+    try:
+        process.wait(5)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+
+
+def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
+    """Zenoh round trip between this process and an echo process, observation-sized payloads."""
+    run = f"bench{os.getpid()}"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    session = open_session(BusConfig(listen=(endpoint,)))
+    echo = _child(
+        [
+            sys.executable,
+            "-m",
+            "swarm.echo_peer",
+            "--run",
+            run,
+            *BusConfig(connect=(endpoint,)).to_args(),
+        ]
+    )
+    try:
+        replies = session.declare_subscriber(pong_key(run), zenoh.handlers.FifoChannel(16))
+        ping = publisher(session, ping_key(run))
+        watch = LivelinessWatch(session, run)
+        if watch.wait_for({"echo"}, 30.0):
+            raise RuntimeError("the echo peer did not come up")
+        time.sleep(0.2)
+        payload = _typical_observation()
+        rtts = []
+        for k in range(samples + 200):
+            t0 = time.perf_counter()
+            ping.put(payload)
+            replies.recv()
+            if k >= 200:  # warm-up
+                rtts.append(time.perf_counter() - t0)
+        watch.undeclare()
+        return {"payload_bytes": len(payload), **_percentiles_ms(rtts)}
+    finally:
+        _stop(echo)
+        session.close()
+
+
+def _robot_rss_mb(supervisor: Supervisor) -> list[float]:
+    out = []
+    for robot in supervisor.robots:
+        try:
+            status = Path(f"/proc/{robot.pid}/status").read_text()
+        except OSError:
+            continue
+        for line in status.splitlines():
+            if line.startswith("VmRSS:"):
+                out.append(int(line.split()[1]) / 1024)
+    return out
+
+
+def measure_lockstep(n: int, record: bool, sim_s: float, workdir: Path) -> dict[str, Any]:
+    scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
+    spec = make_spec(scenario, None, workdir / "runs", record_log=record)
+    rss: list[float] = []
+
+    def sample(supervisor: Supervisor) -> None:
+        if not rss and supervisor.sim_t_s >= sim_s / 2:
+            rss.extend(_robot_rss_mb(supervisor))
+
+    result = run_swarm(spec, monitor=sample)
+    if not result.completed or result.stepping_s is None:
+        raise RuntimeError(f"lockstep n={n} did not complete: {result.failures}")
+    steps = scenario.steps
+    ms_per_step = result.stepping_s * 1e3 / steps
+    return {
+        "n": n,
+        "recorder": record,
+        "steps": steps,
+        "steps_per_s": round(steps / result.stepping_s, 1),
+        "ms_per_step": round(ms_per_step, 4),
+        "ms_per_step_per_robot": round(ms_per_step / n, 5),
+        "robot_rss_mb_max": round(max(rss), 1) if rss else None,
+        "robot_rss_mb_mean": round(float(np.mean(rss)), 1) if rss else None,
+    }
+
+
+def _obs_to_cmd_latencies(paths: list[Path]) -> list[float]:
+    sent: dict[tuple[int, int], int] = {}
+    latencies = []
+    for path in paths:
+        channels: dict[int, str] = {}
+        with path.open("rb") as stream:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message):
+                    topic = channels.get(record.channel_id, "")
+                    if not topic.endswith(("/obs", "/cmd")):
+                        continue
+                    robot = keys.robot_id_of_key(topic)
+                    msg = msgpack.unpackb(record.data)
+                    key = (robot or 0, int(msg["step"]))
+                    if topic.endswith("/obs"):
+                        sent[key] = int(msg["wall_ns"])
+                    elif key in sent:
+                        latencies.append((int(msg["wall_ns"]) - sent.pop(key)) / 1e9)
+    return latencies
+
+
+def measure_realtime(n: int, sim_s: float, workdir: Path) -> dict[str, Any]:
+    scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
+    spec = make_spec(scenario, None, workdir / "runs", realtime=True)
+    result = run_swarm(spec)
+    if not result.completed:
+        raise RuntimeError(f"real-time n={n} did not complete: {result.failures}")
+    log = read_run(result.record_paths)
+    finished = [e for e in log.events if e.kind == "finished"][-1]
+    missed = finished.counts.get("missed_periods", 0)
+    latencies = _obs_to_cmd_latencies(result.record_paths)
+    return {
+        "n": n,
+        "rate_hz": round(1.0 / scenario.dt_s),
+        "periods": scenario.steps,
+        "missed_periods": missed,
+        "missed_share": round(missed / scenario.steps, 5),
+        "obs_to_cmd_latency_ms": _percentiles_ms(latencies) if latencies else None,
+    }
+
+
+def measure_recorder(messages: int, workdir: Path) -> dict[str, Any]:
+    """Publish ``messages`` observation-sized messages as fast as possible into a recorder."""
+    run = f"benchrec{os.getpid()}"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    output = workdir / "recorder-bench.mcap"
+    session = open_session(BusConfig(listen=(endpoint,)))
+    recorder = _child(
+        [
+            sys.executable,
+            "-m",
+            "recorder",
+            "--run",
+            run,
+            "--output",
+            str(output),
+            *BusConfig(connect=(endpoint,)).to_args(),
+        ]
+    )
+    try:
+        watch = LivelinessWatch(session, run)
+        if watch.wait_for({"recorder"}, 30.0):
+            raise RuntimeError("the recorder did not come up")
+        time.sleep(0.3)
+        pubs = [publisher(session, keys.robot_obs(run, i)) for i in range(1, 9)]
+        payload = _typical_observation()
+        started = time.perf_counter()
+        for k in range(messages):
+            pubs[k % 8].put(payload)
+        publish_s = time.perf_counter() - started
+        watch.undeclare()
+    finally:
+        time.sleep(0.5)
+        _stop(recorder)
+        session.close()
+    times = []
+    with output.open("rb") as stream:
+        for record in StreamReader(stream).records:
+            if isinstance(record, Message):
+                times.append(record.log_time)
+    recorded = len(times)
+    span_s = (max(times) - min(times)) / 1e9 if recorded > 1 else float("nan")
+    return {
+        "published": messages,
+        "recorded": recorded,
+        "lost": messages - recorded,
+        "publish_rate_per_s": round(messages / publish_s),
+        "record_rate_per_s": round(recorded / span_s) if span_s > 0 else None,
+    }
+
+
+def run_bench(
+    sizes: Sequence[int] = (8, 16, 32, 64),
+    sim_s: float = 3.0,
+    realtime_s: float = 10.0,
+    recorder_messages: int = 100_000,
+    report: Report | None = None,
+) -> dict[str, Any]:
+    say = report or (lambda _line: None)
+    out: dict[str, Any] = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
+    with tempfile.TemporaryDirectory(prefix="swarm-bench-") as scratch:
+        workdir = Path(scratch)
+        say("baseline: zenoh round trip")
+        rtt = measure_round_trip()
+        out["round_trip_ms"] = rtt
+        out["lockstep"] = []
+        for n in sizes:
+            for record in (True, False):
+                say(f"lockstep n={n} recorder {'on' if record else 'off'}")
+                row = measure_lockstep(n, record, sim_s, workdir)
+                row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
+                out["lockstep"].append(row)
+        say("real time n=8 at 200 Hz")
+        out["realtime"] = measure_realtime(8, realtime_s, workdir)
+        say("recorder alone")
+        out["recorder"] = measure_recorder(recorder_messages, workdir)
+    return out
