@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Annotated
 
+import msgpack
 import typer
+import zenoh
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from swarm import __version__
+from swarm import __version__, keys
 from swarm.analysis import analyze
+from swarm.bus import BusConfig, open_session
 from swarm.errors import SwarmError
 from swarm.faults import FaultPlan, load_plan, parse_duration_s, plan_from_dict
 from swarm.launch import make_spec, run_swarm
@@ -31,7 +35,7 @@ err = Console(stderr=True)
 
 
 def _fail(message: str, code: int = 2) -> typer.Exit:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 
@@ -122,7 +126,8 @@ def up(
         mode = "real time" if realtime else "lockstep"
         console.print(
             f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
-            f"{chosen.duration_s:g} s simulated ({mode}), {chosen.n + 2} processes"
+            f"{chosen.duration_s:g} s simulated ({mode}), {chosen.n + 2} processes, "
+            f"bus {spec.listen_endpoint}"
         )
     show = not quiet and console.is_terminal
     with Progress(
@@ -139,7 +144,7 @@ def up(
         err.print(f"note: {line}", highlight=False)
     if result.failures:
         for line in result.failures:
-            err.print(f"[bold red]error:[/] {line}", highlight=False)
+            err.print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
     factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
     console.print(
@@ -378,3 +383,92 @@ def bench(
         f"recorder alone: {rec['record_rate_per_s']} messages/s recorded, "
         f"{rec['lost']} lost of {rec['published']}"
     )
+
+
+def _bus_session(connect: list[str]) -> zenoh.Session:
+    if not connect:
+        raise _fail("give the bus to join with --connect tcp/HOST:PORT (swarm up prints it)")
+    try:
+        return open_session(BusConfig(connect=tuple(connect)))
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+
+
+@app.command("ls")
+def list_runs(
+    connect: Annotated[
+        list[str], typer.Option(help="Endpoint of the bus, e.g. tcp/127.0.0.1:7447.")
+    ] = [],  # noqa: B006
+    wait_s: Annotated[float, typer.Option(help="How long to listen for tokens.")] = 1.0,
+) -> None:
+    """Running swarms on the bus and their parts, from their liveliness tokens."""
+    session = _bus_session(connect)
+    try:
+        time.sleep(wait_s)  # let the links come up before asking
+        runs: dict[str, list[str]] = {}
+        for reply in session.liveliness().get(f"{keys.ROOT}/*/alive/**"):
+            if reply.ok is None:
+                continue
+            key = str(reply.ok.key_expr)
+            run = key.split("/")[1]
+            role = keys.role_of_alive_key(key)
+            if role:
+                runs.setdefault(run, []).append(role)
+    finally:
+        session.close()
+    if not runs:
+        console.print("no running swarm on this bus")
+        return
+    table = Table("run", "world", "recorder", "robots")
+    for run, roles in sorted(runs.items()):
+        robots = sorted(int(r.split("/")[1]) for r in roles if r.startswith("robot/"))
+        table.add_row(
+            run,
+            "up" if "world" in roles else "-",
+            "up" if "recorder" in roles else "-",
+            f"{len(robots)}: {_ranges(robots)}" if robots else "-",
+        )
+    console.print(table)
+
+
+def _ranges(ids: list[int]) -> str:
+    out: list[str] = []
+    for i in ids:
+        if out and out[-1].split("-")[-1] == str(i - 1):
+            out[-1] = f"{out[-1].split('-')[0]}-{i}"
+        else:
+            out.append(str(i))
+    return ",".join(out)
+
+
+@app.command()
+def echo(
+    key: Annotated[str, typer.Argument(help="Key expression, e.g. swarm/RUN/robot/3/cmd.")],
+    connect: Annotated[list[str], typer.Option(help="Endpoint of the bus.")] = [],  # noqa: B006
+    count: Annotated[int, typer.Option(help="Stop after this many messages (0: never).")] = 0,
+) -> None:
+    """Print live messages on KEY, decoded from msgpack, one JSON line each."""
+    try:
+        zenoh.KeyExpr(key)
+    except zenoh.ZError:
+        raise _fail(f"{key!r} is not a valid key expression") from None
+    session = _bus_session(connect)
+    subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(1024))
+    seen = 0
+    try:
+        while count == 0 or seen < count:
+            sample = subscriber.recv()
+            payload = sample.payload.to_bytes()
+            try:
+                body: object = msgpack.unpackb(payload, raw=False)
+            except Exception:
+                body = {"undecodable_hex": payload.hex()}
+            sys.stdout.write(
+                json.dumps({"key": str(sample.key_expr), "message": body}, default=str) + "\n"
+            )
+            sys.stdout.flush()
+            seen += 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()

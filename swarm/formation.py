@@ -18,6 +18,7 @@ import math
 import tomllib
 from collections.abc import Callable
 from dataclasses import replace
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -73,9 +74,7 @@ def check_shape(positions: FloatArray, min_clearance_m: float = MIN_CLEARANCE_M)
             "inside the repulsion distance the linear theory does not hold"
         )
     if target_m < min_clearance_m:
-        raise FormationError(
-            f"R{k} would end {target_m:.3f} m from TARGET (< {min_clearance_m} m)"
-        )
+        raise FormationError(f"R{k} would end {target_m:.3f} m from TARGET (< {min_clearance_m} m)")
     return p
 
 
@@ -169,12 +168,12 @@ def triangle(n: int, side_m: float | None = None, rotation_rad: float = 0.0) -> 
     bottom_mid = (left + right) / 2.0
     # clockwise walk: bottom middle -> left vertex -> top -> right vertex -> bottom middle
     corners = [bottom_mid, left, top, right, bottom_mid]
-    lengths = [float(np.hypot(*(b - a))) for a, b in zip(corners, corners[1:], strict=False)]
+    lengths = [float(np.hypot(*(b - a))) for a, b in pairwise(corners)]
     perimeter = sum(lengths)
     unit = np.zeros((n, 2))
     for k in range(n):
         t = (k + 0.5) * perimeter / n
-        for a, b, length in zip(corners, corners[1:], lengths, strict=False):
+        for (a, b), length in zip(pairwise(corners), lengths, strict=True):
             if t <= length:
                 unit[k] = a + (b - a) * (t / length)
                 break
@@ -198,7 +197,7 @@ def builtin_shape(name: str, n: int, **sizes: float) -> FloatArray:
     if name not in SHAPES:
         raise FormationError(f"shape {name!r}: not one of {', '.join(SHAPES)}")
     try:
-        return SHAPES[name](n, **sizes)  # type: ignore[call-arg]
+        return SHAPES[name](n, **sizes)
     except TypeError as exc:
         raise FormationError(f"shape {name!r}: {exc}") from None
 
@@ -280,9 +279,7 @@ def placement_offset(positions: FloatArray) -> tuple[float, float]:
     return (-float(centroid[0]), -float(centroid[1]))
 
 
-def formation_vectors_for(
-    positions: FloatArray, tau_chain: float, tau_target: float
-) -> FloatArray:
+def formation_vectors_for(positions: FloatArray, tau_chain: float, tau_target: float) -> FloatArray:
     """The static-frame formation vectors (n x 2) for which eq. (20) gives exactly
     ``positions`` (relative to TARGET): d = -(B - tau I) theta, with theta the wanted positions.
 

@@ -279,7 +279,17 @@ class Supervisor:
             child.process.wait()
         if child is self.recorder:
             self._unrecorded_from = len(self._reports)
+            self._wait_until_gone("recorder")
         self.report([FaultItem(_role(child), "kill", detail=why)])
+
+    def _wait_until_gone(self, role: str, timeout_s: float = 10.0) -> None:
+        """Until the bus has seen a killed process's token go: only then does a token for the
+        same role mean its successor is up."""
+        deadline = time.monotonic() + timeout_s
+        while self._watch is not None and role in self._watch.alive():
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.01)
 
     def restart(self, child: Child, why: str) -> None:
         """Start a child again; a recorder continues the run in a new part file."""

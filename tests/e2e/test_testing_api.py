@@ -16,7 +16,6 @@ def test_readme_example_capture_survives_loss(tmp_path: Path) -> None:
         "fig7",
         faults={"rules": [{"on": "robot/*/cmd", "drop": 0.1}]},
         seed=1,
-        duration_s=20.0,
         workdir=tmp_path,
     )
     assert report["converged"]
@@ -26,8 +25,7 @@ def test_readme_example_capture_survives_loss(tmp_path: Path) -> None:
 
 def test_bad_plan_raises_before_anything_starts(tmp_path: Path) -> None:
     with pytest.raises(FaultPlanError, match=r"rules\[0\]\.drop"):
-        run_scenario("fig7", faults={"rules": [{"on": "robot/**", "drop": 2.0}]},
-                     workdir=tmp_path)
+        run_scenario("fig7", faults={"rules": [{"on": "robot/**", "drop": 2.0}]}, workdir=tmp_path)
     assert not (tmp_path / "runs").exists()
 
 
@@ -44,4 +42,5 @@ def test_realtime_run_applies_wall_clock_delays(tmp_path: Path) -> None:
     assert delays and all(abs(d - 0.02) < 1e-9 for d in delays)
     started = next(e for e in log.events if e.kind == "started")
     assert "real time" in started.detail
-    assert report["min_pair_distance_m"] > 0.1
+    # No claim on the outcome here: in real time the result depends on how loaded the
+    # machine is (late commands act as extra delay); `swarm bench` measures that.

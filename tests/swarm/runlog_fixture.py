@@ -1,0 +1,121 @@
+"""A small but real run log, written in-process without Zenoh, for tests that need an MCAP.
+
+The world and the robots are the real ones (``world.sim.WorldSim`` and
+``robot_agent.controller.Controller``), stepped in lockstep in this process, and every message
+goes through the recorder's own :class:`recorder.recording.Recording` (so the file has the
+``scenario`` and ``run`` metadata, schemaless msgpack channels and ``/scene``, exactly as a
+recorded run). Nothing here needs a network.
+
+    path = write_run_log(tmp_path / "run.mcap")            # fig7, 400 steps (2 s)
+    log = read_run(path)
+
+``extra`` adds a world event (``started``/``finished``), a fault report and, with
+``malformed=True``, one payload that is not msgpack at all on ``robot/1/cmd``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from recorder.recording import Recording
+from recorder.writer import McapLog
+from robot_agent.controller import Controller, RobotConfig
+from swarm import keys
+from swarm.messages import FaultItem, FaultReport, WorldEvent
+from swarm.scenario import Scenario, load_scenario
+from world.sim import WorldSim
+
+RUN_ID = "fixture-run"
+START_NS = 1_700_000_000_000_000_000
+"""The fixture's clock: log times are START_NS + simulated time, so durations are exact."""
+MALFORMED_PAYLOAD = b"\xc1 this is not msgpack"
+"""0xc1 is the one byte msgpack never uses, so this payload is not msgpack at all."""
+
+
+@dataclass
+class FixtureRun:
+    """What :func:`write_run_log` wrote, for tests to compare against."""
+
+    path: Path
+    scenario: Scenario
+    run: str
+    steps: int
+    counts: dict[str, int] = field(default_factory=dict)
+    """Messages written per full topic, ``/scene`` included."""
+
+
+def write_run_log(
+    path: Path,
+    scenario: str | Scenario = "fig7",
+    steps: int = 400,
+    *,
+    run: str = RUN_ID,
+    observations: bool = True,
+    extra: bool = True,
+    malformed: bool = False,
+) -> FixtureRun:
+    """Simulate ``steps`` lockstep steps of ``scenario`` and record them to ``path``.
+
+    Per step, as the world node does it: ``world/state`` (before the step is integrated), then
+    every robot's ``obs``, ``cmd`` and ``telemetry``; after the last step one more
+    ``world/state``. ``observations=False`` leaves out ``obs`` and ``cmd`` (smaller file).
+    """
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    sim = WorldSim(sc)
+    controllers = {i: Controller(RobotConfig.from_scenario(sc, i)) for i in range(1, sc.n + 1)}
+    live = set(controllers)
+    mcap = McapLog(str(path), library="swarm tests")
+    recording = Recording(mcap, run, sc, logging.getLogger("runlog_fixture"), START_NS)
+
+    def now_ns() -> int:
+        return START_NS + round(sim.t_s * 1e9)
+
+    def event(seq: int, kind: str, detail: str) -> None:
+        ev = WorldEvent(seq=seq, step=sim.step, t_s=sim.t_s, kind=kind, robot=0, detail=detail)
+        recording.add(keys.world_event(run), ev.encode(), now_ns())
+
+    if extra:
+        event(1, "started", f"{sc.name}: n={sc.n}, {steps} steps, lockstep")
+    for k in range(steps):
+        state = sim.world_state(seq=k + 1, live=live, held_commands=0)
+        recording.add(keys.world_state(run), state.encode(), now_ns())
+        for robot_id, obs in enumerate(sim.observations(), start=1):
+            if observations:
+                recording.add(keys.robot_obs(run, robot_id), obs.encode(), now_ns())
+            answer = controllers[robot_id].step(obs)
+            assert answer is not None, "a fresh observation always gets a command"
+            command, telemetry = answer
+            if observations:
+                recording.add(keys.robot_cmd(run, robot_id), command.encode(), now_ns())
+            recording.add(keys.robot_telemetry(run, robot_id), telemetry.encode(), now_ns())
+            sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
+        if extra and k == steps // 2:
+            report = FaultReport(
+                seq=1,
+                step=k,
+                t_s=sim.t_s,
+                source="world",
+                items=[FaultItem(key="robot/2/obs", action="drop", detail="fixture")],
+            )
+            recording.add(keys.faults(run), report.encode(), now_ns())
+        if malformed and k == steps // 3:
+            recording.add(keys.robot_cmd(run, 1), MALFORMED_PAYLOAD, now_ns())
+        sim.integrate()
+    state = sim.world_state(seq=steps + 1, live=live, held_commands=0)
+    recording.add(keys.world_state(run), state.encode(), now_ns())
+    if extra:
+        event(2, "finished", f"completed {steps} steps")
+    counts = dict(recording.counts())
+    counts["/scene"] = recording.scene_updates
+    mcap.finish()
+    return FixtureRun(path=path, scenario=sc, run=run, steps=steps, counts=counts)
+
+
+def cut_file(source: Path, dest: Path, fraction: float) -> Path:
+    """A copy of ``source`` cut after ``fraction`` of its bytes, as a killed writer leaves it
+    (no summary, no footer, most likely a record cut in half)."""
+    data = source.read_bytes()
+    dest.write_bytes(data[: int(len(data) * fraction)])
+    return dest

@@ -1,0 +1,54 @@
+"""tests/swarm/runlog_fixture.py writes a file swarm.runlog.read_run reads as a real run."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from swarm import keys
+from swarm.runlog import read_run
+from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, write_run_log
+
+
+def test_read_run_reads_the_fixture(fig7_run: FixtureRun) -> None:
+    log = read_run(fig7_run.path)
+    assert log.scenario.name == "fig7"
+    assert log.run == RUN_ID
+    assert not log.truncated
+    n, steps = log.n, fig7_run.steps
+    assert log.poses.shape == (n, steps + 1, 3)
+    assert log.wheels.shape == (n, steps + 1, 2)
+    assert log.target.shape == (steps + 1, 2)
+    assert list(log.steps) == list(range(steps + 1))
+    assert math.isclose(float(log.t_s[-1]), steps * log.scenario.dt_s)
+    assert sorted(log.telemetry) == list(range(1, n + 1))
+    assert all(len(series) == steps for series in log.telemetry.values())
+    assert [e.kind for e in log.events] == ["started", "finished"]
+    assert len(log.faults) == 1
+    # the metadata and the counts are the recorder's own
+    assert set(log.metadata) == {"scenario", "run"}
+    expected = {keys.relative(RUN_ID, t): c for t, c in fig7_run.counts.items()}
+    assert log.message_counts() == expected
+
+
+def test_the_fixture_is_the_real_law(fig7_run: FixtureRun) -> None:
+    """The starts are the scenario's, and in 2 s every robot has closed in on TARGET."""
+    log = read_run(fig7_run.path)
+    starts = np.array([[r.x, r.y, r.theta] for r in log.scenario.robots])
+    np.testing.assert_allclose(log.poses[:, 0], starts)
+    distance = np.hypot(*(log.poses[:, :, :2] - log.target[None]).transpose(2, 0, 1))
+    assert np.all(distance[:, -1] < distance[:, 0] - 0.5)
+    assert np.all(np.isfinite(log.wheels))
+    assert np.any(log.wheels[:, 1:] != 0.0)
+
+
+def test_options_leave_out_obs_and_cmd(tmp_path: Path) -> None:
+    run = write_run_log(tmp_path / "small.mcap", "fig11", 20, observations=False, extra=False)
+    log = read_run(run.path)
+    counts = log.message_counts()
+    assert not any(t.endswith(("/obs", "/cmd")) for t in counts)
+    assert counts["world/state"] == 21
+    # fig11's TARGET moves: the fixture's world moves it too
+    assert log.target[-1, 0] < log.target[0, 0]
