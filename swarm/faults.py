@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from swarm.errors import SwarmError
+from swarm.fields import Fields
 
 
 class FaultPlanError(SwarmError):
@@ -198,89 +199,48 @@ def _rule_dict(rule: Rule) -> dict[str, Any]:
 # -- parsing ---------------------------------------------------------------------------------
 
 
-class _Table:
-    def __init__(self, data: Any, where: str, source: str) -> None:
-        if not isinstance(data, dict):
-            raise FaultPlanError(f"{source}: {where}: expected a table")
-        self.data = data
-        self.where = where
-        self.source = source
-        allowed: set[str] = set()
-        self.allowed = allowed
-
-    def fail(self, key: str, why: str) -> FaultPlanError:
-        return FaultPlanError(f"{self.source}: {self.where}.{key}: {why}")
-
-    def number(self, key: str, default: float, *, lo: float = 0.0, hi: float = math.inf) -> float:
-        self.allowed.add(key)
-        if key not in self.data:
-            return default
-        value = self.data[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"expected a number, got {value!r}")
-        if not (lo <= value <= hi) or math.isnan(value):
-            bound = f"between {lo:g} and {hi:g}" if math.isfinite(hi) else f">= {lo:g}"
-            raise self.fail(key, f"must be {bound}, got {value}")
-        return float(value)
-
-    def robots(self, key: str, required: bool = False) -> frozenset[int] | None:
-        self.allowed.add(key)
-        if key not in self.data:
-            if required:
-                raise self.fail(key, "missing")
-            return None
-        value = self.data[key]
-        if (
-            not isinstance(value, list)
-            or not value
-            or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-        ):
-            raise self.fail(key, f"expected a non-empty list of robot ids, got {value!r}")
-        return frozenset(value)
-
-    def text(self, key: str) -> str:
-        self.allowed.add(key)
-        value = self.data.get(key)
-        if not isinstance(value, str):
-            raise self.fail(
-                key, "missing" if value is None else f"expected a string, got {value!r}"
-            )
-        return value
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self.allowed)
-        if unknown:
-            raise self.fail(unknown[0], "unknown field")
+def _robots(t: Fields, key: str, required: bool = False) -> frozenset[int] | None:
+    if not t.has(key):
+        if required:
+            raise t.fail(key, "missing")
+        return None
+    value = t.raw(key)
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    ):
+        raise t.fail(key, f"expected a non-empty list of robot ids, got {value!r}")
+    return frozenset(value)
 
 
-def _window(t: _Table) -> tuple[float, float]:
-    from_s = t.number("from_s", 0.0)
-    until_s = t.number("until_s", math.inf)
+def _window(t: Fields) -> tuple[float, float]:
+    from_s = t.number("from_s", 0.0, minimum=0.0)
+    until_s = t.number("until_s", math.inf, minimum=0.0) if t.has("until_s") else math.inf
     if until_s <= from_s:
         raise t.fail("until_s", f"must be after from_s = {from_s}")
     return from_s, until_s
 
 
-def _list_of_tables(data: dict[str, Any], key: str, source: str) -> list[Any]:
-    value = data.get(key, [])
-    if not isinstance(value, list):
-        raise FaultPlanError(f"{source}: {key}: expected an array of tables [[{key}]]")
-    return value
+def _probability(t: Fields, key: str, default: float) -> float:
+    return t.number(key, default, minimum=0.0, maximum=1.0)
+
+
+def _delay_ms(t: Fields, key: str) -> float:
+    return t.number(key, 0.0, minimum=0.0, maximum=MAX_DELAY_MS)
 
 
 def plan_from_dict(data: dict[str, Any], source: str) -> FaultPlan:
-    top = _Table(data, "faults", source)
+    top = Fields(data, "", source, FaultPlanError)
     seed: int | None = None
-    top.allowed |= {"rules", "partitions", "events", "seed"}
-    if "seed" in data:
-        if not isinstance(data["seed"], int) or isinstance(data["seed"], bool) or data["seed"] < 0:
-            raise top.fail("seed", f"expected an integer >= 0, got {data['seed']!r}")
-        seed = data["seed"]
-    top.finish()
+    if top.has("seed"):
+        value = top.raw("seed")
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise top.fail("seed", f"expected an integer >= 0, got {value!r}")
+        seed = value
 
     rules = []
-    for k, item in enumerate(_list_of_tables(data, "rules", source)):
-        t = _Table(item, f"rules[{k}]", source)
+    for t in top.tables("rules"):
         on = t.text("on")
         if not _RULE_KEY.match(on):
             raise t.fail(
@@ -289,55 +249,49 @@ def plan_from_dict(data: dict[str, Any], source: str) -> FaultPlan:
                 "(robot/<i|*>/obs, robot/<i|*>/cmd, robot/**)",
             )
         burst = None
-        if "burst" in item:
-            b = _Table(item["burst"], f"rules[{k}].burst", source)
+        if t.has("burst"):
+            b = t.table_of("burst")
             burst = Burst(
-                b.number("p_enter", 0.0, hi=1.0),
-                b.number("p_exit", 1.0, hi=1.0),
-                b.number("loss_bad", 1.0, hi=1.0),
-                b.number("loss_good", 0.0, hi=1.0),
+                _probability(b, "p_enter", 0.0),
+                _probability(b, "p_exit", 1.0),
+                _probability(b, "loss_bad", 1.0),
+                _probability(b, "loss_good", 0.0),
             )
             b.finish()
-        t.allowed.add("burst")
         from_s, until_s = _window(t)
         rule = Rule(
             on=on,
-            robots=t.robots("robots"),
+            robots=_robots(t, "robots"),
             from_s=from_s,
             until_s=until_s,
-            drop=t.number("drop", 0.0, hi=1.0),
+            drop=_probability(t, "drop", 0.0),
             burst=burst,
-            delay_s=t.number("delay_ms", 0.0, hi=MAX_DELAY_MS) / 1e3,
-            jitter_s=t.number("jitter_ms", 0.0, hi=MAX_DELAY_MS) / 1e3,
-            duplicate=t.number("duplicate", 0.0, hi=1.0),
-            reorder=t.number("reorder", 0.0, hi=1.0),
+            delay_s=_delay_ms(t, "delay_ms") / 1e3,
+            jitter_s=_delay_ms(t, "jitter_ms") / 1e3,
+            duplicate=_probability(t, "duplicate", 0.0),
+            reorder=_probability(t, "reorder", 0.0),
         )
         t.finish()
         rules.append(rule)
 
     partitions = []
-    for k, item in enumerate(_list_of_tables(data, "partitions", source)):
-        t = _Table(item, f"partitions[{k}]", source)
-        robots = t.robots("robots", required=True)
+    for t in top.tables("partitions"):
+        robots = _robots(t, "robots", required=True)
         assert robots is not None
         from_s, until_s = _window(t)
         t.finish()
         partitions.append(Partition(robots, from_s, until_s))
 
     events = []
-    for k, item in enumerate(_list_of_tables(data, "events", source)):
-        t = _Table(item, f"events[{k}]", source)
-        action = t.text("action")
-        if action not in ("kill", "restart"):
-            raise t.fail("action", f"{action!r} is not one of kill, restart")
+    for t in top.tables("events"):
+        action = t.text("action", choices=("kill", "restart"))
         target = t.text("target")
         if not PROCESS_TARGET.match(target):
             raise t.fail("target", f"{target!r} is not world, recorder or robot/<i>")
-        at_s = t.number("at_s", math.nan) if "at_s" in item else None
-        if at_s is None:
-            raise t.fail("at_s", "missing")
+        at_s = t.number("at_s", minimum=0.0)
         t.finish()
         events.append(ProcessEvent(action, target, at_s))
+    top.finish()
     return FaultPlan(tuple(rules), tuple(partitions), tuple(events), seed)
 
 

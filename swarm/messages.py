@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import msgpack
 
@@ -90,6 +90,28 @@ def _str(obj: dict[str, Any], name: str, kind: str) -> str:
     return value
 
 
+class _Stamped(Protocol):
+    @property
+    def seq(self) -> int: ...
+    @property
+    def step(self) -> int: ...
+    @property
+    def t_s(self) -> float: ...
+    @property
+    def wall_ns(self) -> int: ...
+
+
+def _header(msg: _Stamped) -> dict[str, Any]:
+    """The fields every message starts with (docs/PROTOCOL.md, "Messages")."""
+    return {
+        "v": FORMAT_VERSION,
+        "seq": msg.seq,
+        "step": msg.step,
+        "t_s": msg.t_s,
+        "wall_ns": msg.wall_ns,
+    }
+
+
 def _pack(obj: dict[str, Any]) -> bytes:
     return msgpack.packb(obj, use_bin_type=True)  # type: ignore[no-any-return]
 
@@ -114,11 +136,7 @@ class Observation:
     def encode(self) -> bytes:
         return _pack(
             {
-                "v": FORMAT_VERSION,
-                "seq": self.seq,
-                "step": self.step,
-                "t_s": self.t_s,
-                "wall_ns": self.wall_ns,
+                **_header(self),
                 "encoders_rad": list(self.encoders_rad),
                 "neighbors": [list(p) for p in self.neighbors],
                 "others": [list(p) for p in self.others],
@@ -162,11 +180,7 @@ class Command:
     def encode(self) -> bytes:
         return _pack(
             {
-                "v": FORMAT_VERSION,
-                "seq": self.seq,
-                "step": self.step,
-                "t_s": self.t_s,
-                "wall_ns": self.wall_ns,
+                **_header(self),
                 "phi1_dot": self.phi1_dot,
                 "phi2_dot": self.phi2_dot,
             }
@@ -212,11 +226,7 @@ class Telemetry:
     def encode(self) -> bytes:
         return _pack(
             {
-                "v": FORMAT_VERSION,
-                "seq": self.seq,
-                "step": self.step,
-                "t_s": self.t_s,
-                "wall_ns": self.wall_ns,
+                **_header(self),
                 "v_desired": list(self.v_desired),
                 "formation": list(self.formation),
                 "role": self.role,
@@ -286,11 +296,7 @@ class WorldState:
     def encode(self) -> bytes:
         return _pack(
             {
-                "v": FORMAT_VERSION,
-                "seq": self.seq,
-                "step": self.step,
-                "t_s": self.t_s,
-                "wall_ns": self.wall_ns,
+                **_header(self),
                 "robots": [
                     {
                         "id": r.id,
@@ -385,11 +391,7 @@ class WorldEvent:
     def encode(self) -> bytes:
         return _pack(
             {
-                "v": FORMAT_VERSION,
-                "seq": self.seq,
-                "step": self.step,
-                "t_s": self.t_s,
-                "wall_ns": self.wall_ns,
+                **_header(self),
                 "kind": self.kind,
                 "robot": self.robot,
                 "detail": self.detail,
@@ -473,11 +475,7 @@ class FaultReport:
     def encode(self) -> bytes:
         return _pack(
             {
-                "v": FORMAT_VERSION,
-                "seq": self.seq,
-                "step": self.step,
-                "t_s": self.t_s,
-                "wall_ns": self.wall_ns,
+                **_header(self),
                 "source": self.source,
                 "items": [
                     {"key": f.key, "action": f.action, "delay_s": f.delay_s, "detail": f.detail}

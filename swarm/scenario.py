@@ -18,6 +18,7 @@ import tomli_w
 
 from swarm.errors import ScenarioError
 from swarm.faults import FaultPlan, FaultPlanError, plan_from_dict
+from swarm.fields import Fields
 
 HEADING_POLICIES = ("ccw", "cw", "osc", "osc_decay", "constant")
 FORMATION_RULES = ("reactive", "fixed")
@@ -189,77 +190,11 @@ class Scenario:
 # -- validation of the TOML schema ----------------------------------------------------------
 
 
-class _Fields:
-    """Reads typed fields from one table, naming ``where.field`` in every error."""
-
-    def __init__(self, table: Any, where: str, source: str) -> None:
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{source}: {where or 'top level'}: expected a table")
-        self.table = table
-        self.where = where
-        self.source = source
-        self.used: set[str] = set()
-
-    def _name(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def fail(self, key: str, why: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {self._name(key)}: {why}")
-
-    def has(self, key: str) -> bool:
-        return key in self.table
-
-    def raw(self, key: str) -> Any:
-        self.used.add(key)
-        return self.table[key]
-
-    def number(
-        self,
-        key: str,
-        default: float | None = None,
-        *,
-        positive: bool = False,
-        non_negative: bool = False,
-    ) -> float:
-        if key not in self.table:
-            if default is None:
-                raise self.fail(key, "missing")
-            return default
-        value = self.raw(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"expected a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(key, "must be finite")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be > 0, got {value}")
-        if non_negative and value < 0:
-            raise self.fail(key, f"must be >= 0, got {value}")
-        return value
-
-    def text(self, key: str, default: str | None = None, *, choices: tuple[str, ...] = ()) -> str:
-        if key not in self.table:
-            if default is None:
-                raise self.fail(key, "missing")
-            return default
-        value = self.raw(key)
-        if not isinstance(value, str):
-            raise self.fail(key, f"expected a string, got {value!r}")
-        if choices and value not in choices:
-            raise self.fail(key, f"{value!r} is not one of {', '.join(choices)}")
-        return value
-
-    def table_of(self, key: str) -> _Fields:
-        sub = self.raw(key) if key in self.table else {}
-        return _Fields(sub, self._name(key), self.source)
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.table) - self.used)
-        if unknown:
-            raise self.fail(unknown[0], "unknown field")
+def _fields(table: Any, where: str, source: str) -> Fields:
+    return Fields(table, where, source, ScenarioError)
 
 
-def _vectors(value: Any, fields: _Fields, key: str, width: int) -> list[tuple[float, ...]]:
+def _vectors(value: Any, fields: Fields, key: str, width: int) -> list[tuple[float, ...]]:
     if not isinstance(value, list):
         raise fields.fail(key, f"expected a list of [{'x, y' if width == 2 else 'x, y, theta'}]")
     out = []
@@ -280,7 +215,7 @@ def _vectors(value: Any, fields: _Fields, key: str, width: int) -> list[tuple[fl
 
 def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     """Build a Scenario from the TOML schema, or raise ScenarioError naming the bad field."""
-    top = _Fields(data, "", source)
+    top = _fields(data, "", source)
     name = top.text("name")
     description = top.text("description", "")
     dt_s = top.number("dt_s", 0.005, positive=True)
@@ -308,12 +243,8 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     if len(robots) < 2:
         raise ScenarioError(f"{source}: robots.start: the chain needs at least 2 robots")
 
-    obstacles_raw = top.raw("obstacles") if top.has("obstacles") else []
-    if not isinstance(obstacles_raw, list):
-        raise top.fail("obstacles", "expected an array of tables [[obstacles]]")
     obstacles = []
-    for k, item in enumerate(obstacles_raw):
-        o = _Fields(item, f"obstacles[{k}]", source)
+    for o in top.tables("obstacles"):
         obstacles.append(
             Obstacle(o.number("x"), o.number("y"), o.number("radius_m", positive=True))
         )
@@ -336,21 +267,19 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     control = Control(
         tau_chain=c.number("tau_chain", defaults.tau_chain, positive=True),
         tau_target=c.number("tau_target", defaults.tau_target, positive=True),
-        delta=c.number("delta", defaults.delta, non_negative=True),
+        delta=c.number("delta", defaults.delta, minimum=0.0),
         repulsion_distance_m=c.number(
             "repulsion_distance_m", defaults.repulsion_distance_m, positive=True
         ),
-        formation_norm=c.number("formation_norm", defaults.formation_norm, non_negative=True),
+        formation_norm=c.number("formation_norm", defaults.formation_norm, minimum=0.0),
         formation=formation,
         fixed_formation_vectors=fixed,
         heading=c.text("heading", defaults.heading, choices=HEADING_POLICIES),
         omega_rad_s=c.number("omega_rad_s", defaults.omega_rad_s),
         osc_gain=c.number("osc_gain", defaults.osc_gain, positive=True),
         osc_center_rad=c.number("osc_center_rad", defaults.osc_center_rad),
-        osc_amplitude_rad=c.number(
-            "osc_amplitude_rad", defaults.osc_amplitude_rad, non_negative=True
-        ),
-        osc_decay_gain=c.number("osc_decay_gain", defaults.osc_decay_gain, non_negative=True),
+        osc_amplitude_rad=c.number("osc_amplitude_rad", defaults.osc_amplitude_rad, minimum=0.0),
+        osc_decay_gain=c.number("osc_decay_gain", defaults.osc_decay_gain, minimum=0.0),
     )
     c.finish()
 
