@@ -7,6 +7,11 @@ from typing import Any
 
 import numpy as np
 
+from swarm.averaging import (
+    constant_heading_robots,
+    det_m_hat_series,
+    heading_period_s,
+)
 from swarm.runlog import FloatArray, RunLog
 from swarm.scenario import (
     BUILTIN,
@@ -19,13 +24,21 @@ SETTLE_M = 0.02
 """Converged: the troop's shape stays this close (m) to its final values."""
 
 
-def heading_period_s(log: RunLog) -> float:
-    """One period of the heading policy: robots turning keep a ripple at this period, so
-    convergence is judged on averages over it (the averaged system of Section 3.5)."""
-    c = log.scenario.control
-    return (
-        1.0 if c.heading == "constant" or c.omega_rad_s == 0 else 2 * math.pi / abs(c.omega_rad_s)
-    )
+RESIDUAL_MPS = 0.05
+"""Converged also means the law is at rest: every robot's |v~| (averaged over the last heading
+period) under this, plus what chasing a moving TARGET needs. A stalled robot — heading
+constant, v~ perpendicular to it — sits still with a large |v~|."""
+
+
+def residual_speed_mps(log: RunLog, period_s: float) -> float:
+    """The largest mean |v~| of any robot over the last ``period_s`` of its telemetry."""
+    worst = 0.0
+    for series in log.telemetry.values():
+        last = [t for t in series if t.t_s >= series[-1].t_s - period_s] if series else []
+        if last:
+            speeds = [math.hypot(*t.v_desired) for t in last]
+            worst = max(worst, sum(speeds) / len(speeds))
+    return worst
 
 
 def moving_average(series: FloatArray, window: int) -> FloatArray:
@@ -161,6 +174,13 @@ def analyze(log: RunLog) -> dict[str, Any]:
     predicted = predicted_relative_positions(formation, s.control.tau_chain, s.control.tau_target)
     pair_m, pair_t, pair = min_pair_distance(log)
     end_s = float(log.t_s[-1])
+    residual = residual_speed_mps(log, period_s)
+    target_speed = math.hypot(s.target.vx_mps, s.target.vy_mps)
+    # A robot keeping pace with TARGET needs |v~| of about 2 |v_T| (averaged M = I/2).
+    residual_ok = residual <= RESIDUAL_MPS + 2.5 * target_speed
+    det_series = det_m_hat_series(log)
+    stalled = constant_heading_robots(det_series) if det_series.size else []
+    shape_settled = t_conv is not None and t_conv <= end_s - period_s
     report: dict[str, Any] = {
         "scenario": s.name,
         "run": log.run,
@@ -176,7 +196,13 @@ def analyze(log: RunLog) -> dict[str, Any]:
             "relative_positions": _labelled(predicted),
             "max_error_m": round(max_coordinate_error(final, predicted), 4),
         },
-        "converged": t_conv is not None and t_conv <= end_s - period_s,
+        "converged": shape_settled and residual_ok and not stalled,
+        "shape_settled": shape_settled,
+        "residual_speed_mps": round(residual, 4),
+        "det_m_hat": {
+            f"R{i + 1}": round(float(np.mean(row)), 4) for i, row in enumerate(det_series)
+        },
+        "cannot_converge": [f"R{i}" for i in stalled],
         "convergence_time_s": None if t_conv is None else round(t_conv, 3),
         "settled_time_s": None if t_still is None else round(t_still, 3),
         "rotation_drift_deg_per_s": round(rotation_drift_deg_per_s(averaged, averaged_t), 4),

@@ -20,7 +20,6 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from swarm.analysis import heading_period_s
 from swarm.runlog import FloatArray, RunLog
 
 BoolArray = npt.NDArray[np.bool_]
@@ -31,6 +30,15 @@ DET_M_HAT_FLAG = 0.01
 
 DET_M_HAT_MAX = 0.25
 """The largest det M^ can be (its trace is 1): uniform turning over whole turns."""
+
+
+def heading_period_s(log: RunLog) -> float:
+    """One period of the heading policy: robots turning keep a ripple at this period, so
+    convergence is judged on averages over it (the averaged system of Section 3.5)."""
+    c = log.scenario.control
+    return (
+        1.0 if c.heading == "constant" or c.omega_rad_s == 0 else 2 * math.pi / abs(c.omega_rad_s)
+    )
 
 
 def det_m_hat(theta: FloatArray) -> float:

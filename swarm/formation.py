@@ -8,6 +8,16 @@ vectors make the troop settle exactly there (by the linear theory, eq. 20).
 The linear theory holds only while no repulsion is active, so every robot must end more than
 D = 0.3 m from every other robot and from TARGET: the built-in shapes keep at least
 :data:`MIN_CLEARANCE_M` (0.35 m) and their default sizes at least :data:`DEFAULT_CLEARANCE_M`.
+
+That is a condition on where the troop ends, not on its way there. From fig7's start line the
+way to a shape that wraps round TARGET (circle, triangle, arc) crosses itself: the end robots'
+vectors point across the open gap (an end robot has one chain neighbour, so its d must do the
+other's pull), R8 cuts across R7 and R6 in the first second and passes 0.25 m from TARGET,
+and the rotating heading adds loops of about |v~| / (4 omega). Repulsion then acts for a
+moment (pairs come to ~0.24 m < D, bodies never touch); the averaged system without repulsion
+would bring pairs to 0.16 m. No circle radius (0.8 ... 2 m) or gap direction avoids it
+reliably; the final shape is unaffected (the repulsion is off again long before the end). The
+default line comes straight down and never enters D.
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ def test_designed_shape_is_reached(
     assert report["converged"]
     assert report["missed_commands"] == 0
     # bodies (radius 0.05 m) never touch; on the way to the circle the repulsion does engage
-    # for a moment (pairs come to ~0.24 m < D), see the module docstring of swarm.formation
+    # for a moment (pairs come to ~0.24 m < D), see the docstring of swarm.formation
     assert report["min_pair_distance_m"] > 2 * scenario.body.radius_m
     # every robot kept turning (ccw): det M^ is a quarter in every heading period
     log = read_run([Path(p) for p in report["record_paths"]])
