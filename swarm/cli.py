@@ -472,3 +472,123 @@ def echo(
         pass
     finally:
         session.close()
+
+
+formation_app = typer.Typer(
+    help="Formation vectors for a wanted shape (eq. 23).", no_args_is_help=True
+)
+app.add_typer(formation_app, name="formation")
+
+
+@formation_app.command("design")
+def formation_design(
+    shape: Annotated[
+        str,
+        typer.Argument(
+            help="line, arc, triangle, circle, or a file of "
+            "relative positions (CSV x,y or TOML positions)."
+        ),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Scenario TOML to write.")],
+    n: Annotated[int, typer.Option("-n", help="Robots (built-in shapes).")] = 8,
+    size: Annotated[
+        float | None,
+        typer.Option(
+            help="The shape's size in m (radius, length or side; default keeps 0.4 m clearance)."
+        ),
+    ] = None,
+    base: Annotated[
+        str, typer.Option(help="Scenario to take TARGET, gains and start from.")
+    ] = "fig7",
+    name: Annotated[str | None, typer.Option(help="Name of the new scenario.")] = None,
+) -> None:
+    """Compute fixed formation vectors for SHAPE, write a scenario using them, and print
+    where eq. (24) places the troop relative to TARGET."""
+    from swarm.formation import (
+        SHAPE_SIZE_PARAMETER,
+        builtin_shape,
+        design_scenario,
+        load_shape_file,
+    )
+
+    try:
+        if shape in SHAPE_SIZE_PARAMETER:
+            sizes = {SHAPE_SIZE_PARAMETER[shape]: size} if size is not None else {}
+            wanted = builtin_shape(shape, n, **sizes)
+        else:
+            wanted = load_shape_file(shape)
+        scenario, predicted = design_scenario(
+            wanted, load_scenario(base), name or f"{Path(shape).stem}-{len(wanted)}"
+        )
+        out.write_text(scenario.to_toml(), encoding="utf-8")
+    except (SwarmError, OSError) as exc:
+        raise _fail(str(exc)) from None
+    table = Table(
+        "robot",
+        "wanted x, y (m)",
+        "eq. (24) x, y (m)",
+        "d x, y (static)",
+        title=f"{scenario.name}: troop placement relative to TARGET",
+    )
+    for i, (w, p, d) in enumerate(
+        zip(wanted, predicted, scenario.control.fixed_formation_vectors, strict=True)
+    ):
+        table.add_row(
+            f"R{i + 1}",
+            f"{w[0]:+.3f}, {w[1]:+.3f}",
+            f"{p[0]:+.3f}, {p[1]:+.3f}",
+            f"{d[0]:+.3f}, {d[1]:+.3f}",
+        )
+    console.print(table)
+    console.print(f"wrote {out}; run it with: swarm up --scenario {out}")
+
+
+@app.command()
+def plot(
+    paths: Annotated[list[Path], typer.Argument(help="The run's MCAP file (or its parts).")],
+    out_dir: Annotated[
+        Path, typer.Option("--out-dir", "-o", help="Folder for the figures.")
+    ] = Path("."),
+    formats: Annotated[str, typer.Option(help="Comma-separated: png, svg.")] = "png,svg",
+) -> None:
+    """Draw the run like the paper's figures: trajectories, final formation, time series."""
+    from swarm.plot import plot_run
+
+    try:
+        written = plot_run(read_run(paths), out_dir, tuple(f for f in formats.split(",") if f))
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+    for path in written:
+        console.print(f"wrote {path}")
+
+
+@app.command()
+def export(
+    paths: Annotated[list[Path], typer.Argument(help="The run's MCAP file (or its parts).")],
+    foxglove: Annotated[
+        Path,
+        typer.Option(
+            "--foxglove", help="MCAP file to write, every channel as JSON with a JSON schema."
+        ),
+    ],
+) -> None:
+    """Rewrite a run for Foxglove, which decodes JSON but not msgpack."""
+    from swarm.export import export_foxglove
+
+    try:
+        counts = export_foxglove(paths, foxglove)
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+    console.print(f"wrote {foxglove}: {sum(counts.values())} messages on {len(counts)} channels")
+
+
+@app.command()
+def info(path: Annotated[Path, typer.Argument(help="An MCAP file.")]) -> None:
+    """What an MCAP holds: scenario, run, duration, channels and message counts."""
+    from swarm.info import run_info
+
+    try:
+        about = run_info(path)
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+    console.print_json(json.dumps(about, default=str))

@@ -193,6 +193,14 @@ def triangle(n: int, side_m: float | None = None, rotation_rad: float = 0.0) -> 
     return _fit(unit, side_m, 2.4)
 
 
+SHAPE_SIZE_PARAMETER = {
+    "line": "length_m",
+    "arc": "radius_m",
+    "circle": "radius_m",
+    "triangle": "side_m",
+}
+"""The keyword that sets each built-in shape's size (``swarm formation design --size``)."""
+
 SHAPES: dict[str, Callable[[int], FloatArray]] = {
     "line": line,
     "arc": arc,
