@@ -73,6 +73,8 @@ def run_scenario(
         base = Path(workdir) if workdir is not None else Path(scratch)
         spec = make_spec(chosen, None, base / "runs", realtime=realtime, restart=restart)
         result = run_swarm(spec)
+        if result.interrupted:
+            raise KeyboardInterrupt  # Ctrl-C or SIGTERM stops the caller too, not just this run
         if not result.completed:
             raise RunFailed(result)
         report = analyze(read_run(result.record_paths))
