@@ -213,7 +213,20 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "missed_commands": log.held_commands,
         "malformed_in_log": log.malformed,
         "latency_ms": _latencies(log),
+        "faults_injected": faults_injected(log),
+        "world_counts": world_counts(log),
     }
+    if target_speed > 0:
+        # Section 5: a troop chasing TARGET trails it by an offset proportional to its velocity
+        centroid = final.mean(axis=0)
+        report["moving_target"] = {
+            "velocity_mps": [s.target.vx_mps, s.target.vy_mps],
+            "troop_offset_m": [round(float(c), 4) for c in centroid],
+            "offset_along_velocity_m": round(
+                float(np.dot(centroid, (s.target.vx_mps, s.target.vy_mps)) / target_speed), 4
+            ),
+            "offset_per_speed_s": round(float(np.hypot(*centroid)) / target_speed, 3),
+        }
     obstacle = min_obstacle_distance(log)
     if obstacle is not None:
         report["min_obstacle_distance_m"] = round(obstacle[0], 4)
@@ -228,6 +241,27 @@ def analyze(log: RunLog) -> dict[str, Any]:
             "max_error_rotated_m": round(max_coordinate_error(final, rotate(reference, angle)), 4),
         }
     return report
+
+
+def faults_injected(log: RunLog) -> dict[str, dict[str, int]]:
+    """What the fault plan did, per action and per kind of key (``obs``, ``cmd``, a process)."""
+    out: dict[str, dict[str, int]] = {}
+    for report in log.faults:
+        for item in report.items:
+            where = (
+                item.key.rsplit("/", 1)[-1]
+                if item.key.startswith("robot/") and item.key.count("/") == 2
+                else item.key
+            )
+            per = out.setdefault(item.action, {})
+            per[where] = per.get(where, 0) + 1
+    return out
+
+
+def world_counts(log: RunLog) -> dict[str, int]:
+    """The world's running totals at its last event: held, stale, duplicate and malformed
+    commands, missed real-time periods — what went wrong without being injected."""
+    return dict(log.events[-1].counts) if log.events else {}
 
 
 def _latencies(log: RunLog) -> dict[str, dict[str, float]]:

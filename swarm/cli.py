@@ -6,7 +6,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import msgpack
 import typer
@@ -193,6 +193,7 @@ def analyze_cmd(
         list[Path], typer.Argument(help="The run's MCAP file (or its parts, in order).")
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable report.")] = False,
+    markdown: Annotated[bool, typer.Option("--markdown", help="The report as Markdown.")] = False,
 ) -> None:
     """Check a recorded run against the paper: final formation, eq. (20), collisions."""
     try:
@@ -202,10 +203,77 @@ def analyze_cmd(
     if as_json:
         sys.stdout.write(json.dumps(report, indent=2) + "\n")
         return
+    if markdown:
+        sys.stdout.write(_markdown_report(report))
+        return
     _print_report(report)
 
 
-def _print_report(report: dict[str, object]) -> None:
+def _summary_lines(report: dict[str, Any]) -> list[str]:
+    predicted, paper = report["predicted"], report.get("paper")
+    lines = [
+        f"error against eq. (20): {predicted['max_error_m']} m",
+        f"converged: {report['converged']} (shape settled at {report['convergence_time_s']} s, "
+        f"residual |v~| {report['residual_speed_mps']} m/s)",
+        f"min pair distance: {report['min_pair_distance_m']} m "
+        f"(R{report['min_pair']['robots'][0]}-R{report['min_pair']['robots'][1]} "
+        f"at {report['min_pair']['t_s']} s)",
+        f"missed (held) commands: {report['missed_commands']}",
+    ]
+    if isinstance(paper, dict):
+        lines.insert(
+            1,
+            f"error against the paper (eq. 27): {paper['max_error_m']} m raw, "
+            f"{paper['max_error_rotated_m']} m after rotating "
+            f"{paper['rotation_deg']} deg about TARGET",
+        )
+    if report.get("cannot_converge"):
+        lines.append(f"det M^ near zero (cannot converge): {', '.join(report['cannot_converge'])}")
+    if "min_obstacle_distance_m" in report:
+        lines.append(
+            f"min obstacle distance: {report['min_obstacle_distance_m']} m "
+            f"at {report['min_obstacle_t_s']} s"
+        )
+    if "moving_target" in report:
+        moving = report["moving_target"]
+        lines.append(
+            f"trailing a moving TARGET: offset {moving['troop_offset_m']} m, "
+            f"{moving['offset_per_speed_s']} s x its speed"
+        )
+    if report.get("faults_injected"):
+        lines.append(f"faults injected: {report['faults_injected']}")
+    if report.get("truncated"):
+        lines.append("log truncated (its writer was killed): read up to the cut")
+    return lines
+
+
+def _markdown_report(report: dict[str, Any]) -> str:
+    paper = report.get("paper")
+    head = ["robot", "final x, y (m)", "eq. (20) x, y (m)", "d x, y (static)"]
+    if isinstance(paper, dict):
+        head.append("paper x, y (m)")
+    rows = [
+        f"## {report['scenario']}, run {report['run']}",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for name, pos in report["final"]["relative_positions"].items():
+        cells = [
+            name,
+            _pair(pos),
+            _pair(report["predicted"]["relative_positions"][name]),
+            _pair(report["final"]["formation_vectors"][name]),
+        ]
+        if isinstance(paper, dict):
+            cells.append(_pair(paper["relative_positions"][name]))
+        rows.append("| " + " | ".join(cells) + " |")
+    rows.append("")
+    rows += [f"- {line}" for line in _summary_lines(report)]
+    return "\n".join(rows) + "\n"
+
+
+def _print_report(report: dict[str, Any]) -> None:
     final = report["final"]
     predicted = report["predicted"]
     assert isinstance(final, dict) and isinstance(predicted, dict)
@@ -229,24 +297,7 @@ def _print_report(report: dict[str, object]) -> None:
             row.append(_pair(paper["relative_positions"][name]))
         table.add_row(*row)
     console.print(table)
-    lines = [
-        f"error against eq. (20): {predicted['max_error_m']} m",
-        f"converged: {report['converged']} (at {report['convergence_time_s']} s)",
-        f"min pair distance: {report['min_pair_distance_m']} m",
-        f"missed (held) commands: {report['missed_commands']}",
-    ]
-    if isinstance(paper, dict):
-        lines.insert(
-            1,
-            f"error against the paper (eq. 27): {paper['max_error_m']} m raw, "
-            f"{paper['max_error_rotated_m']} m after rotating "
-            f"{paper['rotation_deg']} deg about TARGET",
-        )
-    if "min_obstacle_distance_m" in report:
-        lines.append(f"min obstacle distance: {report['min_obstacle_distance_m']} m")
-    if report.get("truncated"):
-        lines.append("log truncated (its writer was killed): read up to the cut")
-    for line in lines:
+    for line in _summary_lines(report):
         console.print(line, highlight=False)
 
 
