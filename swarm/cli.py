@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -12,7 +13,6 @@ import msgpack
 import typer
 import zenoh
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from swarm import __version__, keys
@@ -20,7 +20,7 @@ from swarm.analysis import analyze
 from swarm.bus import BusConfig, open_session
 from swarm.errors import SwarmError
 from swarm.faults import FaultPlan, load_plan, parse_duration_s, plan_from_dict
-from swarm.launch import make_spec, run_swarm
+from swarm.launch import Supervisor, make_spec, run_swarm
 from swarm.runlog import read_run
 from swarm.scenario import BUILTIN, load_scenario
 from swarm.sweep import Cell, run_sweep, summarize
@@ -72,6 +72,40 @@ def fault_flags_plan(
     if seed is not None:
         data["seed"] = seed
     return plan_from_dict(data, "command line")
+
+
+def _live_view(n: int, duration_s: float, run: str) -> Callable[[Supervisor], None]:
+    """The dashboard on a terminal (redrawn 4 times a second), a plain line every 2 s in a log."""
+    from rich.live import Live
+
+    from swarm.dashboard import DashboardFeed, plain_line, render
+
+    feed: list[DashboardFeed] = []
+    live = (
+        Live(console=console, auto_refresh=False, transient=False) if console.is_terminal else None
+    )
+    last = [0.0]
+
+    def tick(supervisor: Supervisor) -> None:
+        if not feed:
+            if supervisor.session is None or supervisor.watch is None:
+                return
+            feed.append(DashboardFeed(supervisor.session, run, n, duration_s, supervisor.watch))
+            if live is not None:
+                live.start()
+        now = time.monotonic()
+        if now - last[0] < (0.25 if live is not None else 2.0):
+            return
+        last[0] = now
+        snap = feed[0].snapshot()
+        if live is not None:
+            live.update(render(snap), refresh=True)
+            if snap.sim_s >= duration_s - 1e-9 or supervisor.world.poll() is not None:
+                live.stop()
+        else:
+            console.print(plain_line(snap), highlight=False)
+
+    return tick
 
 
 @app.command()
@@ -126,20 +160,12 @@ def up(
         mode = "real time" if realtime else "lockstep"
         console.print(
             f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
-            f"{chosen.duration_s:g} s simulated ({mode}), {chosen.n + 2} processes, "
-            f"bus {spec.listen_endpoint}"
+            f"{chosen.duration_s:g} s simulated ({mode}), {chosen.n + 2} processes"
         )
-    show = not quiet and console.is_terminal
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed:.1f}/{task.total:.1f} s sim"),
-        TimeElapsedColumn(),
-        console=console,
-        disable=not show,
-    ) as progress:
-        task = progress.add_task("simulating", total=chosen.duration_s)
-        result = run_swarm(spec, lambda t: progress.update(task, completed=t))
+        console.print(f"bus {spec.listen_endpoint}", highlight=False)
+    result = run_swarm(
+        spec, monitor=None if quiet else _live_view(chosen.n, chosen.duration_s, spec.run)
+    )
     for line in result.restarts:
         err.print(f"note: {line}", highlight=False)
     if result.failures:

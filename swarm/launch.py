@@ -201,6 +201,14 @@ class Supervisor:
         self._event_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
         self._sim_moved_at = time.monotonic()
 
+    @property
+    def session(self) -> zenoh.Session | None:
+        return self._session
+
+    @property
+    def watch(self) -> LivelinessWatch | None:
+        return self._watch
+
     def _env(self) -> dict[str, str]:
         env = dict(os.environ)
         env[PARENT_PID_ENV] = str(os.getpid())
