@@ -18,8 +18,8 @@ import importlib.metadata
 import logging
 
 import swarm
-from recorder import scene_schema
-from recorder.scene import encode_scene, scene_update
+from swarm import scene_schema
+from swarm.scene import encode_scene, scene_update
 from recorder.writer import McapLog, valid_time_ns
 from swarm import keys
 from swarm.errors import MessageError

@@ -18,11 +18,11 @@ from rich.table import Table
 from swarm import __version__, keys
 from swarm.analysis import analyze
 from swarm.bus import BusConfig, open_session
-from swarm.errors import SwarmError
+from swarm.errors import LaunchError, SwarmError
 from swarm.faults import FaultPlan, load_plan, parse_duration_s, plan_from_dict
-from swarm.launch import Supervisor, make_spec, run_swarm
+from swarm.launch import Supervisor, make_spec, port_is_free, run_swarm
 from swarm.runlog import read_run
-from swarm.scenario import BUILTIN, load_scenario
+from swarm.scenario import BUILTIN, Scenario, load_scenario
 from swarm.sweep import Cell, run_sweep, summarize
 
 app = typer.Typer(
@@ -74,13 +74,19 @@ def fault_flags_plan(
     return plan_from_dict(data, "command line")
 
 
-def _live_view(n: int, duration_s: float, run: str) -> Callable[[Supervisor], None]:
-    """The dashboard on a terminal (redrawn 4 times a second), a plain line every 2 s in a log."""
+def _live_view(
+    scenario: Scenario, run: str, quiet: bool, foxglove_port: int | None
+) -> tuple[Callable[[Supervisor], None], Callable[[], None]]:
+    """The dashboard on a terminal (redrawn 4 times a second), a plain line every 2 s in a
+    log, nothing with --quiet; and the Foxglove live scene when asked. Returns the per-poll
+    hook for run_swarm and a function that stops what it started."""
     from rich.live import Live
 
     from swarm.dashboard import DashboardFeed, plain_line, render
 
+    n, duration_s = scenario.n, scenario.duration_s
     feed: list[DashboardFeed] = []
+    served: list[Any] = []
     live = (
         Live(console=console, auto_refresh=False, transient=False) if console.is_terminal else None
     )
@@ -91,8 +97,17 @@ def _live_view(n: int, duration_s: float, run: str) -> Callable[[Supervisor], No
             if supervisor.session is None or supervisor.watch is None:
                 return
             feed.append(DashboardFeed(supervisor.session, run, n, duration_s, supervisor.watch))
+            if foxglove_port is not None:
+                from swarm.live import FoxgloveLive
+
+                served.append(FoxgloveLive(feed[0], scenario, foxglove_port))
+                console.print(f"foxglove: {served[0].url}", highlight=False, soft_wrap=True)
             if live is not None:
                 live.start()
+        for view in served:
+            view.tick()
+        if quiet:
+            return
         now = time.monotonic()
         if now - last[0] < (0.25 if live is not None else 2.0):
             return
@@ -105,7 +120,13 @@ def _live_view(n: int, duration_s: float, run: str) -> Callable[[Supervisor], No
         else:
             console.print(plain_line(snap), highlight=False)
 
-    return tick
+    def stop() -> None:
+        if live is not None and live.is_started:
+            live.stop()
+        for view in served:
+            view.stop()
+
+    return tick, stop
 
 
 @app.command()
@@ -139,9 +160,15 @@ def up(
     restart: Annotated[
         str, typer.Option(help="Restart crashed robots and recorder: never or on-failure.")
     ] = "never",
+    foxglove: Annotated[
+        bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
+    ] = False,
+    foxglove_port: Annotated[
+        int, typer.Option(help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any).")
+    ] = 8765,
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
 ) -> None:
     """Start the world, the recorder and one process per robot; run the scenario to its end."""
     try:
@@ -154,6 +181,9 @@ def up(
             chosen = chosen.with_faults(load_plan(faults))
         chosen = chosen.with_faults(fault_flags_plan(drop, delay, jitter, on, seed))
         spec = make_spec(chosen, record, runs_dir, run_id, realtime=realtime, restart=restart)
+        if foxglove and foxglove_port and not port_is_free(foxglove_port):
+            raise LaunchError(f"--foxglove-port {foxglove_port}: already in use on 127.0.0.1; "
+                              "pick another (0 takes any free port)")
     except (SwarmError, ValueError) as exc:
         raise _fail(str(exc)) from None
     if not quiet:
@@ -163,9 +193,11 @@ def up(
             f"{chosen.duration_s:g} s simulated ({mode}), {chosen.n + 2} processes"
         )
         console.print(f"bus {spec.listen_endpoint}", highlight=False)
-    result = run_swarm(
-        spec, monitor=None if quiet else _live_view(chosen.n, chosen.duration_s, spec.run)
-    )
+    monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
+    try:
+        result = run_swarm(spec, monitor=monitor)
+    finally:
+        stop_views()
     for line in result.restarts:
         err.print(f"note: {line}", highlight=False)
     if result.failures:

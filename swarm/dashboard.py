@@ -93,12 +93,29 @@ class DashboardFeed:
             with self._lock:
                 self._missed[event.robot] = self._missed.get(event.robot, 0) + 1
 
-    def snapshot(self) -> Snapshot:
-        now = time.monotonic()
+    @property
+    def latest_state(self) -> WorldState | None:
+        return self._last_state
+
+    @property
+    def latest_telemetry(self) -> dict[int, Telemetry]:
+        return self._last_telemetry
+
+    def refresh(self) -> None:
+        """Take the newest world state and telemetry Zenoh kept since the last call."""
         sample = self._state.try_recv()
         if sample is not None:
             with contextlib.suppress(MessageError):
                 self._last_state = decode_world_state(sample.payload.to_bytes())
+        for robot_id, subscriber in self._telemetry.items():
+            got = subscriber.try_recv()
+            if got is not None:
+                with contextlib.suppress(MessageError):
+                    self._last_telemetry[robot_id] = decode_telemetry(got.payload.to_bytes())
+
+    def snapshot(self) -> Snapshot:
+        now = time.monotonic()
+        self.refresh()
         state = self._last_state
         if state is not None:
             mark_t, mark_step = self._step_mark
@@ -107,11 +124,7 @@ class DashboardFeed:
                 self._step_mark = (now, state.step)
         alive = self.watch.alive()
         rows = []
-        for robot_id, subscriber in self._telemetry.items():
-            got = subscriber.try_recv()
-            if got is not None:
-                with contextlib.suppress(MessageError):
-                    self._last_telemetry[robot_id] = decode_telemetry(got.payload.to_bytes())
+        for robot_id in self._telemetry:
             row = RobotRow(robot_id, alive=keys.alive_robot(robot_id) in alive)
             telemetry = self._last_telemetry.get(robot_id)
             if telemetry is not None:

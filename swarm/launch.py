@@ -50,6 +50,15 @@ def free_tcp_port() -> int:
         return int(sock.getsockname()[1])
 
 
+def port_is_free(port: int, host: str = "127.0.0.1") -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
 def new_run_id(scenario_name: str) -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return keys.check_run_id(f"{scenario_name}-{stamp}-{secrets.token_hex(2)}")

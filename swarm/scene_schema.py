@@ -1,7 +1,7 @@
 """The JSON Schema of the ``foxglove.SceneUpdate`` messages on ``/scene``.
 
 Written from Foxglove's documented field names; it describes exactly what
-:func:`recorder.scene.scene_update` emits (every field present, empty arrays for the primitive
+:func:`swarm.scene.scene_update` emits (every field present, empty arrays for the primitive
 kinds we do not use), so Foxglove can list the fields and other tools can validate a message.
 """
 

@@ -19,9 +19,9 @@ import json
 import math
 from typing import Any
 
-from recorder.scene_schema import LINE_STRIP
 from swarm.messages import RobotPose, WorldState
 from swarm.scenario import Obstacle, Scenario
+from swarm.scene_schema import LINE_STRIP
 
 FRAME_ID = "world"
 ROBOT_HEIGHT_M = 0.05

@@ -1,0 +1,89 @@
+"""swarm up --foxglove: a Foxglove WebSocket client receives scenes that match world/state."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import websockets
+
+from swarm.launch import free_tcp_port
+from swarm.runlog import read_run
+from tests.e2e.helpers import swarm_up
+
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+
+
+async def _receive_scenes(url: str, count: int, timeout_s: float) -> list[dict[str, Any]]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            ws = await websockets.connect(url, subprotocols=SUBPROTOCOLS)  # type: ignore[arg-type]
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.2)
+    scenes: list[dict[str, Any]] = []
+    async with ws:
+        while len(scenes) < count:
+            frame = await asyncio.wait_for(ws.recv(), max(0.1, deadline - time.monotonic()))
+            if isinstance(frame, str):
+                message = json.loads(frame)
+                if message.get("op") == "advertise":
+                    ids = [c["id"] for c in message["channels"] if c["topic"] == "/scene"]
+                    assert [
+                        c["schemaName"] for c in message["channels"] if c["topic"] == "/scene"
+                    ] == ["foxglove.SceneUpdate"]
+                    await ws.send(
+                        json.dumps(
+                            {"op": "subscribe", "subscriptions": [{"id": 7, "channelId": ids[0]}]}
+                        )
+                    )
+            elif frame[0] == 0x01:  # message data: opcode, subscription id, log time, payload
+                (subscription,) = struct.unpack_from("<I", frame, 1)
+                assert subscription == 7
+                scenes.append(json.loads(frame[13:]))
+    return scenes
+
+
+def test_foxglove_client_sees_the_world(tmp_path: Path, run_id: str) -> None:
+    port = free_tcp_port()
+    scenes: list[dict[str, Any]] = []
+
+    def client() -> None:
+        scenes.extend(asyncio.run(_receive_scenes(f"ws://127.0.0.1:{port}", 20, 60.0)))
+
+    reader = threading.Thread(target=client, daemon=True)
+    reader.start()
+    code, output, _ = swarm_up(
+        tmp_path, run_id, "--duration", "15", "--foxglove", "--foxglove-port", str(port)
+    )
+    reader.join(timeout=5)
+    assert code == 0, output
+    assert len(scenes) == 20
+    from swarm.runlog import read_run
+
+    log = read_run(tmp_path / f"{run_id}.mcap")
+    index = {round(float(t), 6): k for k, t in enumerate(log.t_s)}
+    checked = 0
+    for scene in scenes:
+        robots = {e["id"]: e for e in scene["entities"] if e["id"].startswith("robot/")}
+        assert len(robots) == 8
+        stamp = robots["robot/1"]["timestamp"]
+        t = round(stamp["sec"] + stamp["nsec"] / 1e9, 6)
+        k = index.get(t)
+        if k is None:
+            continue
+        for i in range(1, 9):
+            body = robots[f"robot/{i}"]["cylinders"][0]["pose"]["position"]
+            assert abs(body["x"] - log.poses[i - 1, k, 0]) < 1e-9
+            assert abs(body["y"] - log.poses[i - 1, k, 1]) < 1e-9
+        checked += 1
+        assert any(e["id"] == "vectors/1" for e in scene["entities"])
+    assert checked >= 10
