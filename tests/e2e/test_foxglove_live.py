@@ -67,7 +67,6 @@ def test_foxglove_client_sees_the_world(tmp_path: Path, run_id: str) -> None:
     reader.join(timeout=5)
     assert code == 0, output
     assert len(scenes) == 20
-    from swarm.runlog import read_run
 
     log = read_run(tmp_path / f"{run_id}.mcap")
     index = {round(float(t), 6): k for k, t in enumerate(log.t_s)}
