@@ -35,6 +35,8 @@ class BusConfig:
     listen: tuple[str, ...] = (LOOPBACK_ANY_PORT,)
     config_file: str | None = None
     extra_json5: dict[str, str] = field(default_factory=dict)
+    must_connect: bool = False
+    """Fail at open when a connect endpoint cannot be reached (tools), instead of retrying."""
 
     def to_args(self) -> list[str]:
         """Command-line arguments that rebuild this config in a child (see add_bus_arguments)."""
@@ -58,6 +60,9 @@ class BusConfig:
                 config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
             if self.mode != "client":
                 config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+            if self.must_connect:
+                config.insert_json5("connect/exit_on_failure", "true")
+                config.insert_json5("connect/timeout_ms", "3000")
             for path, value in self.extra_json5.items():
                 config.insert_json5(path, value)
         except zenoh.ZError as exc:

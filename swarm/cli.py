@@ -498,9 +498,10 @@ def _bus_session(connect: list[str]) -> zenoh.Session:
     if not connect:
         raise _fail("give the bus to join with --connect tcp/HOST:PORT (swarm up prints it)")
     try:
-        return open_session(BusConfig(connect=tuple(connect)))
-    except SwarmError as exc:
-        raise _fail(str(exc)) from None
+        return open_session(BusConfig(connect=tuple(connect), must_connect=True))
+    except SwarmError:
+        raise _fail(f"cannot reach the bus at {', '.join(connect)}: is a swarm running there "
+                    "(swarm up prints its bus endpoint)?") from None
 
 
 @app.command("ls")
