@@ -18,14 +18,13 @@ import importlib.metadata
 import logging
 
 import swarm
-from swarm import scene_schema
-from swarm.scene import encode_scene, scene_update
 from recorder.writer import McapLog, valid_time_ns
-from swarm import keys
+from swarm import keys, scene_schema
 from swarm.errors import MessageError
 from swarm.messages import decode_world_state, peek_wall_ns
 from swarm.process import RateLimitedLog
 from swarm.scenario import Scenario
+from swarm.scene import encode_scene, scene_update
 
 RAW_ENCODING = "msgpack"  # MCAP's registered message encoding for MessagePack
 SCENE_TOPIC = "/scene"

@@ -4,19 +4,19 @@ The recorder writes bus messages as the msgpack bytes that crossed the wire, on 
 channels. Foxglove can show those, but cannot list their fields or plot them by name. This
 rewrites each of them as ``json`` with a ``jsonschema`` schema per kind of message:
 
-========================  ======================  ==========================================
-topic (under swarm/<run>/) schema                 JSON form
-========================  ======================  ==========================================
-``robot/<i>/obs``         ``swarm.Observation``   positions as ``{"x", "y"}`` objects, the
-                                                  encoders as ``{"phi1", "phi2"}``, ``target``
-                                                  left out when it was nil (not in sight)
-``robot/<i>/cmd``         ``swarm.Command``       as on the wire
-``robot/<i>/telemetry``   ``swarm.Telemetry``     ``v_desired``, ``formation`` as ``{"x", "y"}``
-``world/state``           ``swarm.WorldState``    as on the wire
-``world/event``           ``swarm.WorldEvent``    as on the wire
-``faults``                ``swarm.FaultReport``   as on the wire
-anything else (msgpack)   ``swarm.Msgpack``       the map as it is
-========================  ======================  ==========================================
+==========================  =======================  ==============================================
+topic (under swarm/<run>/)  schema                   JSON form
+==========================  =======================  ==============================================
+``robot/<i>/obs``           ``swarm.Observation``    positions as ``{"x", "y"}`` objects, the
+                                                     encoders as ``{"phi1", "phi2"}``, ``target``
+                                                     left out when it was nil (not in sight)
+``robot/<i>/cmd``           ``swarm.Command``        as on the wire
+``robot/<i>/telemetry``     ``swarm.Telemetry``      ``v_desired``, ``formation`` as ``{"x", "y"}``
+``world/state``             ``swarm.WorldState``     as on the wire
+``world/event``             ``swarm.WorldEvent``     as on the wire
+``faults``                  ``swarm.FaultReport``    as on the wire
+anything else (msgpack)     ``swarm.Msgpack``        the map as it is
+==========================  =======================  ==============================================
 
 (Foxglove's JSON Schema reader takes neither arrays of arrays nor ``"type": [..., "null"]``,
 hence the ``{"x", "y"}`` objects and the left-out ``target``.) A payload that is not a valid
@@ -32,6 +32,7 @@ cut; the parts of one run (``run.mcap``, ``run.part2.mcap``, ...) become one fil
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import logging
 import os
@@ -279,7 +280,9 @@ SCHEMAS: dict[str, JsonSchema] = {
 }
 
 
+@functools.cache
 def schema_bytes(name: str) -> bytes:
+    """The schema record's data for ``name`` (one of SCHEMAS)."""
     return json.dumps(SCHEMAS[name], indent=1).encode()
 
 
@@ -381,6 +384,7 @@ class _Output:
     def __init__(self, writer: Writer) -> None:
         self.writer = writer
         self.schemas: dict[tuple[str, str, bytes], int] = {}
+        self.swarm_schemas: dict[str, int] = {}
         self.channels: dict[tuple[str, str, int], int] = {}
         self.counts: Counter[str] = Counter()
 
@@ -391,7 +395,12 @@ class _Output:
         return self.schemas[key]
 
     def swarm_schema(self, name: str) -> int:
-        return self.schema(name, SCHEMA_ENCODING, schema_bytes(name))
+        schema_id = self.swarm_schemas.get(name)
+        if schema_id is None:
+            schema_id = self.swarm_schemas[name] = self.schema(
+                name, SCHEMA_ENCODING, schema_bytes(name)
+            )
+        return schema_id
 
     def channel(self, topic: str, encoding: str, schema_id: int) -> int:
         key = (topic, encoding, schema_id)

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from swarm.errors import SwarmError
 from swarm.runlog import FloatArray, RunLog
@@ -37,7 +38,10 @@ BODY_EVERY_S = 2.0
 HEADING_MARK = 1.6
 """Length of a heading mark, in body radii from the centre (so it shows past the body)."""
 MAX_POINTS = 3000
-"""Samples drawn per line at most (every k-th step), which keeps the SVG files small."""
+"""Samples drawn per line at most, which keeps the SVG files small: paths take every k-th
+step, time series each bucket's extremes (:func:`extremes`)."""
+FIELD_WIDTH_IN = 7.5
+"""Width of the trajectory and formation figures (in); their height follows the field."""
 WHEEL_LINEAR_RAD_S = 10.0
 """The wheel-speed panels are linear within +- this (rad/s) and logarithmic beyond."""
 TARGET_COLOR = "#d62728"
@@ -75,6 +79,26 @@ def robot_colors(n: int) -> list[tuple[float, float, float, float]]:
 
 def _stride(count: int) -> int:
     return max(1, math.ceil(count / MAX_POINTS))
+
+
+def extremes(values: FloatArray, max_points: int = MAX_POINTS) -> npt.NDArray[np.intp]:
+    """Indices of ``values`` (1-D) to draw at most about ``max_points`` of them without losing
+    a peak: the minimum and the maximum of every bucket of consecutive samples, in order, and
+    the first and last sample. (Plain striding would alias a chattering signal away.)"""
+    count = len(values)
+    buckets = max(1, max_points // 2)
+    if count <= max_points:
+        return np.arange(count)
+    size = math.ceil(count / buckets)
+    whole = (count // size) * size
+    grid = values[:whole].reshape(-1, size)
+    base = np.arange(grid.shape[0]) * size
+    picks = [base + np.argmin(grid, axis=1), base + np.argmax(grid, axis=1)]
+    if whole < count:
+        tail = values[whole:]
+        picks.append(np.array([whole + int(np.argmin(tail)), whole + int(np.argmax(tail))]))
+    picks.append(np.array([0, count - 1]))
+    return np.unique(np.concatenate(picks))
 
 
 def _series(log: RunLog) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -176,8 +200,11 @@ def _draw_target(ax: Axes, target: FloatArray, moving: bool) -> None:
     )
 
 
-def _frame(ax: Axes, points: FloatArray, log: RunLog, margin_m: float = 0.35) -> None:
-    """Equal-aspect axes in metres around ``points`` (k x 2) and every obstacle."""
+def _frame(
+    fig: Figure, ax: Axes, points: FloatArray, log: RunLog, margin_m: float = 0.35
+) -> None:
+    """Equal-aspect axes in metres around ``points`` (k x 2) and every obstacle; the figure
+    takes the field's proportions so that little of it is blank."""
     boxes = [points.min(axis=0), points.max(axis=0)]
     lo, hi = boxes[0].copy(), boxes[1].copy()
     for o in log.scenario.obstacles:
@@ -185,6 +212,9 @@ def _frame(ax: Axes, points: FloatArray, log: RunLog, margin_m: float = 0.35) ->
         hi = np.maximum(hi, [o.x + o.radius_m, o.y + o.radius_m])
     ax.set_xlim(lo[0] - margin_m, hi[0] + margin_m)
     ax.set_ylim(lo[1] - margin_m, hi[1] + margin_m)
+    width_m, height_m = hi - lo + 2 * margin_m
+    width_in = FIELD_WIDTH_IN
+    fig.set_size_inches(width_in, min(max(width_in * height_m / width_m + 0.9, 4.0), 10.0))
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -197,7 +227,7 @@ def _trajectories(log: RunLog) -> Figure:
     radius = log.scenario.body.radius_m
     colors = robot_colors(n)
     moving = bool(np.ptp(target, axis=0).max() > 1e-9)
-    fig = _new_figure(7.5, 7.0)
+    fig = _new_figure(FIELD_WIDTH_IN, FIELD_WIDTH_IN)
     ax = fig.add_subplot()
     _draw_obstacles(ax, log)
     marks = np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, BODY_EVERY_S))
@@ -226,7 +256,7 @@ def _trajectories(log: RunLog) -> Figure:
         )
     _draw_target(ax, target, moving)
     everything = np.vstack([poses[:, :, :2].reshape(-1, 2), target])
-    _frame(ax, everything, log)
+    _frame(fig, ax, everything, log)
     ax.set_title(
         _title(log, f"trajectories, 0-{t[-1]:.0f} s (bodies every {BODY_EVERY_S:g} s)"),
         fontsize=11,
@@ -242,7 +272,7 @@ def _formation(log: RunLog) -> Figure:
     final = poses[:, -1]
     start = poses[:, 0]
     goal = target[-1]
-    fig = _new_figure(7.5, 7.0)
+    fig = _new_figure(FIELD_WIDTH_IN, FIELD_WIDTH_IN)
     ax = fig.add_subplot()
     _draw_obstacles(ax, log)
     ax.plot(
@@ -289,7 +319,7 @@ def _formation(log: RunLog) -> Figure:
         )
     _draw_target(ax, target[-1:], moving=False)
     everything = np.vstack([final[:, :2], start[:, :2], goal[None]])
-    _frame(ax, everything, log)
+    _frame(fig, ax, everything, log)
     ax.legend(loc="best", fontsize=8, framealpha=0.9)
     ax.set_title(_title(log, f"final formation at t = {t[-1]:.1f} s"), fontsize=11)
     return fig
@@ -302,7 +332,6 @@ def _timeseries(log: RunLog) -> Figure:
     relative = poses[:, :, :2] - target[None, :, :]
     distance = np.hypot(relative[..., 0], relative[..., 1])
     error = np.hypot(*(relative - relative[:, -1:, :]).transpose(2, 0, 1))
-    k = _stride(len(t))
     fig = _new_figure(9.0, 10.0)
     axes = fig.subplots(4, 1, sharex=True)
     panels: Sequence[tuple[FloatArray, str]] = (
@@ -313,7 +342,8 @@ def _timeseries(log: RunLog) -> Figure:
     )
     for ax, (values, label) in zip(axes, panels, strict=True):
         for i in range(n):
-            ax.plot(t[::k], values[i, ::k], color=colors[i], lw=0.9, label=f"R{i + 1}")
+            keep = extremes(values[i])
+            ax.plot(t[keep], values[i, keep], color=colors[i], lw=0.9, label=f"R{i + 1}")
         ax.set_ylabel(label)
         ax.grid(True, lw=0.4, alpha=0.5)
     for ax in axes[2:]:
@@ -379,7 +409,7 @@ def plot_run(
         for fmt in formats:
             path = out_dir / f"{name}-{figure}.{fmt}"
             try:
-                fig.savefig(path, format=fmt, dpi=dpi)
+                fig.savefig(path, format=fmt, dpi=dpi, bbox_inches="tight", pad_inches=0.12)
             except OSError as exc:
                 raise SwarmError(f"{path}: cannot write: {exc.strerror}") from None
             written.append(path)

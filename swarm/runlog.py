@@ -8,18 +8,16 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata
-from mcap.stream_reader import StreamReader
 
 from swarm import keys
 from swarm.errors import LogError, MessageError, ScenarioError
+from swarm.mcapfile import McapRecords, check_mcap
 from swarm.messages import (
     FaultReport,
     Telemetry,
@@ -70,35 +68,6 @@ class RunLog:
         return {keys.relative(self.run, topic): s.count for topic, s in sorted(self.topics.items())}
 
 
-class _FileRecords:
-    """Every record of one file; a truncated tail (killed writer) ends the iteration and sets
-    ``truncated`` instead of raising."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.truncated = False
-
-    def __iter__(self) -> Iterator[object]:
-        try:
-            with self.path.open("rb") as stream:
-                try:
-                    yield from StreamReader(stream, record_size_limit=1 << 30).records
-                except (McapError, EOFError, ValueError):
-                    self.truncated = True
-        except OSError as exc:
-            raise LogError(f"{self.path}: cannot read: {exc.strerror}") from None
-
-
-def _is_mcap(path: Path) -> None:
-    try:
-        with path.open("rb") as stream:
-            head = stream.read(8)
-    except OSError as exc:
-        raise LogError(f"{path}: cannot open: {exc.strerror}") from None
-    if head[:5] != b"\x89MCAP":
-        raise LogError(f"{path}: not an MCAP file")
-
-
 def run_parts(path: Path) -> list[Path]:
     """``run.mcap`` and the parts a restarted recorder wrote beside it (``run.part2.mcap``...)."""
     parts = [path]
@@ -115,9 +84,7 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
         run_parts(Path(paths)) if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
     )
     for path in path_list:
-        if not path.exists():
-            raise LogError(f"{path}: no such file")
-        _is_mcap(path)
+        check_mcap(path)
 
     channels: dict[int, str] = {}
     metadata: dict[str, dict[str, str]] = {}
@@ -139,7 +106,7 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
     truncated = False
     for path in path_list:
         channels = {}
-        records = _FileRecords(path)
+        records = McapRecords(path)
         for record in records:
             if isinstance(record, Channel):
                 channels[record.id] = record.topic

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from recorder import scene_schema
+from swarm import scene_schema
 from swarm.errors import LogError
 from swarm.info import run_info
 from swarm.mcapfile import MAGIC

@@ -6,10 +6,11 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from swarm import keys
 from swarm.runlog import read_run
-from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, write_run_log
+from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, cut_file, write_run_log
 
 
 def test_read_run_reads_the_fixture(fig7_run: FixtureRun) -> None:
@@ -52,3 +53,13 @@ def test_options_leave_out_obs_and_cmd(tmp_path: Path) -> None:
     assert counts["world/state"] == 21
     # fig11's TARGET moves: the fixture's world moves it too
     assert log.target[-1, 0] < log.target[0, 0]
+
+
+@pytest.mark.parametrize("fraction", [0.3, 0.6, 0.9])
+def test_read_run_reads_a_cut_file_up_to_the_cut(tmp_path: Path, fraction: float) -> None:
+    whole = tmp_path / "whole.mcap"
+    write_run_log(whole)
+    cut = cut_file(whole, tmp_path / "cut.mcap", fraction)
+    log = read_run(cut)
+    assert log.truncated
+    assert 0 < log.steps[-1] < read_run(whole).steps[-1]
