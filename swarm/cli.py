@@ -23,7 +23,7 @@ from swarm.faults import FaultPlan, load_plan, parse_duration_s, plan_from_dict
 from swarm.launch import Supervisor, make_spec, port_is_free, run_swarm
 from swarm.runlog import read_run
 from swarm.scenario import BUILTIN, Scenario, load_scenario
-from swarm.sweep import Cell, run_sweep, summarize
+from swarm.sweep import DIVERGED_M, Cell, run_sweep, summarize
 
 app = typer.Typer(
     help="Distributed cooperative hunting (Yamaguchi 2003) over Eclipse Zenoh.",
@@ -182,8 +182,10 @@ def up(
         chosen = chosen.with_faults(fault_flags_plan(drop, delay, jitter, on, seed))
         spec = make_spec(chosen, record, runs_dir, run_id, realtime=realtime, restart=restart)
         if foxglove and foxglove_port and not port_is_free(foxglove_port):
-            raise LaunchError(f"--foxglove-port {foxglove_port}: already in use on 127.0.0.1; "
-                              "pick another (0 takes any free port)")
+            raise LaunchError(
+                f"--foxglove-port {foxglove_port}: already in use on 127.0.0.1; "
+                "pick another (0 takes any free port)"
+            )
     except (SwarmError, ValueError) as exc:
         raise _fail(str(exc)) from None
     if not quiet:
@@ -417,21 +419,27 @@ def sweep(
         return
     table = Table(
         "drop",
-        "delay (ms)",
+        "delay each way (ms)",
         "converged",
+        "diverged",
         "mean error (m)",
         "worst error (m)",
         "closest pair (m)",
-        title=f"{scenario}: outcome against loss and delay "
+        title=f"{scenario}: outcome against loss and delay on {on} "
         "(error after the best rotation about TARGET)",
     )
+
+    def error(value: float | None) -> str:
+        return "-" if value is None else (f"{value:.4f}" if value <= DIVERGED_M else "diverged")
+
     for row in rows:
         table.add_row(
             f"{row['drop']:g}",
             f"{row['delay_ms']:g}",
             f"{row['converged']}/{row['runs']}",
-            str(row["mean_error_m"]),
-            str(row["max_error_m"]),
+            f"{row['diverged']}/{row['runs']}",
+            error(row["mean_error_m"]),
+            error(row["max_error_m"]),
             str(row["min_pair_m"]),
         )
     console.print(table)
@@ -500,8 +508,10 @@ def _bus_session(connect: list[str]) -> zenoh.Session:
     try:
         return open_session(BusConfig(connect=tuple(connect), must_connect=True))
     except SwarmError:
-        raise _fail(f"cannot reach the bus at {', '.join(connect)}: is a swarm running there "
-                    "(swarm up prints its bus endpoint)?") from None
+        raise _fail(
+            f"cannot reach the bus at {', '.join(connect)}: is a swarm running there "
+            "(swarm up prints its bus endpoint)?"
+        ) from None
 
 
 @app.command("ls")

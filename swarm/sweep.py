@@ -17,6 +17,10 @@ from swarm.scenario import load_scenario
 from swarm.testing import RunFailed, run_scenario
 
 
+DIVERGED_M = 1.0
+"""A run whose final arc is this far (m) from the paper's has not captured TARGET at all."""
+
+
 @dataclass(frozen=True)
 class Cell:
     drop: float
@@ -97,6 +101,7 @@ def summarize(cells: list[Cell]) -> list[dict[str, Any]]:
                 "mean_error_m": round(float(np.mean(errors)), 4) if errors else None,
                 "max_error_m": round(float(np.max(errors)), 4) if errors else None,
                 "min_pair_m": round(float(np.min(pairs)), 4) if pairs else None,
+                "diverged": sum(c.error_m is not None and c.error_m > DIVERGED_M for c in group),
                 "failed": sum(bool(c.failed) for c in group),
             }
         )
