@@ -200,9 +200,7 @@ def _draw_target(ax: Axes, target: FloatArray, moving: bool) -> None:
     )
 
 
-def _frame(
-    fig: Figure, ax: Axes, points: FloatArray, log: RunLog, margin_m: float = 0.35
-) -> None:
+def _frame(fig: Figure, ax: Axes, points: FloatArray, log: RunLog, margin_m: float = 0.35) -> None:
     """Equal-aspect axes in metres around ``points`` (k x 2) and every obstacle; the figure
     takes the field's proportions so that little of it is blank."""
     boxes = [points.min(axis=0), points.max(axis=0)]

@@ -16,7 +16,6 @@ from swarm.faults import plan_from_dict
 from swarm.scenario import load_scenario
 from swarm.testing import RunFailed, run_scenario
 
-
 DIVERGED_M = 1.0
 """A run whose final arc is this far (m) from the paper's has not captured TARGET at all."""
 
