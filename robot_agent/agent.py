@@ -20,7 +20,13 @@ from swarm.bus import (
 )
 from swarm.errors import MessageError, SwarmError
 from swarm.messages import decode_observation
-from swarm.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
+from swarm.process import (
+    RateLimitedLog,
+    add_run_arguments,
+    bind_to_parent,
+    setup_logging,
+    stop_event,
+)
 from swarm.scenario import load_scenario
 
 
@@ -84,17 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m robot_agent", description="One robot of a swarm run."
     )
-    parser.add_argument("--run", required=True, help="run id (the key prefix swarm/<run>/)")
-    parser.add_argument("--id", type=int, required=True, help="this robot's id, 1..n")
-    parser.add_argument("--scenario", default="fig7", help="built-in name or TOML file")
-    parser.add_argument(
-        "--await",
-        dest="await_roles",
-        action="append",
-        default=[],
-        metavar="ROLE",
-        help="declare liveliness only once ROLE is alive (world, recorder); repeatable",
+    add_run_arguments(
+        parser, "declare liveliness only once ROLE is alive (world, recorder); repeatable"
     )
+    parser.add_argument("--id", type=int, required=True, help="this robot's id, 1..n")
     parser.add_argument(
         "--watchdog-s",
         type=float,
@@ -103,7 +102,6 @@ def main(argv: list[str] | None = None) -> int:
         help="command zero wheel speed after S seconds without a fresh observation (0: off; "
         "for real-time runs, where lockstep's world-side hold limit does not apply)",
     )
-    parser.add_argument("--start-timeout", type=float, default=30.0, metavar="S")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     log = setup_logging(f"robot{args.id}")

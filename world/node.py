@@ -40,7 +40,13 @@ from swarm.messages import (
     decode_command,
     wall_ns,
 )
-from swarm.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
+from swarm.process import (
+    RateLimitedLog,
+    add_run_arguments,
+    bind_to_parent,
+    setup_logging,
+    stop_event,
+)
 from swarm.scenario import Scenario, load_scenario
 from world.delayline import DelayLine
 from world.sim import WorldSim
@@ -394,21 +400,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m world", description="The simulated world of a swarm run."
     )
-    parser.add_argument("--run", required=True)
-    parser.add_argument("--scenario", default="fig7", help="built-in name or TOML file")
-    parser.add_argument(
-        "--await",
-        dest="await_roles",
-        action="append",
-        default=[],
-        metavar="ROLE",
-        help="step only while ROLE is alive, besides every "
-        "robot at the start (e.g. recorder); repeatable",
+    add_run_arguments(
+        parser,
+        "step only while ROLE is alive, besides every robot at the start "
+        "(e.g. recorder); repeatable",
     )
     parser.add_argument(
         "--realtime", action="store_true", help="integrate on the wall clock instead of in lockstep"
     )
-    parser.add_argument("--start-timeout", type=float, default=30.0, metavar="S")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     log = setup_logging("world")
