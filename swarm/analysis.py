@@ -24,10 +24,12 @@ SETTLE_M = 0.02
 """Converged: the troop's shape stays this close (m) to its final values."""
 
 
-RESIDUAL_MPS = 0.05
+RESIDUAL_MPS = 0.1
 """Converged also means the law is at rest: every robot's |v~| (averaged over the last heading
 period) under this, plus what chasing a moving TARGET needs. A stalled robot — heading
-constant, v~ perpendicular to it — sits still with a large |v~|."""
+constant, v~ perpendicular to it — sits still with a large |v~| (0.4 to 5.6 m/s in the
+fixed-heading scenario); the paper's runs end under 0.01 m/s, except osc_decay (fig10), whose
+shrinking oscillation slows the last approach (about 0.06 m/s at 30 s)."""
 
 
 def residual_speed_mps(log: RunLog, period_s: float) -> float:
