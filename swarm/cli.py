@@ -520,6 +520,9 @@ def list_runs(
         list[str], typer.Option(help="Endpoint of the bus, e.g. tcp/127.0.0.1:7447.")
     ] = [],  # noqa: B006
     wait_s: Annotated[float, typer.Option(help="How long to listen for tokens.")] = 1.0,
+    run: Annotated[
+        str | None, typer.Option(help="Only this run (an error if it is not up).")
+    ] = None,
 ) -> None:
     """Running swarms on the bus and their parts, from their liveliness tokens."""
     session = _bus_session(connect)
@@ -530,12 +533,16 @@ def list_runs(
             if reply.ok is None:
                 continue
             key = str(reply.ok.key_expr)
-            run = key.split("/")[1]
             role = keys.role_of_alive_key(key)
             if role:
-                runs.setdefault(run, []).append(role)
+                runs.setdefault(key.split("/")[1], []).append(role)
     finally:
         session.close()
+    if run is not None:
+        if run not in runs:
+            up = ", ".join(sorted(runs)) or "none"
+            raise _fail(f"no run {run!r} on this bus (runs up: {up})")
+        runs = {run: runs[run]}
     if not runs:
         console.print("no running swarm on this bus")
         return

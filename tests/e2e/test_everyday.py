@@ -24,6 +24,8 @@ def test_ls_and_echo_see_a_live_run(tmp_path: Path, run_id: str) -> None:
         listed = RUNNER.invoke(app, ["ls", "--connect", spec.listen_endpoint])
         assert listed.exit_code == 0, listed.output
         assert run_id in listed.output and "8: 1-8" in listed.output
+        missing = RUNNER.invoke(app, ["ls", "--connect", spec.listen_endpoint, "--run", "nosuch"])
+        assert missing.exit_code == 2 and "no run 'nosuch' on this bus" in missing.output
         echoed = RUNNER.invoke(
             app,
             [
