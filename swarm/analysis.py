@@ -202,7 +202,8 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "shape_settled": shape_settled,
         "residual_speed_mps": round(residual, 4),
         "det_m_hat": {
-            f"R{i + 1}": round(float(np.mean(row)), 4) for i, row in enumerate(det_series)
+            f"R{i + 1}": round(float(np.mean(row)), 4) if row.size else None
+            for i, row in enumerate(det_series)
         },
         "cannot_converge": [f"R{i}" for i in stalled],
         "convergence_time_s": None if t_conv is None else round(t_conv, 3),
