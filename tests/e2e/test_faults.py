@@ -126,3 +126,24 @@ def test_bad_fault_plan_is_one_clear_error_and_starts_nothing(
     assert len(lines) == 1 and message in lines[0], result.output
     assert not (tmp_path / "runs").exists()
     assert not processes_of_run(run_id)
+
+
+def test_partitioned_robots_stop_and_rejoin(tmp_path: Path, run_id: str) -> None:
+    plan = tmp_path / "plan.toml"
+    plan.write_text("[[partitions]]\nrobots = [3, 4]\nfrom_s = 5.0\nuntil_s = 8.0\n")
+    code, output, record = swarm_up(tmp_path, run_id, "--faults", str(plan))
+    assert code == 0, output
+    log = read_run(record)
+    cut = {(item.key, f.t_s) for f in log.faults for item in f.items if item.action == "partition"}
+    # they hear nothing, so they send nothing to cut: only their observations show up
+    assert {key for key, _ in cut} == {"robot/3/obs", "robot/4/obs"}
+    assert min(t for _, t in cut) >= 5.0 and max(t for _, t in cut) < 8.0
+    # cut off for longer than command_hold_s, both are stopped, and move again after
+    stopped = {e.robot: e.t_s for e in log.events if e.kind == "robot_stopped"}
+    assert set(stopped) == {3, 4} and all(5.4 < t < 5.6 for t in stopped.values())
+    k = int(np.searchsorted(log.t_s, 7.0))
+    assert np.all(log.wheels[2:4, k] == 0.0)
+    k = int(np.searchsorted(log.t_s, 9.0))
+    assert np.all(log.wheels[2:4, k] != 0.0)
+    report = analyze_json(record)
+    assert report["converged"] and report["min_pair_distance_m"] > 0.1
