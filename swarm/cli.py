@@ -178,7 +178,7 @@ def up(
         if duration is not None:
             chosen = chosen.with_duration(duration)
         if faults is not None:
-            chosen = chosen.with_faults(load_plan(faults))
+            chosen = chosen.with_faults(load_plan(faults), str(faults))
         chosen = chosen.with_faults(fault_flags_plan(drop, delay, jitter, on, seed))
         spec = make_spec(chosen, record, runs_dir, run_id, realtime=realtime, restart=restart)
         if foxglove and foxglove_port and not port_is_free(foxglove_port):

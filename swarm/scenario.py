@@ -121,10 +121,11 @@ class Scenario:
         theta = self.robots[0].theta
         return replace(self, robots=start_line(n, self.target.x, line_y, theta))
 
-    def with_faults(self, plan: FaultPlan) -> Scenario:
-        """This scenario with ``plan`` added to its own fault plan (plan's seed wins)."""
+    def with_faults(self, plan: FaultPlan, source: str = "fault plan") -> Scenario:
+        """This scenario with ``plan`` added to its own fault plan (plan's seed wins); errors
+        name ``source``."""
         merged = self.faults.merged(plan)
-        merged.check_robots(self.n)
+        merged.check_robots(self.n, source)
         return replace(self, faults=merged)
 
     def with_duration(self, duration_s: float) -> Scenario:
