@@ -132,8 +132,8 @@ def _finish(mcap: McapLog, inbox: Inbox, recording: Recording, log: logging.Logg
 def main(argv: list[str] | None = None) -> int:
     args = _parse_args(argv)
     log = setup_logging("recorder")
-    bind_to_parent()
     stop = stop_event()
+    bind_to_parent(stop)
     started_wall_ns = time.time_ns()
     try:
         keys.check_run_id(args.run)

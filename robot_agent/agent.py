@@ -105,8 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     log = setup_logging(f"robot{args.id}")
-    bind_to_parent()
     stop = stop_event()
+    bind_to_parent(stop)
     try:
         keys.check_run_id(args.run)
         config = RobotConfig.from_scenario(load_scenario(args.scenario), args.id)

@@ -25,8 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--run", required=True)
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
-    bind_to_parent()
     stop = stop_event()
+    bind_to_parent(stop)
     session = open_session(bus_config_from_args(args))
     pong = publisher(session, pong_key(args.run))
 

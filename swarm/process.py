@@ -36,16 +36,26 @@ def stop_event() -> threading.Event:
     return event
 
 
-def bind_to_parent() -> None:
-    """When started by ``swarm up`` (which sets SWARM_PARENT_PID), receive SIGTERM if it dies,
-    so no process of a run outlives its supervisor even after a SIGKILL."""
+def bind_to_parent(stop: threading.Event) -> None:
+    """When started by ``swarm up`` (which sets SWARM_PARENT_PID), stop when it dies, so no
+    process of a run outlives its supervisor even after a SIGKILL: the kernel sends SIGTERM
+    (PR_SET_PDEATHSIG), and a watcher thread sets ``stop`` if we are re-parented anyway (the
+    death signal follows the parent *thread*, and can be missed in a race at start)."""
     parent = os.environ.get(PARENT_PID_ENV)
-    if not parent or not sys.platform.startswith("linux"):
+    if not parent:
         return
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    if os.getppid() != int(parent):  # the parent died before prctl took effect
-        os.kill(os.getpid(), signal.SIGTERM)
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+
+    def watch() -> None:
+        while os.getppid() == int(parent):
+            time.sleep(0.5)
+        stop.set()
+        time.sleep(10.0)  # a clean shutdown has had its chance
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 class RateLimitedLog:

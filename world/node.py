@@ -411,8 +411,8 @@ def main(argv: list[str] | None = None) -> int:
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     log = setup_logging("world")
-    bind_to_parent()
     stop = stop_event()
+    bind_to_parent(stop)
     try:
         keys.check_run_id(args.run)
         scenario = load_scenario(args.scenario)
