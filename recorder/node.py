@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         keys.check_run_id(args.run)
         scenario = load_scenario(args.scenario)
-        bus = bus_config_from_args(args)
+        bus = bus_config_from_args(args, ROLE)
     except (SwarmError, ValueError) as exc:
         log.error("%s", exc)
         return 2

@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         keys.check_run_id(args.run)
         config = RobotConfig.from_scenario(load_scenario(args.scenario), args.id)
-        session = open_session(bus_config_from_args(args))
+        session = open_session(bus_config_from_args(args, f"robot{args.id}"))
     except (SwarmError, ValueError) as exc:
         log.error("%s", exc)
         return 2

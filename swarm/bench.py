@@ -122,7 +122,7 @@ def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
 
 def _robot_rss_mb(supervisor: Supervisor) -> list[float]:
     out = []
-    for robot in supervisor.robots:
+    for robot in supervisor.robots.values():
         try:
             status = Path(f"/proc/{robot.pid}/status").read_text()
         except OSError:

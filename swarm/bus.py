@@ -12,7 +12,8 @@ import json
 import threading
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import zenoh
 
@@ -37,9 +38,17 @@ class BusConfig:
     extra_json5: dict[str, str] = field(default_factory=dict)
     must_connect: bool = False
     """Fail at open when a connect endpoint cannot be reached (tools), instead of retrying."""
+    credentials_file: str | None = None
+    """``user:password`` lines (Zenoh's usrpwd dictionary format); the session authenticates
+    as ``identity`` with the password on that user's line."""
+    tls_dir: str | None = None
+    """``ca.pem`` plus ``<identity>.pem`` / ``<identity>.key``: mutual TLS on tls/ endpoints."""
+    identity: str | None = None
+    """Who this process is on a secured bus: world, recorder, supervisor, router, robot<i>."""
 
     def to_args(self) -> list[str]:
-        """Command-line arguments that rebuild this config in a child (see add_bus_arguments)."""
+        """Command-line arguments that rebuild this config in a child (see add_bus_arguments);
+        the child sets its own identity."""
         args = ["--mode", self.mode]
         for endpoint in self.connect:
             args += ["--connect", endpoint]
@@ -47,7 +56,18 @@ class BusConfig:
             args += ["--listen", endpoint]
         if self.config_file:
             args += ["--zenoh-config", self.config_file]
+        if self.credentials_file:
+            args += ["--credentials", self.credentials_file]
+        if self.tls_dir:
+            args += ["--tls", self.tls_dir]
         return args
+
+    def as_identity(self, identity: str) -> BusConfig:
+        return replace(self, identity=identity)
+
+    @property
+    def secured(self) -> bool:
+        return bool(self.credentials_file or self.tls_dir)
 
     def zenoh_config(self) -> zenoh.Config:
         try:
@@ -63,11 +83,74 @@ class BusConfig:
             if self.must_connect:
                 config.insert_json5("connect/exit_on_failure", "true")
                 config.insert_json5("connect/timeout_ms", "3000")
+            elif self.mode == "client":
+                # A client may start before its router; after that it reconnects on its own.
+                config.insert_json5("connect/timeout_ms", str(CLIENT_CONNECT_TIMEOUT_MS))
+            if self.mode != "router":
+                config.insert_json5("connect/retry", json.dumps(RECONNECT))
+            for path, value in self._security_json5().items():
+                config.insert_json5(path, value)
             for path, value in self.extra_json5.items():
                 config.insert_json5(path, value)
         except zenoh.ZError as exc:
             raise BusError(f"zenoh config: {exc}") from None
         return config
+
+    def _security_json5(self) -> dict[str, str]:
+        if not self.secured:
+            return {}
+        if self.identity is None:
+            raise BusError("a secured bus needs the process's identity")
+        out: dict[str, str] = {}
+        if self.credentials_file:
+            password = read_credentials(self.credentials_file).get(self.identity)
+            if password is None:
+                raise BusError(f"{self.credentials_file}: no line for user {self.identity!r}")
+            out["transport/auth/usrpwd/user"] = json.dumps(self.identity)
+            out["transport/auth/usrpwd/password"] = json.dumps(password)
+        if self.tls_dir:
+            tls = Path(self.tls_dir)
+            files = {
+                "root_ca_certificate": tls / "ca.pem",
+                "connect_certificate": tls / f"{self.identity}.pem",
+                "connect_private_key": tls / f"{self.identity}.key",
+            }
+            for path in files.values():
+                if not path.is_file():
+                    raise BusError(f"{path}: no such file (make them with swarm deploy mtls)")
+            for name, path in files.items():
+                out[f"transport/link/tls/{name}"] = json.dumps(str(path))
+            out["transport/link/tls/enable_mtls"] = "true"
+        # Refused credentials must stop the process at start, never leave it running alone.
+        out["connect/exit_on_failure"] = "true"
+        return out
+
+
+CLIENT_CONNECT_TIMEOUT_MS = 30_000
+RECONNECT = {
+    "period_init_ms": 100,
+    "period_max_ms": 500,
+    "period_increase_factor": 1.5,
+}
+"""Redial a lost router every 0.1-0.5 s, so a restarted router is back within a second."""
+
+
+def read_credentials(path: str) -> dict[str, str]:
+    """``user:password`` per line (blank lines and ``#`` comments allowed)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise BusError(f"{path}: {exc.strerror}") from None
+    out: dict[str, str] = {}
+    for number, line in enumerate(text.splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        user, sep, password = line.partition(":")
+        if not sep or not user or not password:
+            raise BusError(f"{path}:{number}: expected user:password")
+        out[user] = password
+    return out
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
@@ -75,14 +158,23 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
     parser.add_argument("--zenoh-config", default=None, metavar="FILE")
+    parser.add_argument(
+        "--credentials", default=None, metavar="FILE", help="user:password lines (usrpwd auth)"
+    )
+    parser.add_argument(
+        "--tls", default=None, metavar="DIR", help="ca.pem and <identity>.pem/.key (mutual TLS)"
+    )
 
 
-def bus_config_from_args(args: argparse.Namespace) -> BusConfig:
+def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
     return BusConfig(
         mode=args.mode,
         connect=tuple(args.connect),
         listen=tuple(args.listen) or (LOOPBACK_ANY_PORT,),
         config_file=args.zenoh_config,
+        credentials_file=args.credentials,
+        tls_dir=args.tls,
+        identity=identity,
     )
 
 

@@ -20,7 +20,16 @@ from swarm.analysis import analyze
 from swarm.bus import BusConfig, open_session
 from swarm.errors import LaunchError, SwarmError
 from swarm.faults import FaultPlan, load_plan, parse_duration_s, plan_from_dict
-from swarm.launch import Supervisor, make_spec, port_is_free, run_swarm
+from swarm.launch import (
+    Parts,
+    Placement,
+    Supervisor,
+    format_robot_range,
+    make_spec,
+    parse_robot_range,
+    port_is_free,
+    run_swarm,
+)
 from swarm.runlog import read_run
 from swarm.scenario import BUILTIN, Scenario, load_scenario
 from swarm.sweep import DIVERGED_M, Cell, run_sweep, summarize
@@ -115,7 +124,7 @@ def _live_view(
         snap = feed[0].snapshot()
         if live is not None:
             live.update(render(snap), refresh=True)
-            if snap.sim_s >= duration_s - 1e-9 or supervisor.world.poll() is not None:
+            if snap.sim_s >= duration_s - 1e-9 or supervisor.world_done() is not None:
                 live.stop()
         else:
             console.print(plain_line(snap), highlight=False)
@@ -135,8 +144,8 @@ def up(
         int | None, typer.Option("-n", help="Number of robots (default: the scenario's own).")
     ] = None,
     scenario: Annotated[
-        str, typer.Option("--scenario", "-s", help="Built-in name or TOML file.")
-    ] = "fig7",
+        str | None, typer.Option("--scenario", "-s", help="Built-in name or TOML file [fig7].")
+    ] = None,
     record: Annotated[Path | None, typer.Option(help="Where to write the MCAP log.")] = None,
     duration: Annotated[float | None, typer.Option(help="Simulated seconds.")] = None,
     seed: Annotated[
@@ -169,10 +178,93 @@ def up(
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    robots: Annotated[
+        str | None,
+        typer.Option(
+            help="Split over hosts: run only these robots here, e.g. 5-8 or 1,3.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    world: Annotated[
+        bool, typer.Option("--world", help="Run the world here.", rich_help_panel="Several hosts")
+    ] = False,
+    recorder: Annotated[
+        bool,
+        typer.Option("--recorder", help="Run the recorder here.", rich_help_panel="Several hosts"),
+    ] = False,
+    router: Annotated[
+        bool,
+        typer.Option(
+            "--router",
+            help="Run a Zenoh router here (on --listen).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = False,
+    connect: Annotated[
+        list[str],
+        typer.Option(
+            help="Router endpoint this host's processes dial, e.g. tcp/10.0.0.1:7447.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = [],  # noqa: B006
+    listen: Annotated[
+        list[str],
+        typer.Option(
+            help="Where this host's router listens, e.g. tcp/0.0.0.0:7447.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = [],  # noqa: B006
+    router_config: Annotated[
+        Path | None,
+        typer.Option(
+            help="Zenoh config of the router (auth, access control; see deploy/).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    credentials: Annotated[
+        Path | None,
+        typer.Option(
+            help="user:password file: each process signs in as its role.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    tls: Annotated[
+        Path | None,
+        typer.Option(
+            help="Folder with ca.pem and ROLE.pem/.key (mutual TLS).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    inventory: Annotated[
+        Path | None,
+        typer.Option(
+            help="Host inventory TOML: which parts run where (see deploy/).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    host: Annotated[
+        str | None,
+        typer.Option(help="This host's name in --inventory.", rich_help_panel="Several hosts"),
+    ] = None,
 ) -> None:
-    """Start the world, the recorder and one process per robot; run the scenario to its end."""
+    """Start the world, the recorder and one process per robot; run the scenario to its end.
+
+    Split over hosts, each host runs its share (--robots, --world, --recorder, --router, or
+    its entry in --inventory) and every process dials the router (--connect)."""
     try:
-        chosen = load_scenario(scenario)
+        placement: Placement | None = None
+        record_log = True
+        if inventory is not None:
+            from swarm.inventory import load_inventory
+
+            hosts = load_inventory(inventory, n)
+            if host is None:
+                raise LaunchError(f"--inventory needs --host NAME (one of {hosts.hosts()})")
+            placement = hosts.placement(host)
+            scenario = scenario or hosts.scenario
+            run_id = run_id or hosts.run
+            record_log = hosts.records
+        chosen = load_scenario(scenario or "fig7")
         if n is not None:
             chosen = chosen.with_n(n)
         if duration is not None:
@@ -180,7 +272,35 @@ def up(
         if faults is not None:
             chosen = chosen.with_faults(load_plan(faults), str(faults))
         chosen = chosen.with_faults(fault_flags_plan(drop, delay, jitter, on, seed))
-        spec = make_spec(chosen, record, runs_dir, run_id, realtime=realtime, restart=restart)
+        if placement is None and (robots or world or recorder or router or connect):
+            placement = Placement(
+                parts=Parts(
+                    robots=parse_robot_range(robots, chosen.n) if robots else (),
+                    world=world,
+                    recorder=recorder,
+                    router=router,
+                ),
+                connect=tuple(connect),
+                router_listen=tuple(listen),
+                router_config=str(router_config) if router_config else None,
+                credentials_file=str(credentials) if credentials else None,
+                tls_dir=str(tls) if tls else None,
+            )
+        elif placement is None and (credentials or tls or listen or router_config):
+            raise LaunchError(
+                "--credentials, --tls, --listen and --router-config are for a run split over "
+                "hosts (with --connect or --router); on one host the bus stays on loopback"
+            )
+        spec = make_spec(
+            chosen,
+            record,
+            runs_dir,
+            run_id,
+            realtime=realtime,
+            restart=restart,
+            record_log=record_log,
+            placement=placement,
+        )
         if foxglove and foxglove_port and not port_is_free(foxglove_port):
             raise LaunchError(
                 f"--foxglove-port {foxglove_port}: already in use on 127.0.0.1; "
@@ -190,11 +310,15 @@ def up(
         raise _fail(str(exc)) from None
     if not quiet:
         mode = "real time" if realtime else "lockstep"
+        here = spec.here
         console.print(
             f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
-            f"{chosen.duration_s:g} s simulated ({mode}), {chosen.n + 2} processes"
+            f"{chosen.duration_s:g} s simulated ({mode}), {len(here.roles())} processes here"
+            + (f" ({here.describe()})" if spec.distributed else "")
         )
-        console.print(f"bus {spec.listen_endpoint}", highlight=False)
+        bus = spec.bus()
+        shown = ", ".join(bus.connect) if spec.distributed else spec.listen_endpoint
+        console.print(f"bus {shown}", highlight=False)
     monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
     try:
         result = run_swarm(spec, monitor=monitor)
@@ -211,12 +335,35 @@ def up(
         f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
         f"({factor:.2f}x real time)"
     )
-    console.print(f"recorded to {', '.join(map(str, result.record_paths))}")
+    if result.record_paths:
+        console.print(f"recorded to {', '.join(map(str, result.record_paths))}")
     if result.interrupted:
         err.print("interrupted: children stopped, log finished")
         raise typer.Exit(130)
     if not result.completed:
         raise typer.Exit(1)
+
+
+@app.command("router")
+def router_cmd(
+    listen: Annotated[
+        list[str], typer.Option(help="Endpoint to listen on, e.g. tcp/0.0.0.0:7447.")
+    ] = [],  # noqa: B006
+    connect: Annotated[list[str], typer.Option(help="Other routers to link to.")] = [],  # noqa: B006
+    zenoh_config: Annotated[
+        Path | None, typer.Option(help="Zenoh config file (auth, access control; see deploy/).")
+    ] = None,
+) -> None:
+    """A Zenoh router (from the Python binding) for a swarm split over hosts; Ctrl-C stops it."""
+    from swarm.process import setup_logging, stop_event
+    from swarm.router import DEFAULT_LISTEN, router_config, serve
+
+    endpoints = tuple(listen) or (DEFAULT_LISTEN,)
+    config = router_config(endpoints, tuple(connect), str(zenoh_config) if zenoh_config else None)
+    try:
+        serve(config, stop_event(), setup_logging("router"))
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
 
 
 @app.command()
@@ -553,19 +700,9 @@ def list_runs(
             run,
             "up" if "world" in roles else "-",
             "up" if "recorder" in roles else "-",
-            f"{len(robots)}: {_ranges(robots)}" if robots else "-",
+            f"{len(robots)}: {format_robot_range(tuple(robots))}" if robots else "-",
         )
     console.print(table)
-
-
-def _ranges(ids: list[int]) -> str:
-    out: list[str] = []
-    for i in ids:
-        if out and out[-1].split("-")[-1] == str(i - 1):
-            out[-1] = f"{out[-1].split('-')[0]}-{i}"
-        else:
-            out.append(str(i))
-    return ",".join(out)
 
 
 @app.command()

@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     stop = stop_event()
     bind_to_parent(stop)
-    session = open_session(bus_config_from_args(args))
+    session = open_session(bus_config_from_args(args, "echo"))
     pong = publisher(session, pong_key(args.run))
 
     def echo(sample: zenoh.Sample) -> None:

@@ -19,3 +19,7 @@ class LogError(SwarmError):
 
 class LaunchError(SwarmError):
     """A run could not be started or a child process failed."""
+
+
+class InventoryError(SwarmError):
+    """A host inventory file is unreadable or describes an impossible layout."""

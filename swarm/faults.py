@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from swarm.errors import SwarmError
-from swarm.fields import Fields
+from swarm.fields import Fields, read_toml
 
 
 class FaultPlanError(SwarmError):
@@ -297,12 +296,7 @@ def plan_from_dict(data: dict[str, Any], source: str) -> FaultPlan:
 
 def load_plan(path: str | Path) -> FaultPlan:
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise FaultPlanError(f"{path}: cannot read: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise FaultPlanError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, FaultPlanError)
     if "faults" in data and isinstance(data["faults"], dict):
         data = data["faults"]
     return plan_from_dict(data, str(path))

@@ -4,6 +4,8 @@ one line naming the file and the field (``my.toml: control.tua_chain: unknown fi
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 from typing import Any
 
 from swarm.errors import SwarmError
@@ -76,6 +78,16 @@ class Fields:
             raise self.fail(key, f"{value!r} is not one of {', '.join(choices)}")
         return value
 
+    def strings(self, key: str) -> list[str]:
+        """A string or an array of strings, as a list (empty when absent)."""
+        if key not in self.table:
+            return []
+        value = self.raw(key)
+        items = [value] if isinstance(value, str) else value
+        if not isinstance(items, list) or not all(isinstance(v, str) for v in items):
+            raise self.fail(key, f"expected a string or an array of strings, got {value!r}")
+        return items
+
     def table_of(self, key: str) -> Fields:
         sub = self.raw(key) if key in self.table else {}
         return Fields(sub, self._name(key), self.source, self.error)
@@ -94,3 +106,14 @@ class Fields:
         unknown = sorted(set(self.table) - self.used)
         if unknown:
             raise self.fail(unknown[0], "unknown field")
+
+
+def read_toml(path: Path, error: type[SwarmError]) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise error(f"{path}: not a text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None

@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
 
@@ -117,10 +117,67 @@ class Child:
         return "\n".join(text[-lines:])
 
 
+@dataclass(frozen=True)
+class Parts:
+    """Which of a run's processes this host runs (all of them, unless split over hosts)."""
+
+    robots: tuple[int, ...]
+    world: bool = True
+    recorder: bool = True
+    router: bool = False
+
+    @classmethod
+    def everything(cls, n: int) -> Parts:
+        return cls(robots=tuple(range(1, n + 1)))
+
+    def roles(self) -> list[str]:
+        out = ["router"] if self.router else []
+        out += ["world"] if self.world else []
+        out += ["recorder"] if self.recorder else []
+        return out + [keys.alive_robot(i) for i in self.robots]
+
+    def describe(self) -> str:
+        named: list[str] = [r for r in ("router", "world", "recorder") if r in self.roles()]
+        if self.robots:
+            named.append(f"robots {format_robot_range(self.robots)}")
+        return ", ".join(named) or "nothing"
+
+
+def parse_robot_range(text: str, n: int) -> tuple[int, ...]:
+    """``"5-8"``, ``"1,3,5-6"`` or ``"all"`` -> robot ids, each within 1..n."""
+    if text.strip() == "all":
+        return tuple(range(1, n + 1))
+    ids: set[int] = set()
+    for item in text.split(","):
+        low, sep, high = item.strip().partition("-")
+        try:
+            first, last = int(low), int(high) if sep else int(low)
+        except ValueError:
+            raise LaunchError(f"--robots {text!r}: expected ids and ranges like 1-4,7") from None
+        if first > last or first < 1 or last > n:
+            raise LaunchError(f"--robots {text!r}: {item.strip()} is not within 1..{n}")
+        ids.update(range(first, last + 1))
+    return tuple(sorted(ids))
+
+
+def format_robot_range(ids: tuple[int, ...]) -> str:
+    spans: list[str] = []
+    for i in ids:
+        if spans and spans[-1].split("-")[-1] == str(i - 1):
+            spans[-1] = f"{spans[-1].split('-')[0]}-{i}"
+        else:
+            spans.append(str(i))
+    return ",".join(spans)
+
+
 @dataclass
 class RunSpec:
     """What to run: the scenario (already validated, fault plan included), where to record,
-    how to reach the bus, and how to treat crashed children."""
+    how to reach the bus, and how to treat crashed children.
+
+    On one host (``connect`` empty, no router here) the supervisor's session is the hub its
+    children join as peers on ``listen_endpoint``. Split over hosts, every process of this host
+    is a client of the routers at ``connect`` (or of the router this host starts)."""
 
     scenario: Scenario
     run: str
@@ -130,8 +187,66 @@ class RunSpec:
     realtime: bool = False
     restart: str = "never"
     record: bool = True
+    """Whether the run has a recorder (on whichever host): the world waits for it."""
     python: str = sys.executable
     extra_env: dict[str, str] = field(default_factory=dict)
+    placement: Placement | None = None
+    """This host's share of a run split over hosts; None runs everything here."""
+
+    @property
+    def here(self) -> Parts:
+        if self.placement is not None:
+            return self.placement.parts
+        return replace(Parts.everything(self.scenario.n), recorder=self.record)
+
+    @property
+    def distributed(self) -> bool:
+        return self.placement is not None
+
+    @property
+    def host(self) -> str | None:
+        return self.placement.host if self.placement else None
+
+    def bus(self) -> BusConfig:
+        """How this host's processes join the bus."""
+        if self.placement is None:
+            return BusConfig(connect=(self.listen_endpoint,))
+        return self.placement.bus()
+
+
+@dataclass(frozen=True)
+class Placement:
+    """This host's share of a multi-host run: its parts, and how they reach the routers."""
+
+    parts: Parts
+    connect: tuple[str, ...] = ()
+    router_listen: tuple[str, ...] = ()
+    router_config: str | None = None
+    credentials_file: str | None = None
+    tls_dir: str | None = None
+    host: str | None = None
+    """This host's name (inventory): marks its supervisor's fault reports."""
+
+    def bus(self) -> BusConfig:
+        return BusConfig(
+            mode="client",
+            connect=self.connect or tuple(_dialable(e) for e in self.router_listen),
+            credentials_file=self.credentials_file,
+            tls_dir=self.tls_dir,
+        )
+
+    def check(self) -> None:
+        if not self.connect and not self.parts.router:
+            raise LaunchError(
+                "a run split over hosts needs --connect ROUTER_ENDPOINT (or --router here)"
+            )
+        if self.parts.router and not self.router_listen:
+            raise LaunchError("--router needs --listen ENDPOINT (where the other hosts dial)")
+
+
+def _dialable(endpoint: str) -> str:
+    """A listen endpoint on every address (0.0.0.0) is reached here through loopback."""
+    return endpoint.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
 
 
 @dataclass
@@ -168,35 +283,50 @@ def check_events(scenario: Scenario) -> None:
 class Supervisor:
     def __init__(self, spec: RunSpec) -> None:
         self.spec = spec
+        here = spec.here
         spec.run_dir.mkdir(parents=True, exist_ok=True)
-        spec.record_path.parent.mkdir(parents=True, exist_ok=True)
+        if here.recorder:
+            spec.record_path.parent.mkdir(parents=True, exist_ok=True)
         self.scenario_file = spec.run_dir / "scenario.toml"
         self.scenario_file.write_text(spec.scenario.to_toml(), encoding="utf-8")
-        bus = BusConfig(connect=(spec.listen_endpoint,)).to_args()
-        common = ["--run", spec.run, "--scenario", str(self.scenario_file), *bus]
+        common = ["--run", spec.run, "--scenario", str(self.scenario_file), *spec.bus().to_args()]
         logs = spec.run_dir / "logs"
         logs.mkdir(exist_ok=True)
 
-        def child(name: str, module: str, *args: str) -> Child:
+        def child(name: str, module: str, *args: str, run_args: bool = True) -> Child:
             return Child(
                 name,
-                [spec.python, "-m", module, *common, *args],
+                [spec.python, "-m", module, *(common if run_args else []), *args],
                 logs / f"{name.replace(' ', '')}.log",
             )
 
-        self.record_parts = [spec.record_path] if spec.record else []
-        self.recorder = child("recorder", "recorder", "--output", str(spec.record_path))
+        self.record_parts = [spec.record_path] if here.recorder else []
+        self.router: Child | None = None
+        if spec.placement is not None and here.router:
+            router_args = [a for e in spec.placement.router_listen for a in ("--listen", e)]
+            if spec.placement.router_config:
+                router_args += ["--zenoh-config", spec.placement.router_config]
+            self.router = child("router", "swarm.router", *router_args, run_args=False)
+        self.recorder: Child | None = None
+        if here.recorder:
+            self.recorder = child("recorder", "recorder", "--output", str(spec.record_path))
         awaited = ["--await", "recorder"] if spec.record else []
         robot_args = ["--await", "world", *awaited]
         if spec.realtime:
             robot_args += ["--watchdog-s", str(spec.scenario.observation_timeout_s)]
-        self.robots = [
-            child(f"robot {i}", "robot_agent", "--id", str(i), *robot_args)
-            for i in range(1, spec.scenario.n + 1)
+        self.robots = {
+            i: child(f"robot {i}", "robot_agent", "--id", str(i), *robot_args) for i in here.robots
+        }
+        self.world: Child | None = None
+        if here.world:
+            world_args = [*awaited, *(["--realtime"] if spec.realtime else [])]
+            self.world = child("world", "world", *world_args)
+        self.children = [
+            c for c in [self.router, self.recorder, *self.robots.values(), self.world] if c
         ]
-        world_args = [*awaited, *(["--realtime"] if spec.realtime else [])]
-        self.world = child("world", "world", *world_args)
-        self.children = [*([self.recorder] if spec.record else []), *self.robots, self.world]
+        self.fault_source = f"supervisor@{spec.host}" if spec.host else "supervisor"
+        self.world_finished: bool | None = None
+        """Set from the world's ``finished`` event: True if it ran every step."""
         self.restarts: list[str] = []
         self._session: zenoh.Session | None = None
         self._state_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
@@ -224,15 +354,24 @@ class Supervisor:
         env.update(self.spec.extra_env)
         return env
 
-    def child_named(self, target: str) -> Child:
+    def child_named(self, target: str) -> Child | None:
+        """The child a fault plan's target names, or None if it runs on another host."""
         if target == "world":
             return self.world
         if target == "recorder":
             return self.recorder
-        return self.robots[int(target.split("/")[1]) - 1]
+        return self.robots.get(int(target.split("/")[1]))
+
+    def _own_bus(self) -> BusConfig:
+        if self.spec.distributed:
+            return self.spec.bus().as_identity("supervisor")
+        return BusConfig(listen=(self.spec.listen_endpoint,))
 
     def start(self) -> None:
-        self._session = open_session(BusConfig(listen=(self.spec.listen_endpoint,)))
+        env = self._env()
+        if self.router is not None:
+            self.router.start(env)
+        self._session = open_session(self._own_bus())
         self._state_sub = self._session.declare_subscriber(
             keys.world_state(self.spec.run), zenoh.handlers.RingChannel(1)
         )
@@ -241,17 +380,19 @@ class Supervisor:
         self._event_sub = self._session.declare_subscriber(
             keys.world_event(self.spec.run), self._on_world_event
         )
-        env = self._env()
         for c in self.children:
-            c.start(env)
+            if c is not self.router:
+                c.start(env)
 
     def _on_world_event(self, sample: zenoh.Sample) -> None:
         try:
             event = decode_world_event(sample.payload.to_bytes())
         except MessageError:
             return
-        if event.kind == "finished" and "stepping_us" in event.counts:
-            self.stepping_s = event.counts["stepping_us"] / 1e6
+        if event.kind == "finished":
+            self.world_finished = "steps" in event.counts
+            if "stepping_us" in event.counts:
+                self.stepping_s = event.counts["stepping_us"] / 1e6
 
     def poll_sim_time(self) -> float | None:
         """The newest simulated time seen on ``world/state``, or None if nothing new."""
@@ -282,7 +423,7 @@ class Supervisor:
             seq=len(self._reports) + 1,
             step=self.sim_step,
             t_s=self.sim_t_s,
-            source="supervisor",
+            source=self.fault_source,
             items=items,
             wall_ns=wall_ns(),
         )
@@ -331,6 +472,13 @@ class Supervisor:
         for fault in self._reports[self._unrecorded_from :]:
             self._fault_pub.put(fault.encode())
 
+    def world_done(self) -> bool | None:
+        """True once the world has run every step, False if it stopped early, None while it
+        runs. A world on another host is followed through its ``finished`` event."""
+        if self.world is not None:
+            return True if self.world.poll() == 0 else None
+        return self.world_finished
+
     def unexpected_exits(self) -> list[Child]:
         out = []
         for c in self.children:
@@ -342,8 +490,9 @@ class Supervisor:
     def stop(self) -> None:
         """SIGTERM every child (world and robots before the recorder so it records to the
         end), wait, then SIGKILL any group still there."""
-        others = [c for c in [self.world, *self.robots] if c.process is not None]
-        for group in (others, [c for c in [self.recorder] if c.process is not None]):
+        started = [c for c in self.children if c.process is not None]
+        last = [c for c in started if c in (self.recorder, self.router)]
+        for group in ([c for c in started if c not in last], last):
             for c in group:
                 c.expected_exit = True
                 c.signal_group(signal.SIGTERM)
@@ -388,6 +537,9 @@ class _Events:
         out = []
         for event in list(self.pending):
             child = supervisor.child_named(event.target)
+            if child is None:  # another host's supervisor carries it out
+                self.pending.remove(event)
+                continue
             # Lockstep holds simulated time while the recorder is down, so a recorder restart
             # cannot wait for its at_s: it happens as soon as the world is seen waiting.
             held = (
@@ -427,6 +579,7 @@ def run_swarm(
                 monitor(supervisor)
             for event in events.due(supervisor):
                 child = supervisor.child_named(event.target)
+                assert child is not None  # due() keeps only this host's events
                 if event.action == "kill":
                     supervisor.kill(child, f"fault plan: kill at t = {event.at_s} s")
                 elif not child.running():
@@ -440,9 +593,12 @@ def run_swarm(
                     failures.append(f"{child.name} (pid {child.pid}) exited with {code}")
             if failures:
                 break
-            if supervisor.world.poll() == 0:
-                completed = True
-                if on_progress:
+            world_done = supervisor.world_done()
+            if world_done is not None:
+                completed = world_done
+                if not completed:
+                    failures.append("the world stopped before the end of the scenario")
+                elif on_progress:
                     on_progress(spec.scenario.duration_s)
                 break
             time.sleep(poll_s)
@@ -496,10 +652,18 @@ def make_spec(
     realtime: bool = False,
     restart: str = "never",
     record_log: bool = True,
+    placement: Placement | None = None,
 ) -> RunSpec:
     if restart not in RESTART_POLICIES:
         raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
     check_events(scenario)
+    if placement is not None:
+        placement.check()
+        if not run:
+            raise LaunchError(
+                "--run-id is needed when the run is split over hosts: every host must use the "
+                "same one"
+            )
     run_id = keys.check_run_id(run) if run else new_run_id(scenario.name)
     run_dir = runs_dir / run_id
     record_path = record if record is not None else run_dir / f"{scenario.name}.mcap"
@@ -514,4 +678,5 @@ def make_spec(
         realtime=realtime,
         restart=restart,
         record=record_log,
+        placement=placement,
     )

@@ -416,7 +416,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         keys.check_run_id(args.run)
         scenario = load_scenario(args.scenario)
-        session = open_session(bus_config_from_args(args))
+        session = open_session(bus_config_from_args(args, "world"))
     except (SwarmError, ValueError) as exc:
         log.error("%s", exc)
         return 2
