@@ -46,8 +46,10 @@ class RobotAgent:
         self._lock = threading.Lock()
         self._last_fresh = time.monotonic()
         self._stopped_by_watchdog = False
-        self._cmd = publisher(session, keys.robot_cmd(run, robot_id))
-        self._telemetry = publisher(session, keys.robot_telemetry(run, robot_id))
+        # With a watchdog the world runs on the wall clock: drop late messages, never queue them
+        lossy = watchdog_s > 0
+        self._cmd = publisher(session, keys.robot_cmd(run, robot_id), lossy=lossy)
+        self._telemetry = publisher(session, keys.robot_telemetry(run, robot_id), lossy=lossy)
         self._obs = session.declare_subscriber(keys.robot_obs(run, robot_id), self._on_obs)
         if watchdog_s > 0:
             threading.Thread(target=self._watchdog, args=(watchdog_s,), daemon=True).start()

@@ -88,6 +88,9 @@ class BusConfig:
                 config.insert_json5("connect/timeout_ms", str(CLIENT_CONNECT_TIMEOUT_MS))
             if self.mode != "router":
                 config.insert_json5("connect/retry", json.dumps(RECONNECT))
+            if self.mode != "peer":
+                for path, value in ACROSS_HOSTS.items():
+                    config.insert_json5(path, value)
             for path, value in self._security_json5().items():
                 config.insert_json5(path, value)
             for path, value in self.extra_json5.items():
@@ -133,6 +136,14 @@ RECONNECT = {
     "period_increase_factor": 1.5,
 }
 """Redial a lost router every 0.1-0.5 s, so a restarted router is back within a second."""
+
+ACROSS_HOSTS = {
+    "transport/link/tx/lease": "2000",
+    "transport/link/tx/queue/congestion_control/block/wait_before_close": "500000",
+}
+"""Sessions of a run split over hosts (clients and routers) give up on a silent link after
+2 s, and on a link that cannot take a message for 0.5 s: with Zenoh's defaults (10 s, 5 s)
+one unreachable host stalls the router's pipeline, and with it every other host."""
 
 
 def read_credentials(path: str) -> dict[str, str]:
@@ -186,12 +197,17 @@ def open_session(config: BusConfig) -> zenoh.Session:
         raise BusError(f"cannot open zenoh session ({config.mode}): {exc}") from None
 
 
-def publisher(session: zenoh.Session, key: str, *, express: bool = True) -> zenoh.Publisher:
+def publisher(
+    session: zenoh.Session, key: str, *, express: bool = True, lossy: bool = False
+) -> zenoh.Publisher:
     """A publisher that never drops: lockstep waits for every message, and the log must hold
-    them all, so a full queue blocks the sender instead (Zenoh's default drops)."""
-    return session.declare_publisher(
-        key, congestion_control=zenoh.CongestionControl.BLOCK, express=express
-    )
+    them all, so a full queue blocks the sender instead (Zenoh's default drops).
+
+    ``lossy`` (real-time runs) drops instead: a late message is worth nothing on the wall
+    clock, and a message blocked on one congested or cut-off link stalls the router's
+    forwarding to every other host too."""
+    congestion = zenoh.CongestionControl.DROP if lossy else zenoh.CongestionControl.BLOCK
+    return session.declare_publisher(key, congestion_control=congestion, express=express)
 
 
 class LivelinessWatch:
@@ -233,3 +249,11 @@ class LivelinessWatch:
 
     def undeclare(self) -> None:
         self._subscriber.undeclare()
+
+
+def query_scenario_toml(session: zenoh.Session, run: str, timeout_s: float = 2.0) -> str | None:
+    """The run's scenario as its world serves it, or None if no world answers."""
+    for reply in session.get(keys.scenario(run), timeout=timeout_s):
+        if reply.ok is not None:
+            return reply.ok.payload.to_bytes().decode("utf-8", errors="replace")
+    return None

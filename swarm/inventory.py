@@ -9,6 +9,7 @@ so that ``swarm up --inventory lab.toml --host beta`` is the whole command on ea
     [hosts.alpha]
     parts = ["router", "world", "recorder"]
     listen = ["tcp/0.0.0.0:7447"]    # the router's listen endpoints
+    connect = ["tcp/127.0.0.1:7447"] # a host's own connect replaces the top-level one
 
     [hosts.beta]
     robots = "1-4"
@@ -82,6 +83,9 @@ def load_inventory(path: Path, n: int | None = None) -> Inventory:
         except LaunchError as exc:
             raise host.fail("robots", str(exc).split(": ", 1)[1]) from None
         listen = tuple(host.strings("listen"))
+        host_connect = tuple(host.strings("connect")) or connect
+        if not host_connect:
+            raise host.fail("connect", "missing (and no connect at the top level)")
         host.finish()
         for role in [*parts, *(f"robot {i}" for i in robots)]:
             if role in owner:
@@ -97,7 +101,7 @@ def load_inventory(path: Path, n: int | None = None) -> Inventory:
                 recorder="recorder" in parts,
                 router="router" in parts,
             ),
-            connect=connect,
+            connect=host_connect,
             router_listen=listen,
             router_config=local(router_config) if router_config and "router" in parts else None,
             credentials_file=local(credentials) if credentials else None,
@@ -111,8 +115,6 @@ def load_inventory(path: Path, n: int | None = None) -> Inventory:
         missing.insert(0, "world")
     if missing:
         raise InventoryError(f"{source}: no host runs {', '.join(missing)}")
-    if not connect:
-        raise InventoryError(f"{source}: connect: missing (the router endpoints every host dials)")
     return Inventory(
         run=run,
         scenario=_scenario_ref(scenario, base),

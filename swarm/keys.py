@@ -39,6 +39,11 @@ def faults(run: str) -> str:
     return f"{ROOT}/{run}/faults"
 
 
+def scenario(run: str) -> str:
+    """Queryable of the world: the run's scenario as TOML, for hosts and viewers that join."""
+    return f"{ROOT}/{run}/scenario"
+
+
 def robot_obs(run: str, robot_id: int) -> str:
     return f"{ROOT}/{run}/robot/{robot_id}/obs"
 

@@ -27,8 +27,8 @@ from types import FrameType
 import zenoh
 
 from swarm import keys
-from swarm.bus import BusConfig, LivelinessWatch, open_session, publisher
-from swarm.errors import LaunchError, MessageError
+from swarm.bus import BusConfig, LivelinessWatch, open_session, publisher, query_scenario_toml
+from swarm.errors import LaunchError, MessageError, SwarmError
 from swarm.faults import FaultPlanError, ProcessEvent
 from swarm.messages import (
     FaultItem,
@@ -38,7 +38,7 @@ from swarm.messages import (
     wall_ns,
 )
 from swarm.process import PARENT_PID_ENV
-from swarm.scenario import Scenario
+from swarm.scenario import Scenario, scenario_from_toml
 
 STOP_GRACE_S = 5.0
 RESTART_POLICIES = ("never", "on-failure")
@@ -303,7 +303,8 @@ class Supervisor:
         self.record_parts = [spec.record_path] if here.recorder else []
         self.router: Child | None = None
         if spec.placement is not None and here.router:
-            router_args = [a for e in spec.placement.router_listen for a in ("--listen", e)]
+            router_args = ["--run", spec.run]
+            router_args += [a for e in spec.placement.router_listen for a in ("--listen", e)]
             if spec.placement.router_config:
                 router_args += ["--zenoh-config", spec.placement.router_config]
             self.router = child("router", "swarm.router", *router_args, run_args=False)
@@ -325,6 +326,7 @@ class Supervisor:
             c for c in [self.router, self.recorder, *self.robots.values(), self.world] if c
         ]
         self.fault_source = f"supervisor@{spec.host}" if spec.host else "supervisor"
+        self._scenario_checked = False
         self.world_finished: bool | None = None
         """Set from the world's ``finished`` event: True if it ran every step."""
         self.restarts: list[str] = []
@@ -472,6 +474,27 @@ class Supervisor:
         for fault in self._reports[self._unrecorded_from :]:
             self._fault_pub.put(fault.encode())
 
+    def check_scenario(self) -> str | None:
+        """Once another host's world is up: why its scenario differs from ours, if it does.
+        Hosts given different scenarios (or -n) would wait for each other forever."""
+        if self._scenario_checked or self.world is not None or self._session is None:
+            return None
+        if self._watch is None or "world" not in self._watch.alive():
+            return None
+        self._scenario_checked = True
+        theirs = query_scenario_toml(self._session, self.spec.run)
+        if theirs is None or theirs == self.spec.scenario.to_toml():
+            return None
+        try:
+            other = scenario_from_toml(theirs, "the world's scenario")
+        except SwarmError:
+            return "the world serves a scenario this host cannot read"
+        return (
+            f"this host's scenario ({self.spec.scenario.name}, n={self.spec.scenario.n}) "
+            f"differs from the world's ({other.name}, n={other.n}): give every host the same "
+            "--scenario, -n, --duration and faults"
+        )
+
     def world_done(self) -> bool | None:
         """True once the world has run every step, False if it stopped early, None while it
         runs. A world on another host is followed through its ``finished`` event."""
@@ -592,6 +615,10 @@ def run_swarm(
                 else:
                     failures.append(f"{child.name} (pid {child.pid}) exited with {code}")
             if failures:
+                break
+            mismatch = supervisor.check_scenario()
+            if mismatch:
+                failures.append(mismatch)
                 break
             world_done = supervisor.world_done()
             if world_done is not None:

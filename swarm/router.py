@@ -51,6 +51,9 @@ def main(argv: list[str] | None = None) -> int:
         "--connect", action="append", default=[], metavar="ENDPOINT", help="other routers"
     )
     parser.add_argument("--zenoh-config", default=None, metavar="FILE")
+    parser.add_argument(
+        "--run", default=None, help="the run that started it (a label: it serves any run)"
+    )
     args = parser.parse_args(argv)
     log = setup_logging("router")
     stop = stop_event()

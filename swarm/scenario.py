@@ -425,3 +425,12 @@ def load_scenario(name_or_path: str) -> Scenario:
             f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}: {exc}"
         ) from None
     return scenario_from_dict(data, str(path))
+
+
+def scenario_from_toml(text: str, source: str) -> Scenario:
+    """A scenario from TOML text (e.g. the one the world serves on the bus)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    return scenario_from_dict(data, source)

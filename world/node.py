@@ -166,10 +166,13 @@ class WorldNode:
         self.stopped: set[int] = set()
         self.live: set[int] = set()
         self._faults: list[FaultItem] = []
-        self._state_pub = publisher(session, keys.world_state(run))
-        self._event_pub = publisher(session, keys.world_event(run), express=False)
-        self._fault_pub = publisher(session, keys.faults(run), express=False)
-        self._obs_pubs = {i: publisher(session, keys.robot_obs(run, i)) for i in robots}
+        lossy = realtime
+        self._state_pub = publisher(session, keys.world_state(run), lossy=lossy)
+        self._event_pub = publisher(session, keys.world_event(run), express=False, lossy=lossy)
+        self._fault_pub = publisher(session, keys.faults(run), express=False, lossy=lossy)
+        self._obs_pubs = {
+            i: publisher(session, keys.robot_obs(run, i), lossy=lossy) for i in robots
+        }
         self._cmd_sub = session.declare_subscriber(keys.robot_cmd_all(run), self.inbox.on_sample)
 
     # -- records ------------------------------------------------------------------------------
@@ -431,6 +434,11 @@ def main(argv: list[str] | None = None) -> int:
             await_roles=frozenset(args.await_roles),
         )
         watch = LivelinessWatch(session, args.run)
+        scenario_toml = scenario.to_toml().encode()
+        # Whoever joins the run later (another host's supervisor, swarm view) asks for it.
+        queryable = session.declare_queryable(
+            keys.scenario(args.run), lambda query: query.reply(query.key_expr, scenario_toml)
+        )
         token = session.liveliness().declare_token(keys.alive(args.run, "world"))
         wanted = {keys.alive_robot(i) for i in range(1, scenario.n + 1)} | set(args.await_roles)
         missing = watch.wait_for(wanted, args.start_timeout)
@@ -453,6 +461,7 @@ def main(argv: list[str] | None = None) -> int:
             node.held_commands,
         )
         token.undeclare()
+        queryable.undeclare()
     finally:
         session.close()
     return 0 if completed else 1
