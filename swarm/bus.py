@@ -78,7 +78,7 @@ class BusConfig:
             config.insert_json5("scouting/multicast/enabled", "false")
             if self.connect:
                 config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
-            if self.mode != "client":
+            if self.mode != "client" and self.listen:
                 config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
             if self.must_connect:
                 config.insert_json5("connect/exit_on_failure", "true")
@@ -124,12 +124,15 @@ class BusConfig:
             for name, path in files.items():
                 out[f"transport/link/tls/{name}"] = json.dumps(str(path))
             out["transport/link/tls/enable_mtls"] = "true"
-        # Refused credentials must stop the process at start, never leave it running alone.
+        # Refused credentials must stop the process at start, never leave it running alone
+        # (a peer that cannot authenticate otherwise opens fine and stays isolated).
         out["connect/exit_on_failure"] = "true"
+        out["connect/timeout_ms"] = str(SECURED_CONNECT_TIMEOUT_MS)
         return out
 
 
 CLIENT_CONNECT_TIMEOUT_MS = 30_000
+SECURED_CONNECT_TIMEOUT_MS = 10_000
 RECONNECT = {
     "period_init_ms": 100,
     "period_max_ms": 500,
@@ -191,10 +194,19 @@ def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
 
 def open_session(config: BusConfig) -> zenoh.Session:
     zenoh.init_log_from_env_or("error")
+    zenoh_config = config.zenoh_config()
     try:
-        return zenoh.open(config.zenoh_config())
+        return zenoh.open(zenoh_config)
     except zenoh.ZError as exc:
-        raise BusError(f"cannot open zenoh session ({config.mode}): {exc}") from None
+        reason = str(exc).split(" at ", 1)[0]
+        if config.secured:
+            raise BusError(
+                f"cannot join the bus at {', '.join(config.connect)} as {config.identity!r}: "
+                f"refused or unreachable (check this identity's credentials or certificate, "
+                f"and that the router is up): {reason}"
+            ) from None
+        where = f" at {', '.join(config.connect)}" if config.connect else ""
+        raise BusError(f"cannot join the bus{where} ({config.mode}): {reason}") from None
 
 
 def publisher(

@@ -353,13 +353,19 @@ def router_cmd(
     zenoh_config: Annotated[
         Path | None, typer.Option(help="Zenoh config file (auth, access control; see deploy/).")
     ] = None,
+    run: Annotated[
+        str | None, typer.Option(help="A label for process listings: it serves any run.")
+    ] = None,
 ) -> None:
-    """A Zenoh router (from the Python binding) for a swarm split over hosts; Ctrl-C stops it."""
-    from swarm.process import setup_logging, stop_event
-    from swarm.router import DEFAULT_LISTEN, router_config, serve
+    """A Zenoh router (from the Python binding) for a swarm split over hosts; Ctrl-C stops it.
 
-    endpoints = tuple(listen) or (DEFAULT_LISTEN,)
-    config = router_config(endpoints, tuple(connect), str(zenoh_config) if zenoh_config else None)
+    Without --listen: the config file's endpoints, or tcp/127.0.0.1:7447."""
+    from swarm.process import setup_logging, stop_event
+    from swarm.router import router_config, serve
+
+    config = router_config(
+        tuple(listen), tuple(connect), str(zenoh_config) if zenoh_config else None
+    )
     try:
         serve(config, stop_event(), setup_logging("router"))
     except SwarmError as exc:
@@ -856,3 +862,60 @@ def info(path: Annotated[Path, typer.Argument(help="An MCAP file.")]) -> None:
     except SwarmError as exc:
         raise _fail(str(exc)) from None
     console.print_json(json.dumps(about, default=str))
+
+
+deploy_app = typer.Typer(
+    help="Security profiles for a swarm split over hosts: router config and secrets.",
+    no_args_is_help=True,
+)
+app.add_typer(deploy_app, name="deploy")
+
+_N_HELP = "Robots the access control allows (robot1..robotN)."
+
+
+def _print_profile(written: list[Path], how: str) -> None:
+    for path in written:
+        console.print(f"wrote {path}", highlight=False)
+    console.print(how, highlight=False, soft_wrap=True)
+
+
+@deploy_app.command("usrpwd")
+def deploy_usrpwd(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write.")],
+    n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
+    listen: Annotated[list[str], typer.Option(help="Router endpoints [tcp/0.0.0.0:7447].")] = [],  # noqa: B006
+) -> None:
+    """User-password sign-in (one random password per process identity) and access control."""
+    from swarm.deploy import write_usrpwd_profile
+
+    written = write_usrpwd_profile(out, n, listen or ["tcp/0.0.0.0:7447"])
+    _print_profile(
+        written,
+        f"router: swarm up --router --router-config {out}/router.json5 ...; every host: "
+        f"swarm up ... --credentials {out}/credentials (copy each host only its own lines)",
+    )
+
+
+@deploy_app.command("mtls")
+def deploy_mtls(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write.")],
+    router_name: Annotated[
+        list[str],
+        typer.Option(help="Address or DNS name clients dial the router by (repeatable)."),
+    ],
+    n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
+    listen: Annotated[list[str], typer.Option(help="Router endpoints [tls/0.0.0.0:7447].")] = [],  # noqa: B006
+) -> None:
+    """Mutual TLS: a CA, a certificate per process identity and the router, access control."""
+    from swarm.deploy import write_mtls_profile
+
+    try:
+        written = write_mtls_profile(out, n, listen or ["tls/0.0.0.0:7447"], router_name)
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+    _print_profile(
+        written,
+        f"router: swarm up --router --router-config {out}/router.json5 ...; every host: "
+        f"swarm up ... --connect tls/ROUTER:7447 --tls {out}/tls (copy each host only "
+        "ca.pem and its own identities' .pem/.key; keep ca.key offline)",
+    )

@@ -593,8 +593,11 @@ def run_swarm(
     completed = False
     restore = _sigterm_as_interrupt()
     try:
-        supervisor.start()
-        while True:
+        try:
+            supervisor.start()
+        except SwarmError as exc:  # this host's own session: e.g. the router is not there
+            failures.append(str(exc))
+        while not failures:
             t = supervisor.poll_sim_time()
             if t is not None and on_progress:
                 on_progress(t)

@@ -20,6 +20,9 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 def router_config(
     listen: tuple[str, ...], connect: tuple[str, ...] = (), config_file: str | None = None
 ) -> BusConfig:
+    """``listen`` empty: the config file's endpoints, or DEFAULT_LISTEN without a file."""
+    if not listen and config_file is None:
+        listen = (DEFAULT_LISTEN,)
     return BusConfig(
         mode="router", listen=listen, connect=connect, config_file=config_file, identity="router"
     )
@@ -35,7 +38,8 @@ def serve(config: BusConfig, stop: threading.Event, log: logging.Logger) -> None
 
     try:
         listener = session.info.declare_transport_events_listener(on_transport)
-        log.info("router %s listening on %s", session.info.zid(), ", ".join(config.listen))
+        endpoints = ", ".join(config.listen) or f"the endpoints of {config.config_file}"
+        log.info("router %s listening on %s", session.info.zid(), endpoints)
         stop.wait()
         listener.undeclare()
     finally:
@@ -58,9 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     log = setup_logging("router")
     stop = stop_event()
     bind_to_parent(stop)
-    config = router_config(
-        tuple(args.listen) or (DEFAULT_LISTEN,), tuple(args.connect), args.zenoh_config
-    )
+    config = router_config(tuple(args.listen), tuple(args.connect), args.zenoh_config)
     try:
         serve(config, stop, log)
     except BusError as exc:

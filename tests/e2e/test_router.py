@@ -1,0 +1,63 @@
+"""``swarm router`` as its own process, a run of clients on it, and the router killed and
+restarted mid-run: the clients redial within a second and the run carries on."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from swarm.launch import free_tcp_port
+from swarm.runlog import read_run
+from tests.e2e.helpers import swarm_up_process
+
+
+def start_router(endpoint: str, run_id: str, log: Path) -> subprocess.Popen[bytes]:
+    with log.open("ab") as out:
+        return subprocess.Popen(
+            [sys.executable, "-c", "from swarm.cli import app; app()", "router",
+             "--listen", endpoint, "--run", run_id],
+            stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+
+
+def kill(process: subprocess.Popen[bytes]) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+
+
+def test_a_run_carries_on_through_a_router_restart(tmp_path: Path, run_id: str) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    routers = [start_router(endpoint, run_id, tmp_path / "router.log")]
+    up = swarm_up_process(
+        tmp_path, run_id, "--duration", "12", "--world", "--recorder", "--robots", "all",
+        "--connect", endpoint,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not list((tmp_path / "runs" / run_id / "logs").glob("world.log")):
+            assert time.monotonic() < deadline and up.poll() is None, up.communicate()
+            time.sleep(0.2)
+        time.sleep(6.0)
+        kill(routers[0])
+        time.sleep(1.0)
+        routers.append(start_router(endpoint, run_id, tmp_path / "router.log"))
+        assert up.wait(120) == 0, up.communicate()[0]
+    finally:
+        if up.poll() is None:
+            os.killpg(up.pid, signal.SIGKILL)
+            up.wait()
+        for router in routers:
+            kill(router)
+    log = read_run([tmp_path / f"{run_id}.mcap"])
+    kinds = [e.kind for e in log.events]
+    assert kinds[-1] == "finished" and log.t_s[-1] == 12.0
+    resumed = [e for e in log.events if e.kind == "resumed"]
+    assert resumed, kinds  # the world held the simulation while the bus was gone ...
+    held_s = float(resumed[0].detail.split()[3])
+    assert held_s < 3.0, resumed[0].detail  # ... and went on once the clients redialled

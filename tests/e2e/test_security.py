@@ -1,0 +1,215 @@
+"""A secured bus (``swarm deploy usrpwd``): a Zenoh router with user-password sign-in and
+access control, on loopback. Strangers are refused, and a robot signed in as robot 1 cannot
+move robot 2."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm import keys
+from swarm.bus import BusConfig, BusError, open_session, publisher
+from swarm.deploy import write_usrpwd_profile
+from swarm.launch import free_tcp_port
+from swarm.messages import Command
+from swarm.runlog import read_run
+from tests.e2e.helpers import swarm_up
+
+INTRUDER_WHEELS = (40.0, -40.0)
+
+
+@pytest.fixture
+def profile(tmp_path: Path) -> tuple[Path, Path, str]:
+    """The profile's credentials and router config, and the endpoint its router listens on."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    credentials, router_config = write_usrpwd_profile(tmp_path / "secure", 8, [endpoint])
+    return credentials, router_config, endpoint
+
+
+@pytest.fixture
+def router(profile: tuple[Path, Path, str], run_id: str, tmp_path: Path) -> Iterator[str]:
+    _, router_config, endpoint = profile
+    with (tmp_path / "router.log").open("wb") as log:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "swarm.router", "--run", run_id,
+             "--zenoh-config", str(router_config)],
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+    try:
+        # the router is up once a signed-in client gets through
+        credentials = profile[0]
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                open_session(_client(endpoint, credentials, "viewer")).close()
+                break
+            except BusError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        yield endpoint
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+
+
+def _client(endpoint: str, credentials: Path | None, identity: str) -> BusConfig:
+    return BusConfig(
+        mode="client",
+        connect=(endpoint,),
+        credentials_file=str(credentials) if credentials else None,
+        identity=identity,
+        must_connect=True,
+    )
+
+
+def test_no_or_wrong_credentials_are_refused(
+    router: str, profile: tuple[Path, Path, str], tmp_path: Path
+) -> None:
+    signed_in = open_session(_client(router, profile[0], "robot1"))
+    assert signed_in.info.routers_zid(), "the right password gets through"
+    signed_in.close()
+
+    with pytest.raises(BusError):
+        open_session(_client(router, None, "robot1"))
+    wrong = tmp_path / "wrong"
+    wrong.write_text("robot1:not-the-password\n")
+    with pytest.raises(BusError, match="refused or unreachable"):
+        open_session(_client(router, wrong, "robot1"))
+
+
+def test_a_peer_with_bad_credentials_exits_with_a_clear_error(
+    router: str, run_id: str, tmp_path: Path
+) -> None:
+    wrong = tmp_path / "wrong"
+    wrong.write_text("robot1:not-the-password\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "robot_agent", "--run", run_id, "--id", "1", "--mode", "peer",
+         "--connect", router, "--credentials", str(wrong)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert "cannot join the bus at" in done.stderr and "as 'robot1'" in done.stderr, done.stderr
+
+
+def test_robot_1_cannot_move_robot_2(
+    router: str, profile: tuple[Path, Path, str], run_id: str, tmp_path: Path
+) -> None:
+    credentials = profile[0]
+    intruder = open_session(_client(router, credentials, "robot1"))
+    stop = threading.Event()
+    sent = {"robot/2/cmd": 0, "robot/1/telemetry": 0}
+
+    def attack() -> None:
+        forged = publisher(intruder, keys.robot_cmd(run_id, 2))
+        own = publisher(intruder, keys.robot_telemetry(run_id, 1))
+        seq = 10**9
+        while not stop.is_set():
+            seq += 1
+            forged.put(Command(seq, 0, 0.0, *INTRUDER_WHEELS).encode())
+            own.put(b"robot 1 may say this")  # allowed: proves the session is through
+            sent["robot/2/cmd"] += 1
+            sent["robot/1/telemetry"] += 1
+            time.sleep(0.005)
+
+    thread = threading.Thread(target=attack)
+    thread.start()
+    try:
+        code, output, record = swarm_up(
+            tmp_path, run_id, "--duration", "3", "--world", "--recorder", "--robots", "all",
+            "--connect", router, "--credentials", str(credentials),
+        )  # fmt: skip
+    finally:
+        stop.set()
+        thread.join()
+        intruder.close()
+    assert code == 0, output
+    assert sent["robot/2/cmd"] > 100
+
+    log = read_run([record])
+    wheels_2 = log.wheels[1]
+    assert not np.any(np.all(np.isclose(wheels_2, INTRUDER_WHEELS), axis=1)), "robot 2 obeyed"
+    steps = len(log.t_s) - 1
+    counts = log.message_counts()
+    assert counts["robot/2/cmd"] <= steps, counts  # only robot 2's own commands were recorded
+    # the intruder's own-key messages got through: recorded, and counted as malformed
+    assert counts["robot/1/telemetry"] > steps
+    assert log.malformed > 0
+
+
+def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
+    run_id: str, tmp_path: Path
+) -> None:
+    from swarm.deploy import write_mtls_profile
+
+    endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+    profile = tmp_path / "mtls"
+    write_mtls_profile(profile, 8, [endpoint], ["127.0.0.1"])
+    with (tmp_path / "router.log").open("wb") as log:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "swarm.router", "--run", run_id,
+             "--zenoh-config", str(profile / "router.json5")],
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+    try:
+
+        def tls_client(identity: str, tls_dir: Path | None) -> BusConfig:
+            return BusConfig(
+                mode="client",
+                connect=(endpoint,),
+                tls_dir=str(tls_dir) if tls_dir else None,
+                identity=identity,
+                must_connect=True,
+            )
+
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                viewer = open_session(tls_client("viewer", profile / "tls"))
+                break
+            except BusError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        robot1 = open_session(tls_client("robot1", profile / "tls"))
+        heard: list[str] = []
+        viewer.declare_subscriber(f"swarm/{run_id}/**", lambda s: heard.append(str(s.key_expr)))
+        time.sleep(0.5)
+        robot1.put(keys.robot_telemetry(run_id, 1), b"own")
+        robot1.put(keys.robot_cmd(run_id, 2), b"forged")
+        time.sleep(0.5)
+        assert heard == [keys.robot_telemetry(run_id, 1)]
+        robot1.close()
+        viewer.close()
+
+        # Both strangers trust the router (they have its CA): the router is the one refusing.
+        ca = json.dumps(str(profile / "tls" / "ca.pem"))
+        no_certificate = replace(
+            tls_client("robot1", None),
+            extra_json5={"transport/link/tls/root_ca_certificate": ca},
+        )
+        with pytest.raises(BusError):
+            open_session(no_certificate)
+        rogue = tmp_path / "rogue"
+        write_mtls_profile(rogue, 8, [endpoint], ["127.0.0.1"])  # another CA's certificates
+        shutil.copy(profile / "tls" / "ca.pem", rogue / "tls" / "ca.pem")
+        with pytest.raises(BusError, match="refused or unreachable"):
+            open_session(tls_client("robot1", rogue / "tls"))
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
