@@ -83,9 +83,7 @@ def test_fig7_over_three_hosts_ends_where_it_ends_on_one(tmp_path: Path, run_id:
     assert report["paper"]["max_error_rotated_m"] < 0.03
 
 
-def test_a_robot_host_cut_off_stops_its_robots_and_they_rejoin(
-    tmp_path: Path, run_id: str
-) -> None:
+def test_a_robot_host_cut_off_stops_its_robots_and_they_rejoin(tmp_path: Path, run_id: str) -> None:
     """Host c's link goes down for 3 s of wall time mid-run (real time: the world keeps
     stepping): c's robots are stopped by the hold limit, then answer again after the heal."""
     record = tmp_path / "cut.mcap"

@@ -8,9 +8,17 @@ from swarm.dashboard import RobotRow, Snapshot, plain_line, render
 
 
 def _snapshot() -> Snapshot:
-    return Snapshot(run="r1", sim_s=12.5, duration_s=30.0, wall_s=5.0, steps_per_s=500.0,
-                    robots=[RobotRow(1, True, "end", True, 0.79, 0.071, 400.0, 0),
-                            RobotRow(2, False, "non-end", False, 1.2, 0.5, 0.0, 3)])
+    return Snapshot(
+        run="r1",
+        sim_s=12.5,
+        duration_s=30.0,
+        wall_s=5.0,
+        steps_per_s=500.0,
+        robots=[
+            RobotRow(1, True, "end", True, 0.79, 0.071, 400.0, 0),
+            RobotRow(2, False, "non-end", False, 1.2, 0.5, 0.0, 3),
+        ],
+    )
 
 
 def test_render_fits_80_columns_and_shows_every_robot() -> None:
