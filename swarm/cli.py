@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
@@ -86,53 +87,31 @@ def fault_flags_plan(
 def _live_view(
     scenario: Scenario, run: str, quiet: bool, foxglove_port: int | None
 ) -> tuple[Callable[[Supervisor], None], Callable[[], None]]:
-    """The dashboard on a terminal (redrawn 4 times a second), a plain line every 2 s in a
-    log, nothing with --quiet; and the Foxglove live scene when asked. Returns the per-poll
-    hook for run_swarm and a function that stops what it started."""
-    from rich.live import Live
+    """The run's live views, started once the supervisor's session is up. Returns the
+    per-poll hook for run_swarm and a function that stops what it started."""
+    from swarm.views import LiveViews
 
-    from swarm.dashboard import DashboardFeed, plain_line, render
-
-    n, duration_s = scenario.n, scenario.duration_s
-    feed: list[DashboardFeed] = []
-    served: list[Any] = []
-    live = (
-        Live(console=console, auto_refresh=False, transient=False) if console.is_terminal else None
-    )
-    last = [0.0]
+    views: list[LiveViews] = []
 
     def tick(supervisor: Supervisor) -> None:
-        if not feed:
+        if not views:
             if supervisor.session is None or supervisor.watch is None:
                 return
-            feed.append(DashboardFeed(supervisor.session, run, n, duration_s, supervisor.watch))
-            if foxglove_port is not None:
-                from swarm.live import FoxgloveLive
-
-                served.append(FoxgloveLive(feed[0], scenario, foxglove_port))
-                console.print(f"foxglove: {served[0].url}", highlight=False, soft_wrap=True)
-            if live is not None:
-                live.start()
-        for view in served:
-            view.tick()
-        if quiet:
-            return
-        now = time.monotonic()
-        if now - last[0] < (0.25 if live is not None else 2.0):
-            return
-        last[0] = now
-        snap = feed[0].snapshot()
-        if live is not None:
-            live.update(render(snap), refresh=True)
-            if snap.sim_s >= duration_s - 1e-9 or supervisor.world_done() is not None:
-                live.stop()
-        else:
-            console.print(plain_line(snap), highlight=False)
+            views.append(
+                LiveViews(
+                    console,
+                    supervisor.session,
+                    supervisor.watch,
+                    scenario,
+                    run,
+                    quiet=quiet,
+                    foxglove_port=foxglove_port,
+                )
+            )
+        views[0].tick(world_done=supervisor.world_done() is not None)
 
     def stop() -> None:
-        if live is not None and live.is_started:
-            live.stop()
-        for view in served:
+        for view in views:
             view.stop()
 
     return tick, stop
@@ -655,12 +634,31 @@ def bench(
     )
 
 
-def _bus_session(connect: list[str]) -> zenoh.Session:
+ViewerCredentials = Annotated[
+    Path | None, typer.Option("--credentials", help="user:password file: sign in as viewer.")
+]
+ViewerTls = Annotated[
+    Path | None, typer.Option("--tls", help="Folder with ca.pem and viewer.pem/.key.")
+]
+
+
+def _bus_session(
+    connect: list[str], credentials: Path | None = None, tls: Path | None = None
+) -> zenoh.Session:
     if not connect:
         raise _fail("give the bus to join with --connect tcp/HOST:PORT (swarm up prints it)")
+    config = BusConfig(
+        connect=tuple(connect),
+        must_connect=True,
+        credentials_file=str(credentials) if credentials else None,
+        tls_dir=str(tls) if tls else None,
+        identity="viewer",
+    )
     try:
-        return open_session(BusConfig(connect=tuple(connect), must_connect=True))
-    except SwarmError:
+        return open_session(config)
+    except SwarmError as exc:
+        if config.secured:
+            raise _fail(str(exc)) from None
         raise _fail(
             f"cannot reach the bus at {', '.join(connect)}: is a swarm running there "
             "(swarm up prints its bus endpoint)?"
@@ -676,9 +674,11 @@ def list_runs(
     run: Annotated[
         str | None, typer.Option(help="Only this run (an error if it is not up).")
     ] = None,
+    credentials: ViewerCredentials = None,
+    tls: ViewerTls = None,
 ) -> None:
     """Running swarms on the bus and their parts, from their liveliness tokens."""
-    session = _bus_session(connect)
+    session = _bus_session(connect, credentials, tls)
     try:
         time.sleep(wait_s)  # let the links come up before asking
         runs: dict[str, list[str]] = {}
@@ -712,17 +712,83 @@ def list_runs(
 
 
 @app.command()
+def view(
+    run: Annotated[str, typer.Option(help="Run id to watch (swarm ls lists them).")],
+    connect: Annotated[
+        list[str], typer.Option(help="Endpoint of the bus, e.g. tcp/127.0.0.1:7447.")
+    ] = [],  # noqa: B006
+    foxglove: Annotated[
+        bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
+    ] = False,
+    foxglove_port: Annotated[
+        int, typer.Option(help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any).")
+    ] = 8765,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    credentials: ViewerCredentials = None,
+    tls: ViewerTls = None,
+) -> None:
+    """Attach the dashboard (and --foxglove's live scene) to a swarm started elsewhere; it
+    ends with the run, or with Ctrl-C."""
+    from swarm.bus import LivelinessWatch, query_scenario_toml
+    from swarm.scenario import scenario_from_toml
+    from swarm.views import LiveViews
+
+    try:
+        keys.check_run_id(run)
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
+    if foxglove and foxglove_port and not port_is_free(foxglove_port):
+        raise _fail(
+            f"--foxglove-port {foxglove_port}: already in use on 127.0.0.1; "
+            "pick another (0 takes any free port)"
+        )
+    session = _bus_session(connect, credentials, tls)
+    views: LiveViews | None = None
+    try:
+        text = query_scenario_toml(session, run)
+        if text is None:
+            raise _fail(f"no run {run!r} on this bus serves its scenario (is its world up?)")
+        try:
+            chosen = scenario_from_toml(text, f"run {run}")
+        except SwarmError as exc:
+            raise _fail(str(exc)) from None
+        watch = LivelinessWatch(session, run)
+        console.print(f"watching run [bold]{run}[/]: {chosen.name}, n={chosen.n}")
+        views = LiveViews(
+            console,
+            session,
+            watch,
+            chosen,
+            run,
+            quiet=quiet,
+            foxglove_port=foxglove_port if foxglove else None,
+        )
+        with contextlib.suppress(KeyboardInterrupt):
+            while not views.finished:
+                views.tick()
+                time.sleep(0.02)
+            views.tick(world_done=True)
+        console.print(f"run {run} finished" if views.finished else "stopped watching")
+    finally:
+        if views is not None:
+            views.stop()
+        session.close()
+
+
+@app.command()
 def echo(
     key: Annotated[str, typer.Argument(help="Key expression, e.g. swarm/RUN/robot/3/cmd.")],
     connect: Annotated[list[str], typer.Option(help="Endpoint of the bus.")] = [],  # noqa: B006
     count: Annotated[int, typer.Option(help="Stop after this many messages (0: never).")] = 0,
+    credentials: ViewerCredentials = None,
+    tls: ViewerTls = None,
 ) -> None:
     """Print live messages on KEY, decoded from msgpack, one JSON line each."""
     try:
         zenoh.KeyExpr(key)
     except zenoh.ZError:
         raise _fail(f"{key!r} is not a valid key expression") from None
-    session = _bus_session(connect)
+    session = _bus_session(connect, credentials, tls)
     subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(1024))
     seen = 0
     try:
@@ -879,16 +945,20 @@ def _print_profile(written: list[Path], how: str) -> None:
     console.print(how, highlight=False, soft_wrap=True)
 
 
+_INSTALLED_HELP = "Where the folder will live on the router host [--out]."
+
+
 @deploy_app.command("usrpwd")
 def deploy_usrpwd(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write.")],
     n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
     listen: Annotated[list[str], typer.Option(help="Router endpoints [tcp/0.0.0.0:7447].")] = [],  # noqa: B006
+    installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
 ) -> None:
     """User-password sign-in (one random password per process identity) and access control."""
     from swarm.deploy import write_usrpwd_profile
 
-    written = write_usrpwd_profile(out, n, listen or ["tcp/0.0.0.0:7447"])
+    written = write_usrpwd_profile(out, n, listen or ["tcp/0.0.0.0:7447"], installed_at)
     _print_profile(
         written,
         f"router: swarm up --router --router-config {out}/router.json5 ...; every host: "
@@ -905,12 +975,15 @@ def deploy_mtls(
     ],
     n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
     listen: Annotated[list[str], typer.Option(help="Router endpoints [tls/0.0.0.0:7447].")] = [],  # noqa: B006
+    installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
 ) -> None:
     """Mutual TLS: a CA, a certificate per process identity and the router, access control."""
     from swarm.deploy import write_mtls_profile
 
     try:
-        written = write_mtls_profile(out, n, listen or ["tls/0.0.0.0:7447"], router_name)
+        written = write_mtls_profile(
+            out, n, listen or ["tls/0.0.0.0:7447"], router_name, installed_at
+        )
     except SwarmError as exc:
         raise _fail(str(exc)) from None
     _print_profile(

@@ -80,6 +80,8 @@ class DashboardFeed:
         self._last_telemetry: dict[int, Telemetry] = {}
         self._rate_mark: dict[int, tuple[float, int]] = {}
         self._rates: dict[int, float] = {}
+        self.finished = False
+        """The world has said ``finished``."""
         self._started = time.monotonic()
         self._step_mark: tuple[float, int] = (self._started, 0)
         self._steps_per_s = 0.0
@@ -92,6 +94,8 @@ class DashboardFeed:
         if event.kind == "held_command":
             with self._lock:
                 self._missed[event.robot] = self._missed.get(event.robot, 0) + 1
+        elif event.kind == "finished":
+            self.finished = True
 
     @property
     def latest_state(self) -> WorldState | None:

@@ -115,8 +115,13 @@ def _write(path: Path, text: str, private: bool = False) -> None:
         path.chmod(0o600)
 
 
-def write_usrpwd_profile(out: Path, n: int, listen: list[str]) -> list[Path]:
-    """``credentials`` (one random password per identity) and ``router.json5``."""
+def write_usrpwd_profile(
+    out: Path, n: int, listen: list[str], installed_at: Path | None = None
+) -> list[Path]:
+    """``credentials`` (one random password per identity) and ``router.json5``, whose paths
+    point into ``installed_at`` (where the folder will live on the router host; default:
+    ``out`` itself)."""
+    home = installed_at or out.resolve()
     credentials = out / "credentials"
     lines = [f"{who}:{secrets.token_urlsafe(18)}" for who in identities(n)]
     _write(credentials, "# user:password, one line per process identity\n" + "\n".join(lines)
@@ -125,7 +130,7 @@ def write_usrpwd_profile(out: Path, n: int, listen: list[str]) -> list[Path]:
         "mode": "router",
         "listen": {"endpoints": listen},
         "scouting": {"multicast": {"enabled": False}},
-        "transport": {"auth": {"usrpwd": {"dictionary_file": str(credentials.resolve())}}},
+        "transport": {"auth": {"usrpwd": {"dictionary_file": str(home / "credentials")}}},
         "access_control": access_control(n, "usernames"),
     }
     router = out / "router.json5"
@@ -176,9 +181,17 @@ def _certificate(
     return builder.sign(signer, hashes.SHA256())
 
 
-def write_mtls_profile(out: Path, n: int, listen: list[str], router_names: list[str]) -> list[Path]:
+def write_mtls_profile(
+    out: Path,
+    n: int,
+    listen: list[str],
+    router_names: list[str],
+    installed_at: Path | None = None,
+) -> list[Path]:
     """``tls/ca.pem``, ``tls/<identity>.pem|.key`` for every identity and the router (whose
-    certificate names ``router_names``: the addresses clients dial), and ``router.json5``."""
+    certificate names ``router_names``: the addresses clients dial), and ``router.json5``
+    (paths into ``installed_at``, as for the usrpwd profile)."""
+    home = installed_at or out.resolve()
     if not router_names:
         raise DeployError("--router-name: give the router's address or DNS name (as dialled)")
     tls = out / "tls"
@@ -202,9 +215,9 @@ def write_mtls_profile(out: Path, n: int, listen: list[str], router_names: list[
         "transport": {
             "link": {
                 "tls": {
-                    "root_ca_certificate": str((tls / "ca.pem").resolve()),
-                    "listen_certificate": str((tls / "router.pem").resolve()),
-                    "listen_private_key": str((tls / "router.key").resolve()),
+                    "root_ca_certificate": str(home / "tls" / "ca.pem"),
+                    "listen_certificate": str(home / "tls" / "router.pem"),
+                    "listen_private_key": str(home / "tls" / "router.key"),
                     "enable_mtls": True,
                 }
             }

@@ -10,6 +10,7 @@ so that ``swarm up --inventory lab.toml --host beta`` is the whole command on ea
     parts = ["router", "world", "recorder"]
     listen = ["tcp/0.0.0.0:7447"]    # the router's listen endpoints
     connect = ["tcp/127.0.0.1:7447"] # a host's own connect replaces the top-level one
+    router_config = "router.json5"   # swarm deploy usrpwd|mtls (or at the top level)
 
     [hosts.beta]
     robots = "1-4"
@@ -84,6 +85,7 @@ def load_inventory(path: Path, n: int | None = None) -> Inventory:
             raise host.fail("robots", str(exc).split(": ", 1)[1]) from None
         listen = tuple(host.strings("listen"))
         host_connect = tuple(host.strings("connect")) or connect
+        host_router_config = host.text("router_config", "") or router_config
         if not host_connect:
             raise host.fail("connect", "missing (and no connect at the top level)")
         host.finish()
@@ -103,7 +105,9 @@ def load_inventory(path: Path, n: int | None = None) -> Inventory:
             ),
             connect=host_connect,
             router_listen=listen,
-            router_config=local(router_config) if router_config and "router" in parts else None,
+            router_config=(
+                local(host_router_config) if host_router_config and "router" in parts else None
+            ),
             credentials_file=local(credentials) if credentials else None,
             tls_dir=local(tls) if tls else None,
             host=name,

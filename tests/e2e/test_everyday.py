@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import threading
 from pathlib import Path
@@ -51,3 +52,42 @@ def test_ls_without_a_bus_is_one_clear_line() -> None:
     result = RUNNER.invoke(app, ["ls"])
     assert result.exit_code == 2
     assert "--connect" in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_view_attaches_to_a_running_swarm_and_ends_with_it(tmp_path: Path, run_id: str) -> None:
+    from swarm.launch import free_tcp_port
+    from tests.e2e.test_foxglove_live import _receive_scenes
+
+    spec = make_spec(load_scenario("fig7").with_duration(6.0), None, tmp_path / "runs", run_id)
+    results: list[RunResult] = []
+    runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
+    runner.start()
+    session = open_session(BusConfig(connect=(spec.listen_endpoint,)))
+    try:
+        assert not LivelinessWatch(session, run_id).wait_for({"world"}, 30.0)
+        missing = RUNNER.invoke(app, ["view", "--run", "nosuch", "--connect", spec.listen_endpoint])
+        assert missing.exit_code == 2
+        assert "no run 'nosuch' on this bus serves its scenario" in missing.output
+        port = free_tcp_port()
+        scenes: list[dict[str, object]] = []
+        client = threading.Thread(
+            target=lambda: scenes.extend(
+                asyncio.run(_receive_scenes(f"ws://127.0.0.1:{port}", 5, 30.0))
+            )
+        )
+        client.start()
+        viewed = RUNNER.invoke(
+            app,
+            ["view", "--run", run_id, "--connect", spec.listen_endpoint,
+             "--foxglove", "--foxglove-port", str(port)],
+        )  # fmt: skip
+        client.join(timeout=60)
+        runner.join(timeout=120)
+    finally:
+        session.close()
+    assert viewed.exit_code == 0, viewed.output
+    assert f"watching run {run_id}: fig7, n=8" in viewed.output
+    assert f"run {run_id} finished" in viewed.output
+    assert "steps/s" in viewed.output  # the dashboard's plain lines (not a terminal)
+    assert len(scenes) == 5 and all("entities" in scene for scene in scenes)
+    assert results and results[0].completed
