@@ -133,14 +133,57 @@ def _robot_rss_mb(supervisor: Supervisor) -> list[float]:
     return out
 
 
+_TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process, all its threads (0 if it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) * _TICK_S
+
+
+class _CpuMeter:
+    """CPU per part of the run between two marks in simulated time: where a step's time goes."""
+
+    def __init__(self, start_t_s: float, end_t_s: float) -> None:
+        self.start_t_s, self.end_t_s = start_t_s, end_t_s
+        self._marks: list[tuple[int, dict[str, float]]] = []
+
+    def _read(self, supervisor: Supervisor) -> dict[str, float]:
+        parts = {
+            "world": _cpu_s(supervisor.world.pid) if supervisor.world else 0.0,
+            "recorder": _cpu_s(supervisor.recorder.pid) if supervisor.recorder else 0.0,
+            "robots": sum(_cpu_s(r.pid) for r in supervisor.robots.values()),
+        }
+        parts["supervisor"] = _cpu_s(os.getpid())
+        return parts
+
+    def sample(self, supervisor: Supervisor) -> None:
+        due = self.start_t_s if not self._marks else self.end_t_s
+        if len(self._marks) < 2 and supervisor.sim_t_s >= due:
+            self._marks.append((supervisor.sim_step, self._read(supervisor)))
+
+    def ms_per_step(self) -> dict[str, float] | None:
+        if len(self._marks) < 2:
+            return None
+        (step0, cpu0), (step1, cpu1) = self._marks
+        steps = max(step1 - step0, 1)
+        return {part: round((cpu1[part] - cpu0[part]) * 1e3 / steps, 3) for part in cpu0}
+
+
 def measure_lockstep(n: int, record: bool, sim_s: float, workdir: Path) -> dict[str, Any]:
     scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
     spec = make_spec(scenario, None, workdir / "runs", record_log=record)
     rss: list[float] = []
+    cpu = _CpuMeter(sim_s * 0.2, sim_s * 0.9)
 
     def sample(supervisor: Supervisor) -> None:
         if not rss and supervisor.sim_t_s >= sim_s / 2:
             rss.extend(_robot_rss_mb(supervisor))
+        cpu.sample(supervisor)
 
     result = run_swarm(spec, monitor=sample)
     if not result.completed or result.stepping_s is None:
@@ -148,6 +191,7 @@ def measure_lockstep(n: int, record: bool, sim_s: float, workdir: Path) -> dict[
     steps = scenario.steps
     ms_per_step = result.stepping_s * 1e3 / steps
     return {
+        "cpu_ms_per_step": cpu.ms_per_step(),
         "n": n,
         "recorder": record,
         "steps": steps,

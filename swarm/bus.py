@@ -263,9 +263,14 @@ class LivelinessWatch:
         self._subscriber.undeclare()
 
 
-def query_scenario_toml(session: zenoh.Session, run: str, timeout_s: float = 2.0) -> str | None:
-    """The run's scenario as its world serves it, or None if no world answers."""
-    for reply in session.get(keys.scenario(run), timeout=timeout_s):
-        if reply.ok is not None:
-            return reply.ok.payload.to_bytes().decode("utf-8", errors="replace")
-    return None
+def query_scenario_toml(session: zenoh.Session, run: str, patience_s: float = 3.0) -> str | None:
+    """The run's scenario as its world serves it, or None if no world answers within
+    ``patience_s`` (asked again every 0.5 s: a fresh session's routes take a moment)."""
+    deadline = time.monotonic() + patience_s
+    while True:
+        for reply in session.get(keys.scenario(run), timeout=0.5):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes().decode("utf-8", errors="replace")
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.1)
