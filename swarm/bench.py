@@ -154,6 +154,7 @@ class _CpuMeter:
 
     def _read(self, supervisor: Supervisor) -> dict[str, float]:
         parts = {
+            "router": _cpu_s(supervisor.router.pid) if supervisor.router else 0.0,
             "world": _cpu_s(supervisor.world.pid) if supervisor.world else 0.0,
             "recorder": _cpu_s(supervisor.recorder.pid) if supervisor.recorder else 0.0,
             "robots": sum(_cpu_s(r.pid) for r in supervisor.robots.values()),
@@ -174,9 +175,11 @@ class _CpuMeter:
         return {part: round((cpu1[part] - cpu0[part]) * 1e3 / steps, 3) for part in cpu0}
 
 
-def measure_lockstep(n: int, record: bool, sim_s: float, workdir: Path) -> dict[str, Any]:
+def measure_lockstep(
+    n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto"
+) -> dict[str, Any]:
     scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
-    spec = make_spec(scenario, None, workdir / "runs", record_log=record)
+    spec = make_spec(scenario, None, workdir / "runs", record_log=record, topology=topology)
     rss: list[float] = []
     cpu = _CpuMeter(sim_s * 0.2, sim_s * 0.9)
 
@@ -191,8 +194,9 @@ def measure_lockstep(n: int, record: bool, sim_s: float, workdir: Path) -> dict[
     steps = scenario.steps
     ms_per_step = result.stepping_s * 1e3 / steps
     return {
-        "cpu_ms_per_step": cpu.ms_per_step(),
         "n": n,
+        "topology": "router" if spec.here.router else "mesh",
+        "cpu_ms_per_step": cpu.ms_per_step(),
         "recorder": record,
         "steps": steps,
         "steps_per_s": round(steps / result.stepping_s, 1),
@@ -317,6 +321,15 @@ def run_bench(
                 row = measure_lockstep(n, record, sim_s, workdir)
                 row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
                 out["lockstep"].append(row)
+        # the topology auto did not pick, at the smallest and largest n, recorder on
+        out["other_topology"] = []
+        for n in sorted({sizes[0], sizes[-1]}):
+            picked = next(r["topology"] for r in out["lockstep"] if r["n"] == n)
+            other = "mesh" if picked == "router" else "router"
+            say(f"lockstep n={n} recorder on, {other}")
+            row = measure_lockstep(n, True, sim_s, workdir, topology=other)
+            row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
+            out["other_topology"].append(row)
         say("real time n=8 at 200 Hz")
         out["realtime"] = measure_realtime(8, realtime_s, workdir)
         say("recorder alone")

@@ -148,6 +148,13 @@ def up(
     restart: Annotated[
         str, typer.Option(help="Restart crashed robots and recorder: never or on-failure.")
     ] = "never",
+    topology: Annotated[
+        str,
+        typer.Option(
+            help="On one host: mesh (every process a peer), router (clients of a local "
+            "router; less memory from 32 robots on) or auto (router from 32 robots)."
+        ),
+    ] = "auto",
     foxglove: Annotated[
         bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
     ] = False,
@@ -279,6 +286,7 @@ def up(
             restart=restart,
             record_log=record_log,
             placement=placement,
+            topology=topology,
         )
         if foxglove and foxglove_port and not port_is_free(foxglove_port):
             raise LaunchError(
@@ -608,17 +616,21 @@ def bench(
         f"p99 {rtt['p99']} ms ({rtt['payload_bytes']} B)"
     )
     table = Table(
-        "n", "recorder", "steps/s", "ms/step", "x round trip", "ms/step/robot", "robot RSS (MB)"
-    )
-    for row in result["lockstep"]:
+        "n", "topology", "recorder", "steps/s", "ms/step", "x round trip", "ms/step/robot",
+        "robot RSS (MB)", "CPU ms/step: world, robots, recorder, router",
+    )  # fmt: skip
+    for row in [*result["lockstep"], *result["other_topology"]]:
+        cpu = row["cpu_ms_per_step"] or {}
         table.add_row(
             str(row["n"]),
+            row["topology"],
             "on" if row["recorder"] else "off",
             f"{row['steps_per_s']:.0f}",
             f"{row['ms_per_step']:.3f}",
             f"{row['ms_per_step_over_round_trip']:.1f}",
             f"{row['ms_per_step_per_robot']:.4f}",
             str(row["robot_rss_mb_max"]),
+            ", ".join(f"{cpu.get(k, 0):.2f}" for k in ("world", "robots", "recorder", "router")),
         )
     console.print(table)
     rt = result["realtime"]
