@@ -175,6 +175,18 @@ class _CpuMeter:
         return {part: round((cpu1[part] - cpu0[part]) * 1e3 / steps, 3) for part in cpu0}
 
 
+def _unrecorded(path: Path, run: str, n: int, steps: int) -> int:
+    """Messages the run published on its per-step channels that the log does not hold."""
+    from swarm.info import run_info
+
+    counts = {c["topic"]: c["messages"] for c in run_info(path)["channels"]}
+    expected = {keys.world_state(run): steps + 1}
+    for i in range(1, n + 1):
+        for key in (keys.robot_obs(run, i), keys.robot_cmd(run, i), keys.robot_telemetry(run, i)):
+            expected[key] = steps
+    return sum(max(0, want - counts.get(key, 0)) for key, want in expected.items())
+
+
 def measure_lockstep(
     n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto"
 ) -> dict[str, Any]:
@@ -193,7 +205,9 @@ def measure_lockstep(
         raise RuntimeError(f"lockstep n={n} did not complete: {result.failures}")
     steps = scenario.steps
     ms_per_step = result.stepping_s * 1e3 / steps
+    lost = _unrecorded(result.record_path, spec.run, n, steps) if record else None
     return {
+        "recorder_lost": lost,
         "n": n,
         "topology": "router" if spec.here.router else "mesh",
         "cpu_ms_per_step": cpu.ms_per_step(),

@@ -617,7 +617,7 @@ def bench(
     )
     table = Table(
         "n", "topology", "recorder", "steps/s", "ms/step", "x round trip", "ms/step/robot",
-        "robot RSS (MB)", "CPU ms/step: world, robots, recorder, router",
+        "robot RSS (MB)", "not recorded", "CPU ms/step: world, robots, recorder, router",
     )  # fmt: skip
     for row in [*result["lockstep"], *result["other_topology"]]:
         cpu = row["cpu_ms_per_step"] or {}
@@ -630,6 +630,7 @@ def bench(
             f"{row['ms_per_step_over_round_trip']:.1f}",
             f"{row['ms_per_step_per_robot']:.4f}",
             str(row["robot_rss_mb_max"]),
+            "-" if row["recorder_lost"] is None else str(row["recorder_lost"]),
             ", ".join(f"{cpu.get(k, 0):.2f}" for k in ("world", "robots", "recorder", "router")),
         )
     console.print(table)

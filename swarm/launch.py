@@ -44,9 +44,10 @@ STOP_GRACE_S = 5.0
 RESTART_POLICIES = ("never", "on-failure")
 TOPOLOGIES = ("auto", "mesh", "router")
 ROUTER_FROM_N = 32
-"""From this many robots on one host, clients of a router beat a peer mesh: at n = 64 the
-same steps per second with a third less CPU in the robots and 42 MB instead of 64 MB each
-(``swarm bench``); at n = 8 the mesh is faster (one hop instead of two)."""
+"""From this many robots on one host, processes are clients of a router rather than a peer
+mesh: at n = 64 a robot holds one link instead of 66 and stays at 42 MB resident instead of
+65 MB (over the 60 MB budget), for 0-17 % fewer steps per second (``swarm bench``, 2 cores);
+at n = 8 the mesh is 45 % faster (one hop, not two) and small."""
 
 
 def free_tcp_port() -> int:
