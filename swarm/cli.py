@@ -152,7 +152,7 @@ def up(
         str,
         typer.Option(
             help="On one host: mesh (every process a peer), router (clients of a local "
-            "router; less memory from 32 robots on) or auto (router from 32 robots)."
+            "router; less memory for many robots) or auto (router from 48 robots)."
         ),
     ] = "auto",
     foxglove: Annotated[

@@ -43,11 +43,12 @@ from swarm.scenario import Scenario, scenario_from_toml
 STOP_GRACE_S = 5.0
 RESTART_POLICIES = ("never", "on-failure")
 TOPOLOGIES = ("auto", "mesh", "router")
-ROUTER_FROM_N = 32
+ROUTER_FROM_N = 48
 """From this many robots on one host, processes are clients of a router rather than a peer
-mesh: at n = 64 a robot holds one link instead of 66 and stays at 42 MB resident instead of
-65 MB (over the 60 MB budget), for 0-17 % fewer steps per second (``swarm bench``, 2 cores);
-at n = 8 the mesh is 45 % faster (one hop, not two) and small."""
+mesh: a robot in a mesh holds a link to every other process, and its resident memory grows
+from 44 MB (n = 8) to 53 MB (32) and 64 MB (64, over the 60 MB budget); as a client it holds
+one link and stays at 42 MB, for 0-17 % fewer steps per second at n = 64 and 15 % fewer at
+n = 8 (two hops instead of one; ``swarm bench``, 2 cores)."""
 
 
 def free_tcp_port() -> int:
