@@ -300,8 +300,8 @@ def up(
         here = spec.here
         console.print(
             f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
-            f"{chosen.duration_s:g} s simulated ({mode}), {len(here.roles())} processes here"
-            + (f" ({here.describe()})" if spec.distributed else "")
+            f"{chosen.duration_s:g} s simulated ({mode}), {len(here.roles())} processes"
+            + (f" here ({here.describe()})" if spec.distributed else "")
         )
         bus = spec.bus()
         shown = ", ".join(bus.connect) if spec.distributed else spec.listen_endpoint
