@@ -43,6 +43,7 @@ from swarm.scenario import Scenario, scenario_from_toml
 STOP_GRACE_S = 5.0
 RESTART_POLICIES = ("never", "on-failure")
 TOPOLOGIES = ("auto", "mesh", "router")
+WORLD_GONE_S = 2.0
 ROUTER_FROM_N = 48
 """From this many robots on one host, processes are clients of a router rather than a peer
 mesh: a robot in a mesh holds a link to every other process, and its resident memory grows
@@ -334,6 +335,7 @@ class Supervisor:
         ]
         self.fault_source = f"supervisor@{spec.host}" if spec.host else "supervisor"
         self._scenario_checked = False
+        self._world_seen_at: float | None = None
         self.world_finished: bool | None = None
         """Set from the world's ``finished`` event: True if it ran every step."""
         self.restarts: list[str] = []
@@ -507,7 +509,17 @@ class Supervisor:
         runs. A world on another host is followed through its ``finished`` event."""
         if self.world is not None:
             return True if self.world.poll() == 0 else None
-        return self.world_finished
+        if self.world_finished is not None:
+            return self.world_finished
+        # Its finished event can be lost (real time drops late messages): a world that has
+        # left the bus after its last step has finished too.
+        alive = self._watch is not None and "world" in self._watch.alive()
+        now = time.monotonic()
+        if alive:
+            self._world_seen_at = now
+        elif self._world_seen_at is not None and now - self._world_seen_at > WORLD_GONE_S:
+            return self.sim_step >= self.spec.scenario.steps
+        return None
 
     def unexpected_exits(self) -> list[Child]:
         out = []

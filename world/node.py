@@ -166,10 +166,10 @@ class WorldNode:
         self.stopped: set[int] = set()
         self.live: set[int] = set()
         self._faults: list[FaultItem] = []
-        lossy = realtime
+        lossy = realtime  # events and fault reports are rare and the log needs every one
         self._state_pub = publisher(session, keys.world_state(run), lossy=lossy)
-        self._event_pub = publisher(session, keys.world_event(run), express=False, lossy=lossy)
-        self._fault_pub = publisher(session, keys.faults(run), express=False, lossy=lossy)
+        self._event_pub = publisher(session, keys.world_event(run), express=False)
+        self._fault_pub = publisher(session, keys.faults(run), express=False)
         self._obs_pubs = {
             i: publisher(session, keys.robot_obs(run, i), lossy=lossy) for i in robots
         }

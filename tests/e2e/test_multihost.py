@@ -19,7 +19,7 @@ from tests.e2e.netns import SKIP_REASON, Hosts, can_make_namespaces
 pytestmark = pytest.mark.skipif(not can_make_namespaces(), reason=SKIP_REASON)
 
 PORT = 7447
-RUN_TIMEOUT_S = 240
+RUN_TIMEOUT_S = 150
 
 
 def write_inventory(path: Path, hosts: Hosts, run: str) -> None:
