@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swarm.deploy import write_usrpwd_profile
 from swarm.runlog import read_run
 from tests.e2e.helpers import analyze_json, swarm_up
 from tests.e2e.netns import SKIP_REASON, Hosts, can_make_namespaces
@@ -19,14 +20,36 @@ from tests.e2e.netns import SKIP_REASON, Hosts, can_make_namespaces
 pytestmark = pytest.mark.skipif(not can_make_namespaces(), reason=SKIP_REASON)
 
 PORT = 7447
+STRANGER = """
+import sys, time
+from swarm.bus import BusConfig, BusError, open_session
+router, credentials = sys.argv[1], sys.argv[2]
+deadline = time.monotonic() + 60
+while True:  # the router is up once a viewer's own credentials get through
+    try:
+        viewer = BusConfig(mode="client", connect=(router,), must_connect=True,
+                           credentials_file=credentials, identity="viewer")
+        open_session(viewer).close()
+        break
+    except BusError:
+        if time.monotonic() > deadline:
+            sys.exit(4)
+        time.sleep(0.5)
+try:
+    open_session(BusConfig(mode="client", connect=(router,), must_connect=True))
+except BusError:
+    sys.exit(3)  # refused: no credentials
+sys.exit(2)  # let in without credentials
+"""
 RUN_TIMEOUT_S = 150
 
 
-def write_inventory(path: Path, hosts: Hosts, run: str) -> None:
+def write_inventory(path: Path, hosts: Hosts, run: str, secure: str = "") -> None:
     path.write_text(
         f"""
 run = "{run}"
 scenario = "fig7"
+{secure}
 
 [hosts.a]
 parts = ["router", "world", "recorder"]
@@ -46,10 +69,10 @@ connect = ["tcp/{hosts.address("a", "c")}:{PORT}"]
 
 
 def start_hosts(
-    hosts: Hosts, tmp_path: Path, run: str, record: Path, *extra: str
+    hosts: Hosts, tmp_path: Path, run: str, record: Path, *extra: str, secure: str = ""
 ) -> dict[str, subprocess.Popen[bytes]]:
     inventory = tmp_path / "lab.toml"
-    write_inventory(inventory, hosts, run)
+    write_inventory(inventory, hosts, run, secure)
     started = {}
     for host in ("a", "b", "c"):
         argv = [
@@ -110,3 +133,34 @@ def test_a_robot_host_cut_off_stops_its_robots_and_they_rejoin(tmp_path: Path, r
     assert np.all(np.abs(log.wheels[4:, after, :]).max(axis=(1, 2)) > 0)
     report = analyze_json(record)
     assert report["converged"], report
+
+
+def test_a_secured_run_over_three_hosts(tmp_path: Path, run_id: str) -> None:
+    """The usrpwd profile across hosts: every process signs in as its role, the router's
+    access control lets each say its own keys (every command arrives), and a stranger on a
+    robot host without credentials is refused while a viewer with them gets in."""
+    write_usrpwd_profile(tmp_path / "secure", 8, [f"tcp/0.0.0.0:{PORT}"])
+    secure = 'credentials = "secure/credentials"\nrouter_config = "secure/router.json5"'
+    record = tmp_path / "secured.mcap"
+    with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
+        started = start_hosts(hosts, tmp_path, run_id, record, "--duration", "3", secure=secure)
+        router = f"tcp/{hosts.address('a', 'b')}:{PORT}"
+        stranger = hosts.popen(
+            "b",
+            [
+                sys.executable,
+                "-c",
+                STRANGER,
+                router,
+                str(tmp_path / "secure" / "credentials"),
+                "--run",
+                run_id,
+            ],
+            str(tmp_path / "stranger.log"),
+        )
+        assert stranger.wait(60) == 3, (tmp_path / "stranger.log").read_text()
+        wait_all(started, tmp_path)
+    log = read_run([record])
+    assert log.t_s[-1] == 3.0 and log.held_commands == 0
+    counts = log.message_counts()
+    assert all(counts[f"robot/{i}/cmd"] == 600 for i in range(1, 9)), counts
