@@ -106,13 +106,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
-    log = setup_logging(f"robot{args.id}")
+    log = setup_logging(keys.robot_identity(args.id))
     stop = stop_event()
     bind_to_parent(stop)
     try:
         keys.check_run_id(args.run)
         config = RobotConfig.from_scenario(load_scenario(args.scenario), args.id)
-        session = open_session(bus_config_from_args(args, f"robot{args.id}"))
+        session = open_session(bus_config_from_args(args, keys.robot_identity(args.id)))
     except (SwarmError, ValueError) as exc:
         log.error("%s", exc)
         return 2

@@ -84,6 +84,14 @@ def fault_flags_plan(
     return plan_from_dict(data, "command line")
 
 
+def check_foxglove_port(port: int) -> None:
+    if port and not port_is_free(port):
+        raise LaunchError(
+            f"--foxglove-port {port}: already in use on 127.0.0.1; "
+            "pick another (0 takes any free port)"
+        )
+
+
 def _live_view(
     scenario: Scenario, run: str, quiet: bool, foxglove_port: int | None
 ) -> tuple[Callable[[Supervisor], None], Callable[[], None]]:
@@ -288,11 +296,8 @@ def up(
             placement=placement,
             topology=topology,
         )
-        if foxglove and foxglove_port and not port_is_free(foxglove_port):
-            raise LaunchError(
-                f"--foxglove-port {foxglove_port}: already in use on 127.0.0.1; "
-                "pick another (0 takes any free port)"
-            )
+        if foxglove:
+            check_foxglove_port(foxglove_port)
     except (SwarmError, ValueError) as exc:
         raise _fail(str(exc)) from None
     if not quiet:
@@ -750,11 +755,11 @@ def view(
         keys.check_run_id(run)
     except SwarmError as exc:
         raise _fail(str(exc)) from None
-    if foxglove and foxglove_port and not port_is_free(foxglove_port):
-        raise _fail(
-            f"--foxglove-port {foxglove_port}: already in use on 127.0.0.1; "
-            "pick another (0 takes any free port)"
-        )
+    try:
+        if foxglove:
+            check_foxglove_port(foxglove_port)
+    except SwarmError as exc:
+        raise _fail(str(exc)) from None
     session = _bus_session(connect, credentials, tls)
     views: LiveViews | None = None
     try:

@@ -27,6 +27,7 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
+from swarm import keys
 from swarm.errors import SwarmError
 
 CERT_DAYS = 825
@@ -37,7 +38,13 @@ class DeployError(SwarmError):
 
 
 def identities(n: int) -> list[str]:
-    return ["world", "recorder", "supervisor", "viewer", *(f"robot{i}" for i in range(1, n + 1))]
+    return [
+        "world",
+        "recorder",
+        "supervisor",
+        "viewer",
+        *(keys.robot_identity(i) for i in range(1, n + 1)),
+    ]
 
 
 def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict[str, Any]:
@@ -87,12 +94,12 @@ def access_control(n: int, subject_kind: str) -> dict[str, Any]:
         {"id": "supervisor", "rules": ["supervisor_says"], "subjects": ["supervisor"]},
     ]
     tokens = {role: f"{run}/alive/{role}" for role in ("world", "recorder", "supervisor")}
-    tokens |= {f"robot{i}": f"{run}/alive/robot/{i}" for i in range(1, n + 1)}
+    tokens |= {keys.robot_identity(i): f"{run}/alive/robot/{i}" for i in range(1, n + 1)}
     for who, token_key in tokens.items():
         rules.append(_rule(f"{who}_token", "ingress", ["liveliness_token"], [token_key]))
         policies.append({"id": f"{who}_token", "rules": [f"{who}_token"], "subjects": [who]})
     for i in range(1, n + 1):
-        robot = f"robot{i}"
+        robot = keys.robot_identity(i)
         rules.append(
             _rule(f"{robot}_says", "ingress", ["put"],
                   [f"{run}/robot/{i}/cmd", f"{run}/robot/{i}/telemetry"])

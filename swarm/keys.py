@@ -69,6 +69,11 @@ def alive_all(run: str) -> str:
     return f"{ROOT}/{run}/alive/**"
 
 
+def robot_identity(robot_id: int) -> str:
+    """Robot i's name on a secured bus (its user, or its certificate's CN): ``robot3``."""
+    return f"robot{robot_id}"
+
+
 def alive_robot(robot_id: int) -> str:
     return f"robot/{robot_id}"
 

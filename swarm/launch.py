@@ -716,14 +716,8 @@ def make_spec(
         topology == "router" or (topology == "auto" and scenario.n >= ROUTER_FROM_N)
     ):
         parts = replace(Parts.everything(scenario.n), recorder=record_log, router=True)
-        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-        local = Placement(parts=parts, router_listen=(endpoint,))
-        return replace(
-            make_spec(scenario, record, runs_dir, run, realtime=realtime, restart=restart,
-                      record_log=record_log, topology="mesh"),
-            placement=local,
-        )  # fmt: skip
-    if placement is not None:
+        placement = Placement(parts=parts, router_listen=(f"tcp/127.0.0.1:{free_tcp_port()}",))
+    elif placement is not None:
         placement.check()
         if not run:
             raise LaunchError(

@@ -58,7 +58,8 @@ def test_view_attaches_to_a_running_swarm_and_ends_with_it(tmp_path: Path, run_i
     from swarm.launch import free_tcp_port
     from tests.e2e.test_foxglove_live import _receive_scenes
 
-    spec = make_spec(load_scenario("fig7").with_duration(6.0), None, tmp_path / "runs", run_id)
+    # long enough that the "nosuch" view (which waits 3 s for an answer) leaves time to watch
+    spec = make_spec(load_scenario("fig7").with_duration(20.0), None, tmp_path / "runs", run_id)
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
