@@ -97,7 +97,9 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         prog="python -m recorder",
         description="Records everything a swarm run publishes to one MCAP file.",
     )
-    parser.add_argument("--run", required=True, help="run id (records swarm/<run>/**)")
+    parser.add_argument(
+        "--run", required=True, help="run id (records swarm/<run>/world/** and its faults)"
+    )
     parser.add_argument(
         "--scenario",
         default="fig7",
@@ -159,11 +161,12 @@ def main(argv: list[str] | None = None) -> int:
     ok = True
     max_backlog = 0
     try:
-        subscriber = session.declare_subscriber(keys.run_all(args.run), enqueuer(inbox))
-        # Declared only now: whoever waits for this token knows our subscriber is in place,
+        on_sample = enqueuer(inbox)
+        subscribers = [session.declare_subscriber(k, on_sample) for k in keys.recorded(args.run)]
+        # Declared only now: whoever waits for this token knows our subscribers are in place,
         # so the first message of the run is recorded.
         token = session.liveliness().declare_token(keys.alive(args.run, ROLE))
-        log.info("recording %s to %s", keys.run_all(args.run), args.output)
+        log.info("recording %s to %s", ", ".join(keys.recorded(args.run)), args.output)
         try:
             max_backlog = pump(inbox, recording, stop, log)
         except OSError as exc:
@@ -171,7 +174,8 @@ def main(argv: list[str] | None = None) -> int:
             ok = False
         finally:
             token.undeclare()
-            subscriber.undeclare()
+            for subscriber in subscribers:
+                subscriber.undeclare()
             ok = _finish(mcap, inbox, recording, log) and ok
     finally:
         session.close()

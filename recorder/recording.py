@@ -1,14 +1,15 @@
 """What the recorder writes for each received sample; no Zenoh here, so it is testable alone.
 
-Every sample's payload goes unchanged to the channel named by its full key expression
-(``msgpack``, schemaless), malformed or not. ``log_time`` is the receive wall time and
-``publish_time`` the sender's ``wall_ns`` when the payload has a usable one, else ``log_time``.
+Every payload goes unchanged to the channel named by its full key expression (``msgpack``,
+schemaless), malformed or not. A ``world/step`` frame is unpacked first: its ground truth goes
+to ``world/state``, each observation to ``robot/<i>/obs`` and each command to
+``robot/<i>/cmd``, byte for byte as they crossed the bus (a frame that does not decode is kept
+raw on ``world/step``). ``log_time`` is the receive wall time (of the frame, for what it
+carried) and ``publish_time`` the sender's ``wall_ns`` when the payload has a usable one, else
+``log_time``.
 
-Cost per message, measured on the 2-core dev machine with a realistic mix (world/state plus
-n observations, commands and telemetry per step): about 10 us on the main thread at n = 8 (so
-about 3,700 lockstep steps/s of headroom) and 8 us at n = 64. Peeking every payload for its
-``wall_ns`` costs about 1.7 us of that, so every message is peeked. ``world/state`` is decoded
-in full instead (its ``wall_ns`` comes from that decode), which also feeds the ``/scene``
+Every payload is peeked for its ``wall_ns`` (about 1.7 us); ``world/state`` is decoded in full
+instead (its ``wall_ns`` comes from that decode), which also feeds the ``/scene``
 downsampling.
 """
 
@@ -21,7 +22,7 @@ import swarm
 from recorder.writer import McapLog, valid_time_ns
 from swarm import keys, scene_schema
 from swarm.errors import MessageError
-from swarm.messages import decode_world_state, peek_wall_ns
+from swarm.messages import decode_world_state, decode_world_step, peek_wall_ns
 from swarm.process import RateLimitedLog
 from swarm.scenario import Scenario
 from swarm.scene import encode_scene, scene_update
@@ -104,7 +105,10 @@ class Recording:
         self.topics: dict[str, _Topic] = {}
         self.scene_updates = 0
         self.bad_world_states = 0
+        """World states and world steps that did not decode (their bytes are kept)."""
+        self.run = run
         self._world_state_key = keys.world_state(run)
+        self._world_step_key = keys.world_step(run)
         self._sampler = SceneSampler()
         self._bad_input = RateLimitedLog(logger)
         mcap.add_metadata("scenario", scenario_metadata(scenario))
@@ -122,6 +126,28 @@ class Recording:
         """Record one received sample; never raises on bad input (OSError from disk does)."""
         if not valid_time_ns(recv_ns):
             recv_ns = 0
+        if key == self._world_step_key:
+            self._unpack_step(payload, recv_ns)
+        else:
+            self._write(key, payload, recv_ns)
+
+    def _unpack_step(self, payload: bytes, recv_ns: int) -> None:
+        try:
+            frame = decode_world_step(payload)
+        except MessageError as exc:
+            self.bad_world_states += 1
+            self._bad_input.warning(
+                f"world/step #{self.bad_world_states} not decodable (raw bytes kept): {exc}"
+            )
+            self._write(self._world_step_key, payload, recv_ns)
+            return
+        self._write(self._world_state_key, frame.state, recv_ns)
+        for robot_id, obs in frame.observations:
+            self._write(keys.robot_obs(self.run, robot_id), obs, recv_ns)
+        for robot_id, command in frame.commands:
+            self._write(keys.robot_cmd(self.run, robot_id), command, recv_ns)
+
+    def _write(self, key: str, payload: bytes, recv_ns: int) -> None:
         topic = self.topics.get(key)
         if topic is None:
             topic = self.topics[key] = _Topic(self.mcap.add_channel(key, RAW_ENCODING))

@@ -1,4 +1,4 @@
-"""The Zenoh edge of one robot: its own observations in, its command and telemetry out."""
+"""The Zenoh edge of one robot: its own observations in, its commands (with telemetry) out."""
 
 from __future__ import annotations
 
@@ -49,7 +49,6 @@ class RobotAgent:
         # With a watchdog the world runs on the wall clock: drop late messages, never queue them
         lossy = watchdog_s > 0
         self._cmd = publisher(session, keys.robot_cmd(run, robot_id), lossy=lossy)
-        self._telemetry = publisher(session, keys.robot_telemetry(run, robot_id), lossy=lossy)
         self._obs = session.declare_subscriber(keys.robot_obs(run, robot_id), self._on_obs)
         if watchdog_s > 0:
             threading.Thread(target=self._watchdog, args=(watchdog_s,), daemon=True).start()
@@ -65,14 +64,12 @@ class RobotAgent:
                     f"ignored malformed observation #{self.controller.rx_malformed}: {exc}"
                 )
                 return
-            result = self.controller.step(obs)
-            if result is None:
+            command = self.controller.step(obs)
+            if command is None:
                 return
             self._last_fresh = time.monotonic()
             self._stopped_by_watchdog = False
-            command, telemetry = result
             self._cmd.put(command.encode())
-            self._telemetry.put(telemetry.encode())
 
     def _watchdog(self, timeout_s: float) -> None:
         """With no fresh observation for ``timeout_s``, command zero wheel speed (once)."""

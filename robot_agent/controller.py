@@ -1,4 +1,4 @@
-"""One robot's decision loop without I/O: observation in, wheel command and telemetry out."""
+"""One robot's decision loop without I/O: observation in, wheel command (with telemetry) out."""
 
 from __future__ import annotations
 
@@ -70,8 +70,9 @@ class Controller:
         self.rx_malformed = 0
         self._seq = 0
 
-    def step(self, obs: Observation) -> tuple[Command, Telemetry] | None:
-        """The command for a fresh observation; None (counted) for a repeated or older one."""
+    def step(self, obs: Observation) -> Command | None:
+        """The command (with its telemetry) for a fresh observation; None (counted) for a
+        repeated or older one."""
         if obs.seq == self.last_seq:
             self.rx_duplicate += 1
             return None
@@ -95,14 +96,6 @@ class Controller:
         phi1_dot, phi2_dot = wheel_speeds(v, theta_dot, cfg.wheel_radius_m, cfg.half_wheelbase_m)
         self._seq += 1
         now = wall_ns()
-        command = Command(
-            seq=self._seq,
-            step=obs.step,
-            t_s=obs.t_s,
-            phi1_dot=phi1_dot,
-            phi2_dot=phi2_dot,
-            wall_ns=now,
-        )
         telemetry = Telemetry(
             seq=self._seq,
             step=obs.step,
@@ -118,7 +111,15 @@ class Controller:
             rx_duplicate=self.rx_duplicate,
             wall_ns=now,
         )
-        return command, telemetry
+        return Command(
+            seq=self._seq,
+            step=obs.step,
+            t_s=obs.t_s,
+            phi1_dot=phi1_dot,
+            phi2_dot=phi2_dot,
+            wall_ns=now,
+            telemetry=telemetry,
+        )
 
     def stop_command(self) -> Command:
         """Zero wheel speed, for when observations stopped coming (a real robot's watchdog)."""

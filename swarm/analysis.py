@@ -268,7 +268,7 @@ def world_counts(log: RunLog) -> dict[str, int]:
 
 
 def _latencies(log: RunLog) -> dict[str, dict[str, float]]:
-    """Send-to-record latency percentiles per kind of topic (obs, cmd, telemetry, state)."""
+    """Send-to-record latency percentiles per kind of topic (obs, cmd, state, event...)."""
     grouped: dict[str, list[int]] = {}
     for topic, stats in log.topics.items():
         kind = topic.rsplit("/", 1)[-1]

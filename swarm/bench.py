@@ -28,7 +28,7 @@ from swarm import keys
 from swarm.bus import BusConfig, LivelinessWatch, open_session, publisher
 from swarm.echo_peer import ping_key, pong_key
 from swarm.launch import Supervisor, free_tcp_port, make_spec, run_swarm
-from swarm.messages import Observation
+from swarm.messages import Command, Observation, RobotPose, Telemetry, WorldState, WorldStep
 from swarm.process import PARENT_PID_ENV
 from swarm.runlog import read_run
 from swarm.scenario import load_scenario
@@ -42,6 +42,38 @@ def _percentiles_ms(values_s: Sequence[float]) -> dict[str, float]:
         "p50": round(float(np.percentile(arr, 50)), 4),
         "p99": round(float(np.percentile(arr, 99)), 4),
     }
+
+
+def _typical_command() -> bytes:
+    """A command the size the runtime sends, its telemetry included."""
+    telemetry = Telemetry(
+        seq=1,
+        step=1,
+        t_s=0.005,
+        v_desired=(0.3, -0.2),
+        formation=(-2.68, 1.34),
+        role="non-end",
+        target_seen=True,
+        theta_odom_rad=-1.5,
+        theta_dot_rad_s=2.5,
+        wall_ns=time.time_ns(),
+    )
+    return Command(1, 1, 0.005, 12.5, -3.25, telemetry.wall_ns, telemetry).encode()
+
+
+def _typical_step(n: int, step: int, observation: bytes, command: bytes) -> bytes:
+    """The world's frame of one step at ``n`` robots: state, n observations, n commands."""
+    state = WorldState(
+        seq=step + 1,
+        step=step,
+        t_s=step * 0.005,
+        robots=[RobotPose(i, 0.5 * i, 5.0, -1.57, 10.0, 10.0, True) for i in range(1, n + 1)],
+        target=(0.0, 0.0),
+        target_velocity=(0.0, 0.0),
+        held_commands=0,
+    ).encode()
+    carried = [(i, observation) for i in range(1, n + 1)], [(i, command) for i in range(1, n + 1)]
+    return WorldStep(step + 1, step, step * 0.005, state, *carried, time.time_ns()).encode()
 
 
 def _typical_observation() -> bytes:
@@ -182,7 +214,7 @@ def _unrecorded(path: Path, run: str, n: int, steps: int) -> int:
     counts = {c["topic"]: c["messages"] for c in run_info(path)["channels"]}
     expected = {keys.world_state(run): steps + 1}
     for i in range(1, n + 1):
-        for key in (keys.robot_obs(run, i), keys.robot_cmd(run, i), keys.robot_telemetry(run, i)):
+        for key in (keys.robot_obs(run, i), keys.robot_cmd(run, i)):
             expected[key] = steps
     return sum(max(0, want - counts.get(key, 0)) for key, want in expected.items())
 
@@ -264,8 +296,9 @@ def measure_realtime(n: int, sim_s: float, workdir: Path) -> dict[str, Any]:
     }
 
 
-def measure_recorder(messages: int, workdir: Path) -> dict[str, Any]:
-    """Publish ``messages`` observation-sized messages as fast as possible into a recorder."""
+def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any]:
+    """Publish world steps of ``n`` robots (each carrying 2n + 1 messages) as fast as possible
+    into a recorder, ``messages`` messages in all; count what it wrote."""
     run = f"benchrec{os.getpid()}"
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     output = workdir / "recorder-bench.mcap"
@@ -287,11 +320,16 @@ def measure_recorder(messages: int, workdir: Path) -> dict[str, Any]:
         if watch.wait_for({"recorder"}, 30.0):
             raise RuntimeError("the recorder did not come up")
         time.sleep(0.3)
-        pubs = [publisher(session, keys.robot_obs(run, i)) for i in range(1, 9)]
-        payload = _typical_observation()
+        steps = publisher(session, keys.world_step(run))
+        observation, command = _typical_observation(), _typical_command()
+        frames = [
+            _typical_step(n, k, observation, command)
+            for k in range(max(1, messages // (2 * n + 1)))
+        ]
+        messages = len(frames) * (2 * n + 1)
         started = time.perf_counter()
-        for k in range(messages):
-            pubs[k % 8].put(payload)
+        for frame in frames:
+            steps.put(frame)
         publish_s = time.perf_counter() - started
         watch.undeclare()
     finally:
@@ -300,12 +338,16 @@ def measure_recorder(messages: int, workdir: Path) -> dict[str, Any]:
         session.close()
     times = []
     with output.open("rb") as stream:
+        channels: dict[int, str] = {}
         for record in StreamReader(stream).records:
-            if isinstance(record, Message):
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Message) and channels.get(record.channel_id) != "/scene":
                 times.append(record.log_time)
     recorded = len(times)
     span_s = (max(times) - min(times)) / 1e9 if recorded > 1 else float("nan")
     return {
+        "robots_per_step": n,
         "published": messages,
         "recorded": recorded,
         "lost": messages - recorded,

@@ -10,7 +10,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
-import msgpack
 import typer
 import zenoh
 from rich.console import Console
@@ -31,6 +30,7 @@ from swarm.launch import (
     port_is_free,
     run_swarm,
 )
+from swarm.messages import readable
 from swarm.runlog import read_run
 from swarm.scenario import BUILTIN, Scenario, load_scenario
 from swarm.sweep import DIVERGED_M, Cell, run_sweep, summarize
@@ -648,7 +648,8 @@ def bench(
     rec = result["recorder"]
     console.print(
         f"recorder alone: {rec['record_rate_per_s']} messages/s recorded, "
-        f"{rec['lost']} lost of {rec['published']}"
+        f"{rec['lost']} lost of {rec['published']} (in world steps of "
+        f"{rec['robots_per_step']} robots)"
     )
 
 
@@ -801,25 +802,28 @@ def echo(
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,
 ) -> None:
-    """Print live messages on KEY, decoded from msgpack, one JSON line each."""
+    """Print live messages on KEY, decoded from msgpack, one JSON line each.
+
+    The ground truth travels inside the world's ``world/step`` frames: KEY ending in
+    ``/world/state`` prints the state out of each frame."""
     try:
         zenoh.KeyExpr(key)
     except zenoh.ZError:
         raise _fail(f"{key!r} is not a valid key expression") from None
+    state_only = key.endswith("/world/state")
+    listened = key.removesuffix("state") + "step" if state_only else key
     session = _bus_session(connect, credentials, tls)
-    subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(1024))
+    subscriber = session.declare_subscriber(listened, zenoh.handlers.FifoChannel(1024))
     seen = 0
     try:
         while count == 0 or seen < count:
             sample = subscriber.recv()
-            payload = sample.payload.to_bytes()
-            try:
-                body: object = msgpack.unpackb(payload, raw=False)
-            except Exception:
-                body = {"undecodable_hex": payload.hex()}
-            sys.stdout.write(
-                json.dumps({"key": str(sample.key_expr), "message": body}, default=str) + "\n"
-            )
+            shown_key, body = str(sample.key_expr), readable(sample.payload.to_bytes())
+            if state_only:
+                if not isinstance(body, dict) or "state" not in body:
+                    continue
+                shown_key, body = shown_key.removesuffix("step") + "state", body["state"]
+            sys.stdout.write(json.dumps({"key": shown_key, "message": body}, default=str) + "\n")
             sys.stdout.flush()
             seen += 1
     except KeyboardInterrupt:

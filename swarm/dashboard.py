@@ -1,9 +1,10 @@
 """The live view of a run for ``swarm up``: one row per robot, a header with the run's pace.
 
-``DashboardFeed`` follows the bus cheaply: the newest ``world/state`` and the newest telemetry
-of each robot are kept by Zenoh (ring channels of one), read a few times a second; only the
-world's rare events go through a Python callback. ``render`` turns a snapshot into a rich
-table and ``plain_line`` into one line for logs, so both are testable without a terminal.
+``DashboardFeed`` follows the bus cheaply: the newest ``world/step`` (ground truth and the
+commands, which carry the robots' telemetry) is kept by Zenoh (a ring channel of one) and read
+a few times a second; only the world's rare events go through a Python callback. ``render``
+turns a snapshot into a rich table and ``plain_line`` into one line for logs, so both are
+testable without a terminal.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ from swarm.errors import MessageError
 from swarm.messages import (
     Telemetry,
     WorldState,
-    decode_telemetry,
+    decode_command,
     decode_world_event,
     decode_world_state,
+    decode_world_step,
 )
 
 
@@ -62,17 +64,12 @@ class DashboardFeed:
         self, session: zenoh.Session, run: str, n: int, duration_s: float, watch: LivelinessWatch
     ) -> None:
         self.run = run
+        self.n = n
         self.duration_s = duration_s
         self.watch = watch
-        self._state = session.declare_subscriber(
-            keys.world_state(run), zenoh.handlers.RingChannel(1)
+        self._steps = session.declare_subscriber(
+            keys.world_step(run), zenoh.handlers.RingChannel(1)
         )
-        self._telemetry = {
-            i: session.declare_subscriber(
-                keys.robot_telemetry(run, i), zenoh.handlers.RingChannel(1)
-            )
-            for i in range(1, n + 1)
-        }
         self._events = session.declare_subscriber(keys.world_event(run), self._on_event)
         self._lock = threading.Lock()
         self._missed: dict[int, int] = {}
@@ -106,16 +103,21 @@ class DashboardFeed:
         return self._last_telemetry
 
     def refresh(self) -> None:
-        """Take the newest world state and telemetry Zenoh kept since the last call."""
-        sample = self._state.try_recv()
-        if sample is not None:
+        """Take the newest world step Zenoh kept since the last call: its state, and the
+        telemetry in its commands (a robot without a command there keeps its last)."""
+        sample = self._steps.try_recv()
+        if sample is None:
+            return
+        try:
+            frame = decode_world_step(sample.payload.to_bytes())
+            self._last_state = decode_world_state(frame.state)
+        except MessageError:
+            return
+        for robot_id, payload in frame.commands:
             with contextlib.suppress(MessageError):
-                self._last_state = decode_world_state(sample.payload.to_bytes())
-        for robot_id, subscriber in self._telemetry.items():
-            got = subscriber.try_recv()
-            if got is not None:
-                with contextlib.suppress(MessageError):
-                    self._last_telemetry[robot_id] = decode_telemetry(got.payload.to_bytes())
+                telemetry = decode_command(payload).telemetry
+                if telemetry is not None and robot_id <= self.n:
+                    self._last_telemetry[robot_id] = telemetry
 
     def snapshot(self) -> Snapshot:
         now = time.monotonic()
@@ -128,7 +130,7 @@ class DashboardFeed:
                 self._step_mark = (now, state.step)
         alive = self.watch.alive()
         rows = []
-        for robot_id in self._telemetry:
+        for robot_id in range(1, self.n + 1):
             row = RobotRow(robot_id, alive=keys.alive_robot(robot_id) in alive)
             telemetry = self._last_telemetry.get(robot_id)
             if telemetry is not None:
@@ -137,9 +139,8 @@ class DashboardFeed:
                 row.speed_demand_mps = math.hypot(*telemetry.v_desired)
                 mark = self._rate_mark.get(robot_id)
                 if mark is None or now - mark[0] >= 0.5:
-                    if mark is not None:
-                        # telemetry and commands share one sequence: 2 messages per seq step
-                        self._rates[robot_id] = 2 * (telemetry.seq - mark[1]) / (now - mark[0])
+                    if mark is not None:  # one command per seq step
+                        self._rates[robot_id] = (telemetry.seq - mark[1]) / (now - mark[0])
                     self._rate_mark[robot_id] = (now, telemetry.seq)
                 row.messages_per_s = self._rates.get(robot_id, 0.0)
             if state is not None and robot_id <= len(state.robots):

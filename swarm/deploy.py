@@ -7,7 +7,7 @@ Every process has an identity: ``world``, ``recorder``, ``supervisor`` (each hos
 listen to the run; the router lets each say only what its role says, and denies the rest:
 
 - the world publishes ``world/**``, ``faults``, every ``robot/*/obs`` and serves ``scenario``;
-- robot i publishes only ``robot/i/cmd`` and ``robot/i/telemetry``;
+- robot i publishes only ``robot/i/cmd`` (its commands carry its telemetry);
 - a supervisor publishes only ``faults``;
 - the recorder and the viewer publish nothing;
 - each holds only its own liveliness token (``alive/<role>``).
@@ -100,10 +100,7 @@ def access_control(n: int, subject_kind: str) -> dict[str, Any]:
         policies.append({"id": f"{who}_token", "rules": [f"{who}_token"], "subjects": [who]})
     for i in range(1, n + 1):
         robot = keys.robot_identity(i)
-        rules.append(
-            _rule(f"{robot}_says", "ingress", ["put"],
-                  [f"{run}/robot/{i}/cmd", f"{run}/robot/{i}/telemetry"])
-        )  # fmt: skip
+        rules.append(_rule(f"{robot}_says", "ingress", ["put"], [f"{run}/robot/{i}/cmd"]))
         policies.append({"id": f"{robot}_says", "rules": [f"{robot}_says"], "subjects": [robot]})
     subjects = [{"id": who, subject_kind: [who]} for who in identities(n)]
     return {

@@ -10,8 +10,9 @@ topic (under swarm/<run>/)  schema                   JSON form
 ``robot/<i>/obs``           ``swarm.Observation``    positions as ``{"x", "y"}`` objects, the
                                                      encoders as ``{"phi1", "phi2"}``, ``target``
                                                      left out when it was nil (not in sight)
-``robot/<i>/cmd``           ``swarm.Command``        as on the wire
-``robot/<i>/telemetry``     ``swarm.Telemetry``      ``v_desired``, ``formation`` as ``{"x", "y"}``
+``robot/<i>/cmd``           ``swarm.Command``        its ``telemetry``'s ``v_desired`` and
+                                                     ``formation`` as ``{"x", "y"}``, the
+                                                     ``telemetry`` left out when it was nil
 ``world/state``             ``swarm.WorldState``     as on the wire
 ``world/event``             ``swarm.WorldEvent``     as on the wire
 ``faults``                  ``swarm.FaultReport``    as on the wire
@@ -19,11 +20,11 @@ anything else (msgpack)     ``swarm.Msgpack``        the map as it is
 ==========================  =======================  ==============================================
 
 (Foxglove's JSON Schema reader takes neither arrays of arrays nor ``"type": [..., "null"]``,
-hence the ``{"x", "y"}`` objects and the left-out ``target``.) A payload that is not a valid
-message of its topic's kind (not msgpack, wrong version, bad field) is never dropped: it goes
-to ``<topic>/malformed`` as ``{"hex", "error"}`` (schema ``swarm.Malformed``). Channels that
-are not msgpack (``/scene``) keep their encoding and schema as they are; log and publish
-times, sequence numbers, metadata and attachments are copied.
+hence the ``{"x", "y"}`` objects and the left-out ``target`` and ``telemetry``.) A payload
+that is not a valid message of its topic's kind (not msgpack, wrong version, bad field) is
+never dropped: it goes to ``<topic>/malformed`` as ``{"hex", "error"}`` (schema
+``swarm.Malformed``). Channels that are not msgpack (``/scene``) keep their encoding and schema
+as they are; log and publish times, sequence numbers, metadata and attachments are copied.
 
 The input is streamed record by record, so a file whose recorder was killed exports up to its
 cut; the parts of one run (``run.mcap``, ``run.part2.mcap``, ...) become one file.
@@ -56,7 +57,6 @@ from swarm.messages import (
     decode_command,
     decode_fault_report,
     decode_observation,
-    decode_telemetry,
     decode_world_event,
     decode_world_state,
 )
@@ -168,26 +168,27 @@ SCHEMAS: dict[str, JsonSchema] = {
     "swarm.Command": _message(
         "swarm.Command",
         "Wheel angular velocities robot i asks for (robot/<i>/cmd), eqs. (9)-(12); step and "
-        "t_s echo the observation answered.",
+        "t_s echo the observation answered. The telemetry of that decision rides along.",
         {
             "phi1_dot": _num("wheel 1 angular velocity (rad/s)"),
             "phi2_dot": _num("wheel 2 angular velocity (rad/s)"),
+            "telemetry": _obj(
+                "what robot i computed for this command, vectors in its frame Sigma_i; absent "
+                "for a watchdog's stop command (nil)",
+                {
+                    "v_desired": _vel("desired velocity v~ of eq. (1), Sigma_i (m/s)"),
+                    "formation": _point("formation vector d, Sigma_i"),
+                    "role": _str("the robot's place in the chain", ROLES),
+                    "target_seen": _bool("TARGET was in sight"),
+                    "theta_odom_rad": _num("heading from odometry (rad, static frame origin)"),
+                    "theta_dot_rad_s": _num("heading rate its policy asked for (rad/s)"),
+                    "rx_malformed": _int("observations rejected as malformed so far"),
+                    "rx_stale": _int("observations rejected as older than the newest used so far"),
+                    "rx_duplicate": _int("observations rejected as repeated so far"),
+                },
+            ),
         },
-    ),
-    "swarm.Telemetry": _message(
-        "swarm.Telemetry",
-        "What robot i computed at a step (robot/<i>/telemetry); vectors in its frame Sigma_i.",
-        {
-            "v_desired": _vel("desired velocity v~ of eq. (1), Sigma_i (m/s)"),
-            "formation": _point("formation vector d, Sigma_i"),
-            "role": _str("the robot's place in the chain", ROLES),
-            "target_seen": _bool("TARGET was in sight"),
-            "theta_odom_rad": _num("heading from odometry (rad, static frame origin)"),
-            "theta_dot_rad_s": _num("heading rate its policy asked for (rad/s)"),
-            "rx_malformed": _int("observations rejected as malformed so far"),
-            "rx_stale": _int("observations rejected as older than the newest used so far"),
-            "rx_duplicate": _int("observations rejected as repeated so far"),
-        },
+        required=[*("v", "seq", "step", "t_s", "wall_ns"), "phi1_dot", "phi2_dot"],
     ),
     "swarm.WorldState": _message(
         "swarm.WorldState",
@@ -306,10 +307,17 @@ def _observation(obj: Json) -> Json:
     return out
 
 
-def _telemetry(obj: Json) -> Json:
+def _command(obj: Json) -> Json:
     out = dict(obj)
-    out["v_desired"] = _xy(obj["v_desired"])
-    out["formation"] = _xy(obj["formation"])
+    telemetry = obj.get("telemetry")
+    if telemetry is None:
+        out.pop("telemetry", None)
+    else:
+        out["telemetry"] = {
+            **telemetry,
+            "v_desired": _xy(telemetry["v_desired"]),
+            "formation": _xy(telemetry["formation"]),
+        }
     return out
 
 
@@ -321,8 +329,7 @@ Kind = tuple[str, Callable[[bytes], object], Callable[[Json], Json]]
 
 _ROBOT_KINDS: dict[str, Kind] = {
     "obs": ("swarm.Observation", decode_observation, _observation),
-    "cmd": ("swarm.Command", decode_command, _same),
-    "telemetry": ("swarm.Telemetry", decode_telemetry, _telemetry),
+    "cmd": ("swarm.Command", decode_command, _command),
 }
 _RUN_KINDS: dict[str, Kind] = {
     "world/state": ("swarm.WorldState", decode_world_state, _same),

@@ -23,11 +23,23 @@ def run_prefix(run: str) -> str:
 
 
 def run_all(run: str) -> str:
-    """Everything a run publishes (what the recorder subscribes to)."""
+    """Everything a run publishes."""
     return f"{ROOT}/{run}/**"
 
 
+def recorded(run: str) -> tuple[str, ...]:
+    """What the recorder subscribes to: the world's keys and fault reports. Observations and
+    commands reach it inside ``world/step``, so that each travels the bus once."""
+    return (f"{ROOT}/{run}/world/**", faults(run))
+
+
+def world_step(run: str) -> str:
+    """One frame a step from the world: state, observations sent, commands heard."""
+    return f"{ROOT}/{run}/world/step"
+
+
 def world_state(run: str) -> str:
+    """The channel the recorder writes ground truth on (unpacked from ``world/step``)."""
     return f"{ROOT}/{run}/world/state"
 
 
@@ -54,10 +66,6 @@ def robot_cmd(run: str, robot_id: int) -> str:
 
 def robot_cmd_all(run: str) -> str:
     return f"{ROOT}/{run}/robot/*/cmd"
-
-
-def robot_telemetry(run: str, robot_id: int) -> str:
-    return f"{ROOT}/{run}/robot/{robot_id}/telemetry"
 
 
 def alive(run: str, role: str) -> str:

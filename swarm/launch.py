@@ -4,7 +4,7 @@ them all: the library behind ``swarm up``.
 Every child runs in its own session (process group) with SWARM_PARENT_PID set, so it gets
 SIGTERM if this supervisor dies, and is killed with its group when the run stops. The
 supervisor's own Zenoh session is the hub the children connect to; it follows
-``world/state`` (newest sample only) for progress and for the fault plan's clock, and
+``world/step`` (newest sample only) for progress and for the fault plan's clock, and
 publishes the process faults it injects on ``faults``.
 """
 
@@ -34,7 +34,7 @@ from swarm.messages import (
     FaultItem,
     FaultReport,
     decode_world_event,
-    decode_world_state,
+    decode_world_step,
     wall_ns,
 )
 from swarm.process import PARENT_PID_ENV
@@ -340,7 +340,7 @@ class Supervisor:
         """Set from the world's ``finished`` event: True if it ran every step."""
         self.restarts: list[str] = []
         self._session: zenoh.Session | None = None
-        self._state_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
+        self._step_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
         self._fault_pub: zenoh.Publisher | None = None
         self._watch: LivelinessWatch | None = None
         self._reports: list[FaultReport] = []
@@ -383,8 +383,8 @@ class Supervisor:
         if self.router is not None:
             self.router.start(env)
         self._session = open_session(self._own_bus())
-        self._state_sub = self._session.declare_subscriber(
-            keys.world_state(self.spec.run), zenoh.handlers.RingChannel(1)
+        self._step_sub = self._session.declare_subscriber(
+            keys.world_step(self.spec.run), zenoh.handlers.RingChannel(1)
         )
         self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
         self._watch = LivelinessWatch(self._session, self.spec.run)
@@ -406,20 +406,20 @@ class Supervisor:
                 self.stepping_s = event.counts["stepping_us"] / 1e6
 
     def poll_sim_time(self) -> float | None:
-        """The newest simulated time seen on ``world/state``, or None if nothing new."""
-        if self._state_sub is None:
+        """The newest simulated time seen on ``world/step``, or None if nothing new."""
+        if self._step_sub is None:
             return None
-        sample = self._state_sub.try_recv()
+        sample = self._step_sub.try_recv()
         if sample is None:
             return None
         try:
-            state = decode_world_state(sample.payload.to_bytes())
+            frame = decode_world_step(sample.payload.to_bytes())
         except MessageError:
             return None
-        if state.step != self.sim_step:
+        if frame.step != self.sim_step:
             self._sim_moved_at = time.monotonic()
-        self.sim_t_s, self.sim_step = state.t_s, state.step
-        return state.t_s
+        self.sim_t_s, self.sim_step = frame.t_s, frame.step
+        return frame.t_s
 
     def sim_held_s(self) -> float:
         """How long simulated time has stood still (lockstep holds it while no recorder)."""

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import msgpack
 
 from swarm.errors import MessageError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 Vec2 = tuple[float, float]
 
@@ -163,51 +163,15 @@ def decode_observation(payload: bytes) -> Observation:
     )
 
 
-# -- command: robot i -> world -------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Command:
-    """Wheel angular velocities (rad/s) robot i asks for, answering the observation of ``step``."""
-
-    seq: int
-    step: int
-    t_s: float
-    phi1_dot: float
-    phi2_dot: float
-    wall_ns: int = 0
-
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "phi1_dot": self.phi1_dot,
-                "phi2_dot": self.phi2_dot,
-            }
-        )
-
-
-def decode_command(payload: bytes) -> Command:
-    kind = "cmd"
-    obj = _unpack(payload, kind)
-    return Command(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
-        phi1_dot=_num(obj, "phi1_dot", kind),
-        phi2_dot=_num(obj, "phi2_dot", kind),
-    )
-
-
-# -- telemetry: robot i -> anyone ----------------------------------------------------------
+# -- telemetry: what robot i computed, carried in its command --------------------------------
 
 ROLES = ("end", "non-end", "isolated")
 
 
 @dataclass(frozen=True, slots=True)
 class Telemetry:
-    """What robot i computed at ``step``; vectors in its own frame Sigma_i."""
+    """What robot i computed at ``step``; vectors in its own frame Sigma_i. It travels inside
+    the robot's :class:`Command` and shares its header (seq, step, t_s, wall_ns)."""
 
     seq: int
     step: int
@@ -223,45 +187,90 @@ class Telemetry:
     rx_duplicate: int = 0
     wall_ns: int = 0
 
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "v_desired": list(self.v_desired),
-                "formation": list(self.formation),
-                "role": self.role,
-                "target_seen": self.target_seen,
-                "theta_odom_rad": self.theta_odom_rad,
-                "theta_dot_rad_s": self.theta_dot_rad_s,
-                "rx_malformed": self.rx_malformed,
-                "rx_stale": self.rx_stale,
-                "rx_duplicate": self.rx_duplicate,
-            }
-        )
+    def fields(self) -> dict[str, Any]:
+        """The map nested in the command (everything but the shared header)."""
+        return {
+            "v_desired": list(self.v_desired),
+            "formation": list(self.formation),
+            "role": self.role,
+            "target_seen": self.target_seen,
+            "theta_odom_rad": self.theta_odom_rad,
+            "theta_dot_rad_s": self.theta_dot_rad_s,
+            "rx_malformed": self.rx_malformed,
+            "rx_stale": self.rx_stale,
+            "rx_duplicate": self.rx_duplicate,
+        }
 
 
-def decode_telemetry(payload: bytes) -> Telemetry:
-    kind = "telemetry"
-    obj = _unpack(payload, kind)
+def _telemetry_from(obj: Any, header: _Stamped) -> Telemetry:
+    kind = "cmd.telemetry"
+    if not isinstance(obj, dict):
+        raise MessageError(f"{kind}: expected a map or nil")
     role = _str(obj, "role", kind)
     if role not in ROLES:
         raise MessageError(f"{kind}.role: {role!r} is not one of {ROLES}")
-    seen = _bool(obj, "target_seen", kind)
     return Telemetry(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
+        seq=header.seq,
+        step=header.step,
+        t_s=header.t_s,
+        wall_ns=header.wall_ns,
         v_desired=_vec(obj.get("v_desired"), f"{kind}.v_desired"),
         formation=_vec(obj.get("formation"), f"{kind}.formation"),
         role=role,
-        target_seen=seen,
+        target_seen=_bool(obj, "target_seen", kind),
         theta_odom_rad=_num(obj, "theta_odom_rad", kind),
         theta_dot_rad_s=_num(obj, "theta_dot_rad_s", kind),
         rx_malformed=_int(obj, "rx_malformed", kind),
         rx_stale=_int(obj, "rx_stale", kind),
         rx_duplicate=_int(obj, "rx_duplicate", kind),
     )
+
+
+# -- command: robot i -> world -------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """Wheel angular velocities (rad/s) robot i asks for, answering the observation of ``step``,
+    with the telemetry of that decision (None for a watchdog's stop command).
+
+    Telemetry rides in the command rather than on a key of its own: one message a robot a
+    step instead of two, which is a quarter of the bus traffic of a step (docs/PROTOCOL.md)."""
+
+    seq: int
+    step: int
+    t_s: float
+    phi1_dot: float
+    phi2_dot: float
+    wall_ns: int = 0
+    telemetry: Telemetry | None = None
+
+    def encode(self) -> bytes:
+        return _pack(
+            {
+                **_header(self),
+                "phi1_dot": self.phi1_dot,
+                "phi2_dot": self.phi2_dot,
+                "telemetry": None if self.telemetry is None else self.telemetry.fields(),
+            }
+        )
+
+
+def decode_command(payload: bytes) -> Command:
+    kind = "cmd"
+    obj = _unpack(payload, kind)
+    command = Command(
+        seq=_int(obj, "seq", kind),
+        step=_int(obj, "step", kind),
+        t_s=_num(obj, "t_s", kind),
+        wall_ns=_int(obj, "wall_ns", kind),
+        phi1_dot=_num(obj, "phi1_dot", kind),
+        phi2_dot=_num(obj, "phi2_dot", kind),
+    )
+    telemetry = obj.get("telemetry")
+    if telemetry is None:
+        return command
+    return replace(command, telemetry=_telemetry_from(telemetry, command))
 
 
 # -- world state: ground truth, every step -------------------------------------------------
@@ -356,6 +365,96 @@ def decode_world_state(payload: bytes) -> WorldState:
         target_velocity=(_num(target, "vx", where), _num(target, "vy", where)),
         held_commands=_int(obj, "held_commands", kind),
     )
+
+
+# -- world step: one step as the world saw it, for the recorder and live views -------------
+
+Carried = tuple[int, bytes]
+"""A message the world sent or received for robot i: (i, payload exactly as on the bus)."""
+
+
+@dataclass(frozen=True, slots=True)
+class WorldStep:
+    """Step ``step`` as the world saw it: the ground truth (an encoded :class:`WorldState`),
+    the observations it put on the bus this step and the commands it heard this step
+    (malformed and stale ones included), each payload byte for byte.
+
+    The recorder writes these out on the channels of their own keys, so the robots send each
+    command once, to the world, and the world sends each observation once, to its robot,
+    instead of every message twice (docs/PROTOCOL.md, "What the recorder hears")."""
+
+    seq: int
+    step: int
+    t_s: float
+    state: bytes
+    observations: list[Carried]
+    commands: list[Carried]
+    wall_ns: int = 0
+
+    def encode(self) -> bytes:
+        return _pack(
+            {
+                **_header(self),
+                "state": self.state,
+                "obs": [list(c) for c in self.observations],
+                "cmd": [list(c) for c in self.commands],
+            }
+        )
+
+
+def _carried(obj: dict[str, Any], name: str, kind: str) -> list[Carried]:
+    value = obj.get(name)
+    if not isinstance(value, list):
+        raise MessageError(f"{kind}.{name}: expected a list of [robot, payload]")
+    out = []
+    for k, item in enumerate(value):
+        if (
+            not isinstance(item, list)
+            or len(item) != 2
+            or isinstance(item[0], bool)
+            or not isinstance(item[0], int)
+            or item[0] < 1
+            or not isinstance(item[1], bytes)
+        ):
+            raise MessageError(f"{kind}.{name}[{k}]: expected [robot id >= 1, payload bytes]")
+        out.append((item[0], item[1]))
+    return out
+
+
+def decode_world_step(payload: bytes) -> WorldStep:
+    """The frame only; its state and commands are decoded by who needs them."""
+    kind = "world/step"
+    obj = _unpack(payload, kind)
+    state = obj.get("state")
+    if not isinstance(state, bytes):
+        raise MessageError(f"{kind}.state: expected bytes, got {type(state).__name__}")
+    return WorldStep(
+        seq=_int(obj, "seq", kind),
+        step=_int(obj, "step", kind),
+        t_s=_num(obj, "t_s", kind),
+        wall_ns=_int(obj, "wall_ns", kind),
+        state=state,
+        observations=_carried(obj, "obs", kind),
+        commands=_carried(obj, "cmd", kind),
+    )
+
+
+def readable(payload: bytes) -> object:
+    """A payload as plain data for display (``swarm echo``): the msgpack map, with the
+    messages a ``world/step`` carries unpacked in place; a payload that is not msgpack as
+    ``{"undecodable_hex": ...}``."""
+    try:
+        obj = msgpack.unpackb(payload, raw=False)
+    except Exception:
+        return {"undecodable_hex": payload.hex()}
+    try:
+        frame = decode_world_step(payload)
+    except MessageError:
+        return obj
+    obj["state"] = readable(frame.state)
+    obj["obs"] = [[i, readable(p)] for i, p in frame.observations]
+    obj["cmd"] = [[i, readable(p)] for i, p in frame.commands]
+    return obj
 
 
 # -- world events: anything the world did that is not the plain law -------------------------

@@ -1,7 +1,8 @@
 """Read a run's MCAP log into numpy arrays, also a file whose writer was killed (no summary).
 
-One streaming pass over the records: world states become arrays, telemetry is kept per robot,
-everything else is counted per topic with its send-to-receive latency.
+One streaming pass over the records: world states become arrays, the telemetry in each robot's
+commands is kept per robot, everything else is counted per topic with its send-to-receive
+latency.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from swarm.messages import (
     FaultReport,
     Telemetry,
     WorldEvent,
+    decode_command,
     decode_fault_report,
-    decode_telemetry,
     decode_world_event,
     decode_world_state,
 )
@@ -128,10 +129,10 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
                             s.target,
                             s.held_commands,
                         )
-                    elif topic.endswith("/telemetry"):
+                    elif topic.endswith("/cmd"):
                         robot_id = keys.robot_id_of_key(topic)
-                        if robot_id is not None:
-                            tm = decode_telemetry(record.data)
+                        tm = decode_command(record.data).telemetry
+                        if robot_id is not None and tm is not None:
                             telemetry[robot_id][tm.step] = tm
                     elif topic.endswith("/world/event"):
                         ev = decode_world_event(record.data)

@@ -1,12 +1,13 @@
 """The Zenoh edge of the world: stepping, ground truth, and the fault plan on the control loop.
 
-Lockstep (the default), each step k: publish ``world/state``; pass every live robot's
+Lockstep (the default), each step k: take the ground truth; pass every live robot's
 observation through the fault plan and send those now due; wait for each robot's command
 answering each fresh observation it was sent (or hold its last one after
 ``command_timeout_s``, counted and recorded); pass the commands through the fault plan and
 apply those now due; stop a robot whose last applied command is older than
-``command_hold_s``; integrate. Fault delays are counted in steps, every decision comes from
-the plan's seed, so a run is reproducible bit for bit.
+``command_hold_s``; publish ``world/step`` (the ground truth, the observations sent and the
+commands heard, for the recorder and live views); integrate. Fault delays are counted in
+steps, every decision comes from the plan's seed, so a run is reproducible bit for bit.
 
 Real time (``--realtime``): the same, on the wall clock at the scenario's step, without
 waiting: robots act on the newest observation and the world applies the newest command.
@@ -33,10 +34,12 @@ from swarm.bus import (
 from swarm.errors import MessageError, SwarmError
 from swarm.faults import Decision, LinkFaults
 from swarm.messages import (
+    Carried,
     Command,
     FaultItem,
     FaultReport,
     WorldEvent,
+    WorldStep,
     decode_command,
     wall_ns,
 )
@@ -63,6 +66,7 @@ class CommandInbox:
         self._cond = threading.Condition()
         self._waiting: dict[int, set[int]] = {}
         self._received: list[Received] = []
+        self._heard: list[Carried] = []
         self._stream: queue.SimpleQueue[Received] = queue.SimpleQueue()
         self.malformed = 0
         self.stale = 0
@@ -70,8 +74,12 @@ class CommandInbox:
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         robot_id = keys.robot_id_of_key(str(sample.key_expr))
+        payload = sample.payload.to_bytes()
+        if robot_id is not None and robot_id >= 1:
+            with self._cond:
+                self._heard.append((robot_id, payload))
         try:
-            command = decode_command(sample.payload.to_bytes())
+            command = decode_command(payload)
         except MessageError as exc:
             with self._cond:
                 self.malformed += 1
@@ -118,6 +126,12 @@ class CommandInbox:
             missing = set(self._waiting)
             self._waiting = {}
             return list(self._received), missing
+
+    def take_heard(self) -> list[Carried]:
+        """Every command payload heard since the last call, for ``world/step``."""
+        with self._cond:
+            heard, self._heard = self._heard, []
+        return heard
 
     def drain(self) -> list[Received]:
         """Real time: everything received since the last call."""
@@ -166,8 +180,9 @@ class WorldNode:
         self.stopped: set[int] = set()
         self.live: set[int] = set()
         self._faults: list[FaultItem] = []
+        self._sent: list[Carried] = []
         lossy = realtime  # events and fault reports are rare and the log needs every one
-        self._state_pub = publisher(session, keys.world_state(run), lossy=lossy)
+        self._step_pub = publisher(session, keys.world_step(run), lossy=lossy)
         self._event_pub = publisher(session, keys.world_event(run), express=False)
         self._fault_pub = publisher(session, keys.faults(run), express=False)
         self._obs_pubs = {
@@ -224,9 +239,23 @@ class WorldNode:
         )
         self._faults = []
 
-    def publish_state(self) -> None:
+    def ground_truth(self) -> bytes:
+        """The encoded state of this step, taken before anything of the step happens."""
         self._seq += 1
-        self._state_pub.put(self.sim.world_state(self._seq, self.live, self.held_commands).encode())
+        return self.sim.world_state(self._seq, self.live, self.held_commands).encode()
+
+    def publish_step(self, state: bytes) -> None:
+        frame = WorldStep(
+            seq=self._seq,
+            step=self.sim.step,
+            t_s=self.sim.t_s,
+            state=state,
+            observations=self._sent,
+            commands=self.inbox.take_heard(),
+            wall_ns=wall_ns(),
+        )
+        self._sent = []
+        self._step_pub.put(frame.encode())
 
     # -- the control loop through the fault plan ------------------------------------------------
 
@@ -277,6 +306,7 @@ class WorldNode:
             self.inbox.expect(answers)
         for robot_id, _, payload in due:
             self._obs_pubs[robot_id].put(payload)
+            self._sent.append((robot_id, payload))
         return answers
 
     def _apply_commands(self, now: float, received: list[Received]) -> None:
@@ -332,7 +362,7 @@ class WorldNode:
 
     def step_lockstep(self, watch: LivelinessWatch, timeout_s: float) -> None:
         self._update_live(watch.alive())
-        self.publish_state()
+        state = self.ground_truth()
         now = self._now()
         self._send_observations(now)
         received, missing = self.inbox.wait(timeout_s)
@@ -346,16 +376,18 @@ class WorldNode:
             )
         self._enforce_hold_limit()
         self._flush_faults()
+        self.publish_step(state)
         self.sim.integrate()
 
     def step_realtime(self, watch: LivelinessWatch) -> None:
         self._update_live(watch.alive())
-        self.publish_state()
+        state = self.ground_truth()
         now = self._now()
         self._send_observations(now)
         self._apply_commands(now, self.inbox.drain())
         self._enforce_hold_limit()
         self._flush_faults()
+        self.publish_step(state)
         self.sim.integrate()
 
     def run_scenario(
@@ -389,7 +421,7 @@ class WorldNode:
                     self.event("finished", detail=f"gave up at step {self.sim.step}")
                     return False
                 self.step_lockstep(watch, scenario.command_timeout_s)
-        self.publish_state()
+        self.publish_step(self.ground_truth())
         stepping_us = round((time.monotonic() - started) * 1e6)
         self.event(
             "finished",

@@ -112,18 +112,18 @@ def test_robot_1_cannot_move_robot_2(
     credentials = profile[0]
     intruder = open_session(_client(router, credentials, "robot1"))
     stop = threading.Event()
-    sent = {"robot/2/cmd": 0, "robot/1/telemetry": 0}
+    sent = {"robot/2/cmd": 0, "robot/1/cmd": 0}
 
     def attack() -> None:
         forged = publisher(intruder, keys.robot_cmd(run_id, 2))
-        own = publisher(intruder, keys.robot_telemetry(run_id, 1))
+        own = publisher(intruder, keys.robot_cmd(run_id, 1))
         seq = 10**9
         while not stop.is_set():
             seq += 1
             forged.put(Command(seq, 0, 0.0, *INTRUDER_WHEELS).encode())
             own.put(b"robot 1 may say this")  # allowed: proves the session is through
             sent["robot/2/cmd"] += 1
-            sent["robot/1/telemetry"] += 1
+            sent["robot/1/cmd"] += 1
             time.sleep(0.005)
 
     thread = threading.Thread(target=attack)
@@ -146,8 +146,9 @@ def test_robot_1_cannot_move_robot_2(
     steps = len(log.t_s) - 1
     counts = log.message_counts()
     assert counts["robot/2/cmd"] <= steps, counts  # only robot 2's own commands were recorded
-    # the intruder's own-key messages got through: recorded, and counted as malformed
-    assert counts["robot/1/telemetry"] > steps
+    # the intruder's own-key messages got through: heard by the world, recorded (inside
+    # world/step) and counted as malformed
+    assert counts["robot/1/cmd"] > steps
     assert log.malformed > 0
 
 
@@ -189,10 +190,10 @@ def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
         heard: list[str] = []
         viewer.declare_subscriber(f"swarm/{run_id}/**", lambda s: heard.append(str(s.key_expr)))
         time.sleep(0.5)
-        robot1.put(keys.robot_telemetry(run_id, 1), b"own")
+        robot1.put(keys.robot_cmd(run_id, 1), b"own")
         robot1.put(keys.robot_cmd(run_id, 2), b"forged")
         time.sleep(0.5)
-        assert heard == [keys.robot_telemetry(run_id, 1)]
+        assert heard == [keys.robot_cmd(run_id, 1)]
         robot1.close()
         viewer.close()
 

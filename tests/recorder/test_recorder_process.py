@@ -17,7 +17,14 @@ import msgpack
 import zenoh
 
 from swarm import keys
-from swarm.messages import Command, decode_command, decode_world_state
+from swarm.messages import (
+    Command,
+    WorldEvent,
+    WorldStep,
+    decode_command,
+    decode_world_event,
+    decode_world_state,
+)
 from swarm.scenario import BUILTIN, scenario_from_dict
 from tests.recorder.recorder_testlib import (
     RecorderProcess,
@@ -56,28 +63,33 @@ def test_round_trip(
     recorder = start_recorder(run_id, scenario="fig13")
     session = connect(recorder, run_id)
     published: dict[str, list[bytes]] = defaultdict(list)
+    """What the file must hold, per channel: frames come out as the messages they carry."""
 
     def put(key: str, payload: bytes) -> None:
         session.put(key, payload, congestion_control=BLOCK)
         published[key].append(payload)
 
+    def put_step(step: int, commands: list[tuple[int, bytes]]) -> None:
+        state = world_state(step)
+        frame = WorldStep(step + 1, step, state.t_s, state.encode(), [], commands, time.time_ns())
+        session.put(keys.world_step(run_id), frame.encode(), congestion_control=BLOCK)
+        published[keys.world_state(run_id)].append(frame.state)
+        for i, payload in commands:
+            published[keys.robot_cmd(run_id, i)].append(payload)
+
     steps = 31  # t = 0 .. 0.150 s: scene updates at 0, 0.05, 0.10, 0.15
     for step in range(steps):
-        state = world_state(step)
-        put(keys.world_state(run_id), state.encode())
-        for i in range(1, 9):
-            command = Command(
-                seq=step + 1,
-                step=step,
-                t_s=state.t_s,
-                phi1_dot=0.1 * i,
-                phi2_dot=-0.1 * i,
-                wall_ns=time.time_ns(),
-            )
-            put(keys.robot_cmd(run_id, i), command.encode())
+        commands = [
+            Command(step + 1, step, step * 0.005, 0.1 * i, -0.1 * i, time.time_ns()).encode()
+            for i in range(1, 9)
+        ]
+        put_step(step, list(enumerate(commands, start=1)))
+    put_step(steps, [(3, MALFORMED)])  # a command the world heard but could not read
+    put(keys.world_step(run_id), MALFORMED)  # kept raw on world/step
     put(keys.world_state(run_id), MALFORMED)
-    put(keys.robot_telemetry(run_id, 3), MALFORMED)
     put(keys.world_event(run_id), msgpack.packb({"note": "no wall_ns here"}))
+    # Robots' own keys reach the recorder only inside world/step: this one is not recorded.
+    session.put(keys.robot_cmd(run_id, 1), MALFORMED, congestion_control=BLOCK)
     total = sum(len(v) for v in published.values())
 
     assert _wait_recorded(recorder, run_id, total, 15.0) == total, recorder.log()
@@ -148,16 +160,14 @@ def test_sigkill_keeps_all_but_the_last_second(
 ) -> None:
     recorder = start_recorder(run_id)
     session = connect(recorder, run_id)
-    key = keys.robot_cmd(run_id, 1)
+    key = keys.world_event(run_id)
     sent: list[tuple[int, float]] = []
     seq = 0
     end = time.monotonic() + 3.0
     while time.monotonic() < end:
         seq += 1
-        command = Command(
-            seq=seq, step=seq, t_s=seq * 0.005, phi1_dot=1.0, phi2_dot=1.0, wall_ns=time.time_ns()
-        )
-        session.put(key, command.encode(), congestion_control=BLOCK)
+        event = WorldEvent(seq, seq, seq * 0.005, "held_command", 1, wall_ns=time.time_ns())
+        session.put(key, event.encode(), congestion_control=BLOCK)
         sent.append((seq, time.monotonic()))
         time.sleep(0.002)
     killed_at = time.monotonic()
@@ -166,7 +176,7 @@ def test_sigkill_keeps_all_but_the_last_second(
 
     messages, error = read_streaming(recorder.output)
     assert error is not None, "a killed recorder cannot have written the summary and footer"
-    got = {decode_command(m.data).seq for _, c, m in messages if c.topic == key}
+    got = {decode_world_event(m.data).seq for _, c, m in messages if c.topic == key}
     old = [s for s, t in sent if t < killed_at - 1.5]
     assert len(old) > 100
     missing = sorted(set(old) - got)

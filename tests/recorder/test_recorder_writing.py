@@ -184,7 +184,7 @@ def test_pump_flushes_while_running_and_drain_empties_the_queue(tmp_path: Path) 
     recording = _recording(path)
     inbox: Inbox = queue.SimpleQueue()
     stop = threading.Event()
-    key = keys.robot_telemetry(RUN, 1)
+    key = keys.world_event(RUN)
     loop = threading.Thread(target=pump, args=(inbox, recording, stop, LOG, 0.05))
     loop.start()
     try:

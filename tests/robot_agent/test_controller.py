@@ -1,4 +1,4 @@
-"""robot_agent.controller.Controller: one observation in, command and telemetry out."""
+"""robot_agent.controller.Controller: one observation in, a command with its telemetry out."""
 
 from __future__ import annotations
 
@@ -42,11 +42,16 @@ def obs(step, neighbors=((1.0, 0.0),), target=(0.0, -2.0), encoders=(0.0, 0.0), 
     )
 
 
+def decide(c, observation):
+    """The controller's command for a fresh observation, and the telemetry it carries."""
+    command = c.step(observation)
+    assert command is not None and command.telemetry is not None
+    return command, command.telemetry
+
+
 def test_step_returns_command_and_telemetry_hand_computed():
     c = Controller(config())
-    result = c.step(obs(0))
-    assert result is not None
-    command, telemetry = result
+    command, telemetry = decide(c, obs(0))
     # end robot: p_j = (1, 0), p_t = (0, -2) -> d = (-6/sqrt5, 3/sqrt5) (see test_control)
     d = (-6 / SQRT5, 3 / SQRT5)
     # v~ = 4*(1, 0) + 2*(0, -2) + d = (4 - 6/sqrt5, -4 + 3/sqrt5)
@@ -67,7 +72,7 @@ def test_step_returns_command_and_telemetry_hand_computed():
 
 def test_non_end_and_target_unseen():
     c = Controller(config())
-    _, tel = c.step(obs(0, neighbors=[(1.0, 0.0), (-1.0, 0.0)], target=None))
+    _, tel = decide(c, obs(0, neighbors=[(1.0, 0.0), (-1.0, 0.0)], target=None))
     # no TARGET: d = 0, tau_i = 0; chain: 4*(1, 0) + 4*(-1, 0) = (0, 0)
     assert tel.role == "non-end"
     assert tel.target_seen is False
@@ -80,14 +85,14 @@ def test_stale_steps_are_ignored_and_counted():
     assert c.step(obs(0)) is not None
     assert c.step(obs(0)) is None  # repeated: same seq, a duplicate
     assert (c.rx_duplicate, c.rx_stale) == (1, 0)
-    result = c.step(obs(1))
-    assert result is not None
-    assert result[0].seq == 2 and result[0].step == 1
+    command = c.step(obs(1))
+    assert command is not None
+    assert command.seq == 2 and command.step == 1
     assert c.step(obs(1)) is None  # repeated
     assert c.step(obs(0)) is None  # older: out of order, stale
     assert (c.rx_duplicate, c.rx_stale) == (2, 1)
     assert c.last_step == 1
-    command, telemetry = c.step(obs(5))  # a gap is fine
+    command, telemetry = decide(c, obs(5))  # a gap is fine
     assert command.seq == 3 and command.step == 5
     assert (telemetry.rx_duplicate, telemetry.rx_stale) == (2, 1)
 
@@ -95,7 +100,9 @@ def test_stale_steps_are_ignored_and_counted():
 def test_fixed_formation_uses_odometry_heading():
     # theta0 = 0; encoders (1.25 pi, -1.25 pi): R/(2W)*(2.5 pi) = 0.2*2.5 pi = pi/2
     c = Controller(config(heading="constant", fixed=(1.0, 0.0), theta0=0.0))
-    _, tel = c.step(obs(0, neighbors=[], target=None, encoders=(1.25 * math.pi, -1.25 * math.pi)))
+    _, tel = decide(
+        c, obs(0, neighbors=[], target=None, encoders=(1.25 * math.pi, -1.25 * math.pi))
+    )
     assert tel.theta_odom_rad == pytest.approx(math.pi / 2)
     # static (1, 0) seen from heading pi/2 is (0, -1); nothing else in v~
     assert tel.formation == pytest.approx((0.0, -1.0))
@@ -106,12 +113,14 @@ def test_fixed_formation_without_turn_and_wheel_command():
     # static (0, 1), encoders say heading pi/2: local (1, 0); v~ = (1, 0); constant heading:
     # phi1 = phi2 = u/R = 1/0.02 = 50
     c = Controller(config(heading="constant", fixed=(0.0, 1.0), theta0=0.0))
-    cmd, tel = c.step(obs(0, neighbors=[], target=None, encoders=(1.25 * math.pi, -1.25 * math.pi)))
+    cmd, tel = decide(
+        c, obs(0, neighbors=[], target=None, encoders=(1.25 * math.pi, -1.25 * math.pi))
+    )
     assert tel.formation == pytest.approx((1.0, 0.0))
     assert (cmd.phi1_dot, cmd.phi2_dot) == pytest.approx((50.0, 50.0))
     # encoders (0, 0): heading theta0 = 0, static (0, 1) stays (0, 1): u = 0
     c = Controller(config(heading="constant", fixed=(0.0, 1.0), theta0=0.0))
-    cmd, tel = c.step(obs(0, neighbors=[], target=None))
+    cmd, tel = decide(c, obs(0, neighbors=[], target=None))
     assert tel.formation == pytest.approx((0.0, 1.0))
     assert (cmd.phi1_dot, cmd.phi2_dot) == pytest.approx((0.0, 0.0))
 
@@ -119,7 +128,7 @@ def test_fixed_formation_without_turn_and_wheel_command():
 def test_osc_decay_uses_norm_of_v_desired():
     # neighbours (1, 0), (-1, 0), no TARGET: v~ = 0, so A = 0 and theta_dot = 4*(-pi/2 - theta)
     c = Controller(config(heading="osc_decay", theta0=0.0))
-    _, tel = c.step(obs(0, neighbors=[(1.0, 0.0), (-1.0, 0.0)], target=None, t_s=0.625))
+    _, tel = decide(c, obs(0, neighbors=[(1.0, 0.0), (-1.0, 0.0)], target=None, t_s=0.625))
     assert tel.theta_dot_rad_s == pytest.approx(-2 * math.pi)
 
 

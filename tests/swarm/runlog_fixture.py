@@ -23,7 +23,7 @@ from recorder.recording import Recording
 from recorder.writer import McapLog
 from robot_agent.controller import Controller, RobotConfig
 from swarm import keys
-from swarm.messages import FaultItem, FaultReport, WorldEvent
+from swarm.messages import Carried, FaultItem, FaultReport, WorldEvent, WorldStep
 from swarm.scenario import Scenario, load_scenario
 from world.sim import WorldSim
 
@@ -58,9 +58,10 @@ def write_run_log(
 ) -> FixtureRun:
     """Simulate ``steps`` lockstep steps of ``scenario`` and record them to ``path``.
 
-    Per step, as the world node does it: ``world/state`` (before the step is integrated), then
-    every robot's ``obs``, ``cmd`` and ``telemetry``; after the last step one more
-    ``world/state``. ``observations=False`` leaves out ``obs`` and ``cmd`` (smaller file).
+    Per step, as the world node does it: one ``world/step`` frame with the state (before the
+    step is integrated), every robot's ``obs`` and its ``cmd`` (with telemetry); after the last
+    step one more frame with the state alone. The recorder unpacks the frames, as it does live.
+    ``observations=False`` leaves out ``obs`` (smaller file).
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     sim = WorldSim(sc)
@@ -78,19 +79,25 @@ def write_run_log(
 
     if extra:
         event(1, "started", f"{sc.name}: n={sc.n}, {steps} steps, lockstep")
+
+    def frame(seq: int, sent: list[Carried], heard: list[Carried]) -> None:
+        state = sim.world_state(seq=seq, live=live, held_commands=0).encode()
+        step = WorldStep(seq, sim.step, sim.t_s, state, sent, heard, wall_ns=now_ns())
+        recording.add(keys.world_step(run), step.encode(), now_ns())
+
     for k in range(steps):
-        state = sim.world_state(seq=k + 1, live=live, held_commands=0)
-        recording.add(keys.world_state(run), state.encode(), now_ns())
+        sent: list[Carried] = []
+        heard: list[Carried] = []
         for robot_id, obs in enumerate(sim.observations(), start=1):
             if observations:
-                recording.add(keys.robot_obs(run, robot_id), obs.encode(), now_ns())
-            answer = controllers[robot_id].step(obs)
-            assert answer is not None, "a fresh observation always gets a command"
-            command, telemetry = answer
-            if observations:
-                recording.add(keys.robot_cmd(run, robot_id), command.encode(), now_ns())
-            recording.add(keys.robot_telemetry(run, robot_id), telemetry.encode(), now_ns())
+                sent.append((robot_id, obs.encode()))
+            command = controllers[robot_id].step(obs)
+            assert command is not None, "a fresh observation always gets a command"
+            heard.append((robot_id, command.encode()))
             sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
+        if malformed and k == steps // 3:
+            heard.append((1, MALFORMED_PAYLOAD))
+        frame(k + 1, sent, heard)
         if extra and k == steps // 2:
             report = FaultReport(
                 seq=1,
@@ -100,11 +107,8 @@ def write_run_log(
                 items=[FaultItem(key="robot/2/obs", action="drop", detail="fixture")],
             )
             recording.add(keys.faults(run), report.encode(), now_ns())
-        if malformed and k == steps // 3:
-            recording.add(keys.robot_cmd(run, 1), MALFORMED_PAYLOAD, now_ns())
         sim.integrate()
-    state = sim.world_state(seq=steps + 1, live=live, held_commands=0)
-    recording.add(keys.world_state(run), state.encode(), now_ns())
+    frame(steps + 1, [], [])
     if extra:
         event(2, "finished", f"completed {steps} steps")
     counts = dict(recording.counts())

@@ -18,6 +18,7 @@ from swarm import keys, scene_schema
 from swarm.errors import LogError
 from swarm.export import SCHEMAS, export_foxglove
 from swarm.messages import (
+    FORMAT_VERSION,
     Command,
     FaultItem,
     FaultReport,
@@ -64,9 +65,9 @@ OBS_HIDDEN = Observation(
 )
 CMD = Command(seq=1, step=0, t_s=0.0, phi1_dot=3.0, phi2_dot=-3.0, wall_ns=T0 + 1)
 TELEMETRY = Telemetry(
-    seq=1,
-    step=0,
-    t_s=0.0,
+    seq=2,
+    step=1,
+    t_s=0.005,
     v_desired=(0.1, -0.2),
     formation=(0.0, 3.0),
     role="end",
@@ -74,6 +75,9 @@ TELEMETRY = Telemetry(
     theta_odom_rad=-1.5,
     theta_dot_rad_s=2.5,
     wall_ns=T0 + 2,
+)
+CMD_TEL = Command(
+    seq=2, step=1, t_s=0.005, phi1_dot=2.0, phi2_dot=-2.0, wall_ns=T0 + 2, telemetry=TELEMETRY
 )
 STATE = WorldState(
     seq=1,
@@ -123,7 +127,7 @@ def _write_mixed(path: Path, *, finish: bool = True) -> tuple[dict[str, int], by
         (keys.robot_obs(RUN, 1), MALFORMED_PAYLOAD),
         (keys.robot_cmd(RUN, 1), CMD.encode()),
         (keys.robot_cmd(RUN, 1), WRONG_VERSION),
-        (keys.robot_telemetry(RUN, 1), TELEMETRY.encode()),
+        (keys.robot_cmd(RUN, 1), CMD_TEL.encode()),
         (keys.world_state(RUN), STATE.encode()),
         (keys.world_state(RUN), b""),
         (keys.world_event(RUN), EVENT.encode()),
@@ -177,11 +181,10 @@ def test_every_channel_gets_json_and_a_json_schema(tmp_path: Path) -> None:
         prefix + "custom/thing": 1,
         prefix + "custom/thing/malformed": 1,
         prefix + "faults": 1,
-        prefix + "robot/1/cmd": 1,
+        prefix + "robot/1/cmd": 2,
         prefix + "robot/1/cmd/malformed": 1,
         prefix + "robot/1/obs": 2,
         prefix + "robot/1/obs/malformed": 1,
-        prefix + "robot/1/telemetry": 1,
         prefix + "world/event": 1,
         prefix + "world/state": 1,
         prefix + "world/state/malformed": 1,
@@ -213,7 +216,6 @@ def test_every_channel_gets_json_and_a_json_schema(tmp_path: Path) -> None:
         prefix + "robot/1/cmd/malformed": "swarm.Malformed",
         prefix + "robot/1/obs": "swarm.Observation",
         prefix + "robot/1/obs/malformed": "swarm.Malformed",
-        prefix + "robot/1/telemetry": "swarm.Telemetry",
         prefix + "world/event": "swarm.WorldEvent",
         prefix + "world/state": "swarm.WorldState",
         prefix + "world/state/malformed": "swarm.Malformed",
@@ -235,16 +237,21 @@ def test_json_forms(tmp_path: Path) -> None:
     assert seen["others"] == [{"x": 1.0, "y": 0.2}]
     assert seen["obstacles"] == [{"x": -1.0, "y": 0.0}]
     assert seen["target"] == {"x": 2.0, "y": 1.0}
-    assert (seen["v"], seen["seq"], seen["step"], seen["wall_ns"]) == (1, 1, 0, OBS.wall_ns)
+    assert (seen["v"], seen["seq"], seen["step"], seen["wall_ns"]) == (
+        FORMAT_VERSION,
+        1,
+        0,
+        OBS.wall_ns,
+    )
     assert "target" not in hidden  # nil: not in sight
 
-    (telemetry,) = topics[prefix + "robot/1/telemetry"]
+    command, with_telemetry = topics[prefix + "robot/1/cmd"]
+    assert (command["phi1_dot"], command["phi2_dot"]) == (3.0, -3.0)
+    assert "telemetry" not in command  # nil: a stop command
+    telemetry = with_telemetry["telemetry"]
     assert telemetry["v_desired"] == {"x": 0.1, "y": -0.2}
     assert telemetry["formation"] == {"x": 0.0, "y": 3.0}
     assert telemetry["role"] == "end"
-
-    (command,) = topics[prefix + "robot/1/cmd"]
-    assert (command["phi1_dot"], command["phi2_dot"]) == (3.0, -3.0)
     (state,) = topics[prefix + "world/state"]
     assert state["robots"][1] == {
         "id": 2, "x": 1.75, "y": 5.0, "theta": -1.57, "phi1_dot": 0.0, "phi2_dot": 0.0,

@@ -15,12 +15,14 @@ from swarm.messages import (
     Telemetry,
     WorldEvent,
     WorldState,
+    WorldStep,
     decode_command,
     decode_observation,
-    decode_telemetry,
     decode_world_event,
     decode_world_state,
+    decode_world_step,
     peek_wall_ns,
+    readable,
 )
 
 OBS = Observation(
@@ -47,9 +49,9 @@ OBS_NO_TARGET = Observation(
 )
 CMD = Command(seq=9, step=8, t_s=0.04, phi1_dot=20.5, phi2_dot=-10.25, wall_ns=456)
 TEL = Telemetry(
-    seq=4,
-    step=3,
-    t_s=0.015,
+    seq=9,
+    step=8,
+    t_s=0.04,
     v_desired=(1.0, -2.0),
     formation=(-2.683, 1.342),
     role="end",
@@ -58,7 +60,10 @@ TEL = Telemetry(
     theta_dot_rad_s=2.5,
     rx_malformed=1,
     rx_stale=2,
-    wall_ns=789,
+    wall_ns=456,
+)
+CMD_TEL = Command(
+    seq=9, step=8, t_s=0.04, phi1_dot=20.5, phi2_dot=-10.25, wall_ns=456, telemetry=TEL
 )
 STATE = WorldState(
     seq=5,
@@ -84,19 +89,30 @@ EVENT = WorldEvent(
     wall_ns=222,
 )
 
+STEP = WorldStep(
+    seq=5,
+    step=4,
+    t_s=0.02,
+    state=STATE.encode(),
+    observations=[(1, OBS.encode()), (2, OBS_NO_TARGET.encode())],
+    commands=[(2, CMD_TEL.encode()), (1, b"\xc1 malformed, carried as heard")],
+    wall_ns=333,
+)
+
 CASES = [
     (OBS, decode_observation),
     (OBS_NO_TARGET, decode_observation),
     (CMD, decode_command),
-    (TEL, decode_telemetry),
+    (CMD_TEL, decode_command),
     (STATE, decode_world_state),
+    (STEP, decode_world_step),
     (EVENT, decode_world_event),
 ]
 DECODERS = [
     decode_observation,
     decode_command,
-    decode_telemetry,
     decode_world_state,
+    decode_world_step,
     decode_world_event,
 ]
 
@@ -117,12 +133,18 @@ def test_peek_wall_ns_on_garbage():
 
 
 def tamper(message, **changes):
+    """The message's map with fields changed; ``telemetry__role`` reaches into the nested
+    telemetry map."""
     obj = msgpack.unpackb(message.encode(), raw=False)
-    for key, value in changes.items():
+    for path, value in changes.items():
+        *outer, key = path.split("__")
+        where = obj
+        for name in outer:
+            where = where[name]
         if value is DELETE:
-            del obj[key]
+            del where[key]
         else:
-            obj[key] = value
+            where[key] = value
     return msgpack.packb(obj, use_bin_type=True)
 
 
@@ -150,7 +172,7 @@ def test_list_instead_of_map(decode):
 
 
 @pytest.mark.parametrize("message, decode", CASES)
-@pytest.mark.parametrize("version", [2, 0, "1", None])
+@pytest.mark.parametrize("version", [1, 3, 0, "2", None])
 def test_wrong_version(message, decode, version):
     with pytest.raises(MessageError, match="version"):
         decode(tamper(message, v=version))
@@ -162,11 +184,11 @@ def test_missing_version(message, decode):
         decode(tamper(message, v=DELETE))
 
 
-def test_bool_or_float_is_not_version_1():
-    # True == 1 and 1.0 == 1 in Python, but neither is the integer format version 1
+def test_bool_or_float_is_not_the_version():
+    # 2.0 == 2 in Python (and True == 1), but neither is an integer format version
     accepted = []
     for message, decode in CASES:
-        for version in (True, 1.0):
+        for version in (True, 2.0):
             try:
                 decode(tamper(message, v=version))
             except MessageError:
@@ -184,16 +206,19 @@ def test_bool_or_float_is_not_version_1():
         (OBS, decode_observation, "neighbors"),
         (CMD, decode_command, "phi1_dot"),
         (CMD, decode_command, "seq"),
-        (TEL, decode_telemetry, "role"),
-        (TEL, decode_telemetry, "target_seen"),
-        (TEL, decode_telemetry, "v_desired"),
+        (CMD_TEL, decode_command, "telemetry__role"),
+        (CMD_TEL, decode_command, "telemetry__target_seen"),
+        (CMD_TEL, decode_command, "telemetry__v_desired"),
         (STATE, decode_world_state, "robots"),
+        (STEP, decode_world_step, "state"),
+        (STEP, decode_world_step, "obs"),
+        (STEP, decode_world_step, "cmd"),
         (STATE, decode_world_state, "target"),
         (EVENT, decode_world_event, "kind"),
     ],
 )
 def test_missing_field_is_named(message, decode, field):
-    with pytest.raises(MessageError, match=field):
+    with pytest.raises(MessageError, match=field.replace("__", r"\.")):
         decode(tamper(message, **{field: DELETE}))
 
 
@@ -205,10 +230,16 @@ def test_missing_field_is_named(message, decode, field):
         (CMD, decode_command, "phi2_dot", True),  # bool instead of number
         (OBS, decode_observation, "step", False),
         (OBS, decode_observation, "step", 2.0),  # float instead of integer
-        (TEL, decode_telemetry, "theta_dot_rad_s", True),
-        (TEL, decode_telemetry, "target_seen", 1),
-        (TEL, decode_telemetry, "role", "middle"),
-        (TEL, decode_telemetry, "formation", [1.0]),
+        (CMD_TEL, decode_command, "telemetry__theta_dot_rad_s", True),
+        (CMD_TEL, decode_command, "telemetry__target_seen", 1),
+        (CMD_TEL, decode_command, "telemetry__role", "middle"),
+        (CMD_TEL, decode_command, "telemetry__formation", [1.0]),
+        (CMD_TEL, decode_command, "telemetry", [1.0]),
+        (STEP, decode_world_step, "state", "bytes please"),
+        (STEP, decode_world_step, "obs", [[0, b"robot ids start at 1"]]),
+        (STEP, decode_world_step, "obs", [[True, b""]]),
+        (STEP, decode_world_step, "cmd", [[1, "a string, not bytes"]]),
+        (STEP, decode_world_step, "cmd", [[1]]),
         (OBS, decode_observation, "neighbors", [[0.0, "a"]]),
         (OBS, decode_observation, "others", [[True, 0.0]]),
         (OBS, decode_observation, "target", "ahead"),
@@ -218,7 +249,7 @@ def test_missing_field_is_named(message, decode, field):
     ],
 )
 def test_wrong_type_is_named(message, decode, field, value):
-    with pytest.raises(MessageError, match=field):
+    with pytest.raises(MessageError, match=field.replace("__", r"\.")):
         decode(tamper(message, **{field: value}))
 
 
@@ -229,12 +260,13 @@ def test_wrong_type_is_named(message, decode, field, value):
         (OBS, decode_observation, "t_s"),
         (CMD, decode_command, "phi1_dot"),
         (CMD, decode_command, "phi2_dot"),
-        (TEL, decode_telemetry, "theta_odom_rad"),
+        (CMD_TEL, decode_command, "telemetry__theta_odom_rad"),
         (STATE, decode_world_state, "t_s"),
+        (STEP, decode_world_step, "t_s"),
     ],
 )
 def test_non_finite_numbers(message, decode, field, bad):
-    with pytest.raises(MessageError, match=field):
+    with pytest.raises(MessageError, match=field.replace("__", r"\.")):
         decode(tamper(message, **{field: bad}))
 
 
@@ -246,8 +278,26 @@ def test_non_finite_in_vectors(bad):
         decode_observation(tamper(OBS, target=[0.0, bad]))
     with pytest.raises(MessageError, match=r"obs\.encoders_rad"):
         decode_observation(tamper(OBS, encoders_rad=[bad, 0.0]))
-    with pytest.raises(MessageError, match=r"telemetry\.v_desired"):
-        decode_telemetry(tamper(TEL, v_desired=[bad, 0.0]))
+    with pytest.raises(MessageError, match=r"cmd\.telemetry\.v_desired"):
+        decode_command(tamper(CMD_TEL, telemetry__v_desired=[bad, 0.0]))
+
+
+def test_telemetry_shares_its_command_header():
+    command = decode_command(CMD_TEL.encode())
+    assert command.telemetry is not None
+    assert (command.telemetry.seq, command.telemetry.step, command.telemetry.wall_ns) == (
+        command.seq,
+        command.step,
+        command.wall_ns,
+    )
+    assert decode_command(CMD.encode()).telemetry is None
+
+
+def test_world_step_carries_payloads_byte_for_byte():
+    frame = decode_world_step(STEP.encode())
+    assert decode_world_state(frame.state) == STATE
+    assert [decode_observation(p) for _, p in frame.observations] == [OBS, OBS_NO_TARGET]
+    assert frame.commands[1] == (1, b"\xc1 malformed, carried as heard")
 
 
 def test_world_state_nested_errors_are_named():
@@ -270,3 +320,11 @@ def test_world_state_live_must_be_boolean():
     obj["robots"][1]["live"] = "no"
     with pytest.raises(MessageError, match="live"):
         decode_world_state(msgpack.packb(obj))
+
+
+def test_readable_unpacks_what_a_world_step_carries():
+    shown = readable(STEP.encode())
+    assert shown["state"]["robots"][0]["id"] == 1
+    assert shown["obs"][0] == [1, msgpack.unpackb(OBS.encode())]
+    assert shown["cmd"][1] == [1, {"undecodable_hex": b"\xc1 malformed, carried as heard".hex()}]
+    assert readable(CMD.encode()) == msgpack.unpackb(CMD.encode())

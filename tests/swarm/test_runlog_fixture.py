@@ -45,11 +45,12 @@ def test_the_fixture_is_the_real_law(fig7_run: FixtureRun) -> None:
     assert np.any(log.wheels[:, 1:] != 0.0)
 
 
-def test_options_leave_out_obs_and_cmd(tmp_path: Path) -> None:
+def test_options_leave_out_obs(tmp_path: Path) -> None:
     run = write_run_log(tmp_path / "small.mcap", "fig11", 20, observations=False, extra=False)
     log = read_run(run.path)
     counts = log.message_counts()
-    assert not any(t.endswith(("/obs", "/cmd")) for t in counts)
+    assert not any(t.endswith("/obs") for t in counts)
+    assert all(len(series) == 20 for series in log.telemetry.values())
     assert counts["world/state"] == 21
     # fig11's TARGET moves: the fixture's world moves it too
     assert log.target[-1, 0] < log.target[0, 0]
