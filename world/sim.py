@@ -10,10 +10,6 @@ from world.kinematics import FloatArray, rkg_step
 from world.sensing import sense
 
 
-def _points(array: FloatArray) -> list[Vec2]:
-    return [(float(x), float(y)) for x, y in array.tolist()]
-
-
 class WorldSim:
     """Robot i of the scenario is row i-1 of ``state`` = [x, y, theta, phi1, phi2]."""
 
@@ -47,24 +43,37 @@ class WorldSim:
             self.obstacles,
             self.scenario.body.sensing_range_m,
         )
-        obstacles = [_points(senses.obstacles[i]) for i in range(self.n)]
+        # Every array made Python lists at once: numpy indexing robot by robot cost more than
+        # the sensing itself.
+        n = self.n
+        seen = senses.robots
+        index = np.arange(n)
+        before = seen[index[1:], index[:-1]].tolist()  # robot i sees robot i - 1
+        after = seen[index[:-1], index[1:]].tolist()  # robot i sees robot i + 1
+        rows, cols = np.nonzero(senses.others_mask)  # row-major: by robot, then by id
+        others: list[list[Vec2]] = [[] for _ in range(n)]
+        for i, (x, y) in zip(rows.tolist(), seen[rows, cols].tolist(), strict=True):
+            others[i].append((x, y))
+        obstacles = senses.obstacles.tolist()
         targets = senses.target.tolist()
+        visible = senses.target_visible.tolist()
         encoders = self.state[:, 3:5].tolist()
         stamp = wall_ns()
         out = []
-        for i in range(self.n):
-            chain = [j for j in (i - 1, i + 1) if 0 <= j < self.n]
-            others = np.flatnonzero(senses.others_mask[i])
+        for i in range(n):
+            neighbors = [(before[i - 1][0], before[i - 1][1])] if i > 0 else []
+            if i < n - 1:
+                neighbors.append((after[i][0], after[i][1]))
             out.append(
                 Observation(
                     seq=self.step + 1,
                     step=self.step,
                     t_s=self.t_s,
                     encoders_rad=(encoders[i][0], encoders[i][1]),
-                    neighbors=_points(senses.robots[i, chain]),
-                    others=_points(senses.robots[i, others]),
-                    obstacles=obstacles[i],
-                    target=(targets[i][0], targets[i][1]) if senses.target_visible[i] else None,
+                    neighbors=neighbors,
+                    others=others[i],
+                    obstacles=[(p[0], p[1]) for p in obstacles[i]],
+                    target=(targets[i][0], targets[i][1]) if visible[i] else None,
                     wall_ns=stamp,
                 )
             )
