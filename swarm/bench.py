@@ -327,32 +327,38 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
             for k in range(max(1, messages // (2 * n + 1)))
         ]
         messages = len(frames) * (2 * n + 1)
+        cpu_before_s = _cpu_s(recorder.pid)
         started = time.perf_counter()
         for frame in frames:
             steps.put(frame)
         publish_s = time.perf_counter() - started
+        # The frames arrive faster than they are written: the recorder's CPU time until it
+        # goes idle is what writing them took.
+        cpu_s, idle = 0.0, 0
+        while idle < 3:
+            time.sleep(0.1)
+            now_s = _cpu_s(recorder.pid) - cpu_before_s
+            idle = idle + 1 if now_s - cpu_s < 0.005 else 0
+            cpu_s = now_s
         watch.undeclare()
     finally:
-        time.sleep(0.5)
         _stop(recorder)
         session.close()
-    times = []
+    recorded = 0
     with output.open("rb") as stream:
         channels: dict[int, str] = {}
         for record in StreamReader(stream).records:
             if isinstance(record, Channel):
                 channels[record.id] = record.topic
             elif isinstance(record, Message) and channels.get(record.channel_id) != "/scene":
-                times.append(record.log_time)
-    recorded = len(times)
-    span_s = (max(times) - min(times)) / 1e9 if recorded > 1 else float("nan")
+                recorded += 1
     return {
         "robots_per_step": n,
         "published": messages,
         "recorded": recorded,
         "lost": messages - recorded,
         "publish_rate_per_s": round(messages / publish_s),
-        "record_rate_per_s": round(recorded / span_s) if span_s > 0 else None,
+        "record_rate_per_cpu_s": round(recorded / cpu_s) if cpu_s > 0 else None,
     }
 
 

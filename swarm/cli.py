@@ -647,7 +647,7 @@ def bench(
     )
     rec = result["recorder"]
     console.print(
-        f"recorder alone: {rec['record_rate_per_s']} messages/s recorded, "
+        f"recorder alone: {rec['record_rate_per_cpu_s']} messages recorded per CPU second, "
         f"{rec['lost']} lost of {rec['published']} (in world steps of "
         f"{rec['robots_per_step']} robots)"
     )

@@ -1,0 +1,47 @@
+"""``swarm bench`` end to end at a small size: every figure is there, nothing went unrecorded.
+
+Only the shape and the loss counts are checked; the speed is what the bench reports, never
+something a test asserts.
+"""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from swarm.cli import app
+
+
+def test_bench_json_has_every_figure_and_loses_nothing() -> None:
+    result = CliRunner().invoke(
+        app,
+        ["bench", "--sizes", "8", "--sim-s", "0.5", "--realtime-s", "1",
+         "--recorder-messages", "2000", "--json"],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.stdout)
+    assert out["cpu_count"] >= 1
+    assert 0 < out["round_trip_ms"]["p50"] <= out["round_trip_ms"]["p99"]
+    rows = out["lockstep"] + out["other_topology"]
+    assert [(r["n"], r["recorder"], r["topology"]) for r in rows] == [
+        (8, True, "mesh"),
+        (8, False, "mesh"),
+        (8, True, "router"),
+    ]
+    for row in rows:
+        assert row["steps"] == 100 and row["steps_per_s"] > 0
+        assert row["robot_rss_mb_max"] > 0
+        assert set(row["cpu_ms_per_step"]) == {
+            "world",
+            "robots",
+            "recorder",
+            "router",
+            "supervisor",
+        }
+        assert row["recorder_lost"] == (0 if row["recorder"] else None)
+    assert out["realtime"]["periods"] == 200
+    assert out["realtime"]["obs_to_cmd_latency_ms"] is not None
+    recorder = out["recorder"]
+    assert recorder["lost"] == 0 and recorder["recorded"] == recorder["published"] > 0
+    assert recorder["record_rate_per_cpu_s"] > 0
