@@ -45,6 +45,11 @@ class BusConfig:
     """``ca.pem`` plus ``<identity>.pem`` / ``<identity>.key``: mutual TLS on tls/ endpoints."""
     identity: str | None = None
     """Who this process is on a secured bus: world, recorder, supervisor, router, robot<i>."""
+    lowlatency: bool = False
+    """Zenoh's low-latency transport (with QoS off, as it requires): a message is written by
+    the thread that sends it instead of being handed to a transmit thread, one thread wake-up
+    less per message. A session without it still talks to one with it (the pair falls back to
+    the usual transport)."""
 
     def to_args(self) -> list[str]:
         """Command-line arguments that rebuild this config in a child (see add_bus_arguments);
@@ -60,6 +65,8 @@ class BusConfig:
             args += ["--credentials", self.credentials_file]
         if self.tls_dir:
             args += ["--tls", self.tls_dir]
+        if self.lowlatency:
+            args.append("--lowlatency")
         return args
 
     def as_identity(self, identity: str) -> BusConfig:
@@ -76,6 +83,9 @@ class BusConfig:
             )
             config.insert_json5("mode", json.dumps(self.mode))
             config.insert_json5("scouting/multicast/enabled", "false")
+            if self.lowlatency:
+                config.insert_json5("transport/unicast/lowlatency", "true")
+                config.insert_json5("transport/unicast/qos/enabled", "false")
             if self.connect:
                 config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
             if self.mode != "client" and self.listen:
@@ -178,6 +188,9 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--tls", default=None, metavar="DIR", help="ca.pem and <identity>.pem/.key (mutual TLS)"
     )
+    parser.add_argument(
+        "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
+    )
 
 
 def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
@@ -189,6 +202,7 @@ def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
         credentials_file=args.credentials,
         tls_dir=args.tls,
         identity=identity,
+        lowlatency=args.lowlatency,
     )
 
 

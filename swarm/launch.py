@@ -234,6 +234,8 @@ class Placement:
     tls_dir: str | None = None
     host: str | None = None
     """This host's name (inventory): marks its supervisor's fault reports."""
+    lowlatency: bool = False
+    """Zenoh's low-latency transport on every session of this host (BusConfig.lowlatency)."""
 
     def bus(self) -> BusConfig:
         return BusConfig(
@@ -241,6 +243,7 @@ class Placement:
             connect=self.connect or tuple(_dialable(e) for e in self.router_listen),
             credentials_file=self.credentials_file,
             tls_dir=self.tls_dir,
+            lowlatency=self.lowlatency,
         )
 
     def check(self) -> None:
@@ -315,6 +318,8 @@ class Supervisor:
             router_args += [a for e in spec.placement.router_listen for a in ("--listen", e)]
             if spec.placement.router_config:
                 router_args += ["--zenoh-config", spec.placement.router_config]
+            if spec.placement.lowlatency:
+                router_args.append("--lowlatency")
             self.router = child("router", "swarm.router", *router_args, run_args=False)
         self.recorder: Child | None = None
         if here.recorder:
@@ -716,7 +721,13 @@ def make_spec(
         topology == "router" or (topology == "auto" and scenario.n >= ROUTER_FROM_N)
     ):
         parts = replace(Parts.everything(scenario.n), recorder=record_log, router=True)
-        placement = Placement(parts=parts, router_listen=(f"tcp/127.0.0.1:{free_tcp_port()}",))
+        # Every session of this bus is ours, so all can take the low-latency transport (in a
+        # peer mesh it left pairs of peers unconnected; with one router it does not).
+        placement = Placement(
+            parts=parts,
+            router_listen=(f"tcp/127.0.0.1:{free_tcp_port()}",),
+            lowlatency=True,
+        )
     elif placement is not None:
         placement.check()
         if not run:

@@ -18,13 +18,21 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def router_config(
-    listen: tuple[str, ...], connect: tuple[str, ...] = (), config_file: str | None = None
+    listen: tuple[str, ...],
+    connect: tuple[str, ...] = (),
+    config_file: str | None = None,
+    lowlatency: bool = False,
 ) -> BusConfig:
     """``listen`` empty: the config file's endpoints, or DEFAULT_LISTEN without a file."""
     if not listen and config_file is None:
         listen = (DEFAULT_LISTEN,)
     return BusConfig(
-        mode="router", listen=listen, connect=connect, config_file=config_file, identity="router"
+        mode="router",
+        listen=listen,
+        connect=connect,
+        config_file=config_file,
+        identity="router",
+        lowlatency=lowlatency,
     )
 
 
@@ -58,11 +66,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--run", default=None, help="the run that started it (a label: it serves any run)"
     )
+    parser.add_argument(
+        "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
+    )
     args = parser.parse_args(argv)
     log = setup_logging("router")
     stop = stop_event()
     bind_to_parent(stop)
-    config = router_config(tuple(args.listen), tuple(args.connect), args.zenoh_config)
+    config = router_config(
+        tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency
+    )
     try:
         serve(config, stop, log)
     except BusError as exc:

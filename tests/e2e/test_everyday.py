@@ -7,6 +7,8 @@ import json
 import threading
 from pathlib import Path
 
+import pytest
+
 from swarm.bus import BusConfig, LivelinessWatch, open_session
 from swarm.cli import app
 from swarm.launch import RunResult, make_spec, run_swarm
@@ -14,18 +16,23 @@ from swarm.scenario import load_scenario
 from tests.e2e.helpers import RUNNER
 
 
-def test_ls_and_echo_see_a_live_run(tmp_path: Path, run_id: str) -> None:
-    spec = make_spec(load_scenario("fig7").with_duration(8.0), None, tmp_path / "runs", run_id)
+@pytest.mark.parametrize("topology", ["mesh", "router"])
+def test_ls_and_echo_see_a_live_run(tmp_path: Path, run_id: str, topology: str) -> None:
+    """Also with a local router, whose sessions take the low-latency transport: tools join
+    it with Zenoh's usual one."""
+    scenario = load_scenario("fig7").with_duration(8.0)
+    spec = make_spec(scenario, None, tmp_path / "runs", run_id, topology=topology)
+    endpoint = spec.bus().connect[0] if spec.distributed else spec.listen_endpoint
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
-    session = open_session(BusConfig(connect=(spec.listen_endpoint,)))
+    session = open_session(BusConfig(connect=(endpoint,)))
     try:
         assert not LivelinessWatch(session, run_id).wait_for({"world"}, 30.0)
-        listed = RUNNER.invoke(app, ["ls", "--connect", spec.listen_endpoint])
+        listed = RUNNER.invoke(app, ["ls", "--connect", endpoint])
         assert listed.exit_code == 0, listed.output
         assert run_id in listed.output and "8: 1-8" in listed.output
-        missing = RUNNER.invoke(app, ["ls", "--connect", spec.listen_endpoint, "--run", "nosuch"])
+        missing = RUNNER.invoke(app, ["ls", "--connect", endpoint, "--run", "nosuch"])
         assert missing.exit_code == 2 and "no run 'nosuch' on this bus" in missing.output
         echoed = RUNNER.invoke(
             app,
@@ -33,7 +40,7 @@ def test_ls_and_echo_see_a_live_run(tmp_path: Path, run_id: str) -> None:
                 "echo",
                 f"swarm/{run_id}/world/state",
                 "--connect",
-                spec.listen_endpoint,
+                endpoint,
                 "--count",
                 "3",
             ],

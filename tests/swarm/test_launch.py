@@ -33,3 +33,17 @@ def test_a_split_run_needs_a_shared_run_id_and_a_router(tmp_path: Path) -> None:
     assert spec.bus().connect == ("tcp/10.0.0.1:7447",)
     with pytest.raises(LaunchError, match="--topology"):
         make_spec(FIG7, None, tmp_path, topology="star")
+
+
+def test_a_local_router_topology_takes_the_low_latency_transport_and_passes_it_on(
+    tmp_path: Path,
+) -> None:
+    bus = make_spec(FIG7, None, tmp_path, topology="router").bus()
+    assert bus.lowlatency and "--lowlatency" in bus.to_args()
+    config = bus.zenoh_config()
+    assert config.get_json("transport/unicast/lowlatency") == "true"
+    assert config.get_json("transport/unicast/qos/enabled") == "false"
+    # a peer mesh, and a run split over hosts (whose routers are the user's), keep Zenoh's usual
+    assert not make_spec(FIG7, None, tmp_path).bus().lowlatency
+    split = Placement(Parts.everything(8), connect=("tcp/10.0.0.1:7447",))
+    assert not make_spec(FIG7, None, tmp_path, "r1", placement=split).bus().lowlatency
