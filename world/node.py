@@ -163,7 +163,6 @@ class WorldNode:
         self.held_commands = 0
         self.duplicates = 0
         self.missed_periods = 0
-        self._seq = 0
         self._event_seq = 0
         self._fault_seq = 0
         n = scenario.n
@@ -240,13 +239,13 @@ class WorldNode:
         self._faults = []
 
     def ground_truth(self) -> bytes:
-        """The encoded state of this step, taken before anything of the step happens."""
-        self._seq += 1
-        return self.sim.world_state(self._seq, self.live, self.held_commands).encode()
+        """The encoded state of this step, taken before anything of the step happens; one a
+        step, so seq = step + 1 (as for observations)."""
+        return self.sim.world_state(self.sim.step + 1, self.live, self.held_commands).encode()
 
     def publish_step(self, state: bytes) -> None:
         frame = WorldStep(
-            seq=self._seq,
+            seq=self.sim.step + 1,
             step=self.sim.step,
             t_s=self.sim.t_s,
             state=state,
