@@ -19,12 +19,12 @@ from collections.abc import Callable
 import zenoh
 
 from recorder.recording import Recording, swarm_version
-from recorder.writer import McapLog
-from swarm import keys
-from swarm.bus import add_bus_arguments, bus_config_from_args, open_session
+from swarm.bus.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
+from swarm.bus.session import add_bus_arguments, bus_config_from_args, open_session
 from swarm.errors import SwarmError
-from swarm.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
-from swarm.scenario import load_scenario
+from swarm.logs.writer import McapLog
+from swarm.protocol import keys
+from swarm.protocol.scenario import load_scenario
 
 FLUSH_INTERVAL_S = 0.25  # the brief asks for at most 0.5 s; half of it leaves room for a slow write
 BATCH = 1000  # samples written between two looks at the clock

@@ -19,13 +19,14 @@ import importlib.metadata
 import logging
 
 import swarm
-from recorder.writer import McapLog, valid_time_ns
-from swarm import keys, scene_schema
+from swarm.bus.process import RateLimitedLog
 from swarm.errors import MessageError
-from swarm.messages import decode_world_state, decode_world_step, peek_wall_ns
-from swarm.process import RateLimitedLog
-from swarm.scenario import Scenario
-from swarm.scene import encode_scene, scene_update
+from swarm.foxglove import scene_schema
+from swarm.foxglove.scene import encode_scene, scene_update
+from swarm.logs.writer import McapLog, valid_time_ns
+from swarm.protocol import keys
+from swarm.protocol.messages import decode_world_state, decode_world_step, peek_wall_ns
+from swarm.protocol.scenario import Scenario
 
 RAW_ENCODING = "msgpack"  # MCAP's registered message encoding for MessagePack
 SCENE_TOPIC = "/scene"

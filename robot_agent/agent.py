@@ -10,8 +10,14 @@ import time
 import zenoh
 
 from robot_agent.controller import Controller, RobotConfig
-from swarm import keys
-from swarm.bus import (
+from swarm.bus.process import (
+    RateLimitedLog,
+    add_run_arguments,
+    bind_to_parent,
+    setup_logging,
+    stop_event,
+)
+from swarm.bus.session import (
     LivelinessWatch,
     add_bus_arguments,
     bus_config_from_args,
@@ -19,15 +25,9 @@ from swarm.bus import (
     publisher,
 )
 from swarm.errors import MessageError, SwarmError
-from swarm.messages import decode_observation
-from swarm.process import (
-    RateLimitedLog,
-    add_run_arguments,
-    bind_to_parent,
-    setup_logging,
-    stop_event,
-)
-from swarm.scenario import load_scenario
+from swarm.protocol import keys
+from swarm.protocol.messages import decode_observation
+from swarm.protocol.scenario import load_scenario
 
 
 class RobotAgent:

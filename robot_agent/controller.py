@@ -14,8 +14,8 @@ from robot_agent.control import (
     wheel_speeds,
 )
 from robot_agent.heading import HeadingPolicy, odometry_heading
-from swarm.messages import Command, Observation, Telemetry, Vec2, wall_ns
-from swarm.scenario import Scenario
+from swarm.protocol.messages import Command, Observation, Telemetry, Vec2, wall_ns
+from swarm.protocol.scenario import Scenario
 
 
 @dataclass(frozen=True)

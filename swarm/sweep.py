@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from swarm.errors import SwarmError
-from swarm.faults import plan_from_dict
-from swarm.scenario import load_scenario
+from swarm.protocol.faults import plan_from_dict
+from swarm.protocol.scenario import load_scenario
 from swarm.testing import RunFailed, run_scenario
 
 DIVERGED_M = 1.0

@@ -18,12 +18,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from swarm.analysis import analyze
+from swarm.analysis.check import analyze
 from swarm.errors import LaunchError
-from swarm.faults import FaultPlan, load_plan, plan_from_dict
-from swarm.launch import RunResult, make_spec, run_swarm
-from swarm.runlog import read_run
-from swarm.scenario import Scenario, load_scenario
+from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.logs.runlog import read_run
+from swarm.protocol.faults import FaultPlan, load_plan, plan_from_dict
+from swarm.protocol.scenario import Scenario, load_scenario
 
 
 class RunFailed(LaunchError):

@@ -23,8 +23,14 @@ import time
 
 import zenoh
 
-from swarm import keys
-from swarm.bus import (
+from swarm.bus.process import (
+    RateLimitedLog,
+    add_run_arguments,
+    bind_to_parent,
+    setup_logging,
+    stop_event,
+)
+from swarm.bus.session import (
     LivelinessWatch,
     add_bus_arguments,
     bus_config_from_args,
@@ -32,8 +38,9 @@ from swarm.bus import (
     publisher,
 )
 from swarm.errors import MessageError, SwarmError
-from swarm.faults import Decision, LinkFaults
-from swarm.messages import (
+from swarm.protocol import keys
+from swarm.protocol.faults import Decision, LinkFaults
+from swarm.protocol.messages import (
     Carried,
     Command,
     FaultItem,
@@ -43,14 +50,7 @@ from swarm.messages import (
     decode_command,
     wall_ns,
 )
-from swarm.process import (
-    RateLimitedLog,
-    add_run_arguments,
-    bind_to_parent,
-    setup_logging,
-    stop_event,
-)
-from swarm.scenario import Scenario, load_scenario
+from swarm.protocol.scenario import Scenario, load_scenario
 from world.delayline import DelayLine
 from world.sim import WorldSim
 

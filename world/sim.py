@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.messages import Observation, RobotPose, Vec2, WorldState, wall_ns
-from swarm.scenario import Scenario
+from swarm.protocol.messages import Observation, RobotPose, Vec2, WorldState, wall_ns
+from swarm.protocol.scenario import Scenario
 from world.kinematics import FloatArray, rkg_step
 from world.sensing import sense
 

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from swarm.bus import BusConfig, LivelinessWatch, open_session
+from swarm.bus.session import BusConfig, LivelinessWatch, open_session
 from swarm.cli import app
-from swarm.launch import RunResult, make_spec, run_swarm
-from swarm.scenario import load_scenario
+from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.protocol.scenario import load_scenario
 from tests.e2e.helpers import RUNNER
 
 
@@ -62,7 +62,7 @@ def test_ls_without_a_bus_is_one_clear_line() -> None:
 
 
 def test_view_attaches_to_a_running_swarm_and_ends_with_it(tmp_path: Path, run_id: str) -> None:
-    from swarm.launch import free_tcp_port
+    from swarm.launch.supervisor import free_tcp_port
     from tests.e2e.test_foxglove_live import _receive_scenes
 
     # long enough that the "nosuch" view (which waits 3 s for an answer) leaves time to watch

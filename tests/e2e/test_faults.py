@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swarm.analysis.theory import best_rotation, max_coordinate_error, rotate
 from swarm.cli import app
-from swarm.runlog import read_run
-from swarm.scenario import PAPER_FIG7_RELATIVE_X, PAPER_FIG7_RELATIVE_Y
-from swarm.theory import best_rotation, max_coordinate_error, rotate
+from swarm.logs.runlog import read_run
+from swarm.protocol.scenario import PAPER_FIG7_RELATIVE_X, PAPER_FIG7_RELATIVE_Y
 from tests.conftest import processes_of_run
 from tests.e2e.helpers import RUNNER, analyze_json, swarm_up
 

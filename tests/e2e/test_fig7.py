@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm.scenario import (
+from swarm.protocol.scenario import (
     PAPER_FIG7_FORMATION_X,
     PAPER_FIG7_FORMATION_Y,
     PAPER_FIG7_RELATIVE_X,

@@ -9,12 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm.analysis import relative_to_target
-from swarm.averaging import constant_heading_robots, det_m_hat_series
-from swarm.runlog import read_run
-from swarm.scenario import BUILTIN, PAPER_FIG7_RELATIVE_X, PAPER_FIG7_RELATIVE_Y, load_scenario
+from swarm.analysis.averaging import constant_heading_robots, det_m_hat_series
+from swarm.analysis.check import relative_to_target
+from swarm.analysis.theory import best_rotation, max_coordinate_error, rotate
+from swarm.logs.runlog import read_run
+from swarm.protocol.scenario import (
+    BUILTIN,
+    PAPER_FIG7_RELATIVE_X,
+    PAPER_FIG7_RELATIVE_Y,
+    load_scenario,
+)
 from swarm.testing import run_scenario
-from swarm.theory import best_rotation, max_coordinate_error, rotate
 
 SCENARIO = Path(__file__).resolve().parents[2] / "docs" / "scenarios" / "fixed-heading.toml"
 

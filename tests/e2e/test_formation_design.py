@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm.averaging import DET_M_HAT_MAX, det_m_hat_series
-from swarm.formation import circle, clearances, design_scenario, line
-from swarm.runlog import read_run
-from swarm.scenario import BUILTIN, load_scenario
+from swarm.analysis.averaging import DET_M_HAT_MAX, det_m_hat_series
+from swarm.analysis.formation import circle, clearances, design_scenario, line
+from swarm.analysis.theory import FloatArray
+from swarm.logs.runlog import read_run
+from swarm.protocol.scenario import BUILTIN, load_scenario
 from swarm.testing import run_scenario
-from swarm.theory import FloatArray
 
 TOLERANCE_M = 0.05
 
@@ -55,7 +55,7 @@ def test_designed_shape_is_reached(
     assert report["converged"]
     assert report["missed_commands"] == 0
     # bodies (radius 0.05 m) never touch; on the way to the circle the repulsion does engage
-    # for a moment (pairs come to ~0.24 m < D), see the docstring of swarm.formation
+    # for a moment (pairs come to ~0.24 m < D), see the docstring of swarm.analysis.formation
     assert report["min_pair_distance_m"] > 2 * scenario.body.radius_m
     # every robot kept turning (ccw): det M^ is a quarter in every heading period
     log = read_run([Path(p) for p in report["record_paths"]])

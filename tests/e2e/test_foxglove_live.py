@@ -12,8 +12,8 @@ from typing import Any
 
 import websockets
 
-from swarm.launch import free_tcp_port
-from swarm.runlog import read_run
+from swarm.launch.supervisor import free_tcp_port
+from swarm.logs.runlog import read_run
 from tests.e2e.helpers import swarm_up
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm.deploy import write_usrpwd_profile
-from swarm.runlog import read_run
+from swarm.launch.deploy import write_usrpwd_profile
+from swarm.logs.runlog import read_run
 from tests.e2e.helpers import analyze_json, swarm_up
 from tests.e2e.netns import SKIP_REASON, Hosts, can_make_namespaces
 
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.skipif(not can_make_namespaces(), reason=SKIP_REASON)
 PORT = 7447
 STRANGER = """
 import sys, time
-from swarm.bus import BusConfig, BusError, open_session
+from swarm.bus.session import BusConfig, BusError, open_session
 router, credentials = sys.argv[1], sys.argv[2]
 deadline = time.monotonic() + 60
 while True:  # the router is up once a viewer's own credentials get through

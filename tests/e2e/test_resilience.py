@@ -11,11 +11,11 @@ from pathlib import Path
 
 import msgpack
 
-from swarm import keys
-from swarm.bus import BusConfig, LivelinessWatch, open_session
-from swarm.launch import RunResult, make_spec, run_swarm
-from swarm.runlog import read_run
-from swarm.scenario import load_scenario
+from swarm.bus.session import BusConfig, LivelinessWatch, open_session
+from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.logs.runlog import read_run
+from swarm.protocol import keys
+from swarm.protocol.scenario import load_scenario
 from tests.conftest import processes_of_run
 from tests.e2e.helpers import analyze_json, swarm_up_process
 

@@ -11,8 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from swarm.launch import free_tcp_port
-from swarm.runlog import read_run
+from swarm.launch.supervisor import free_tcp_port
+from swarm.logs.runlog import read_run
 from tests.e2e.helpers import swarm_up_process
 
 

@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm import keys
-from swarm.bus import BusConfig, BusError, open_session, publisher
-from swarm.deploy import write_usrpwd_profile
-from swarm.launch import free_tcp_port
-from swarm.messages import Command
-from swarm.runlog import read_run
+from swarm.bus.session import BusConfig, BusError, open_session, publisher
+from swarm.launch.deploy import write_usrpwd_profile
+from swarm.launch.supervisor import free_tcp_port
+from swarm.logs.runlog import read_run
+from swarm.protocol import keys
+from swarm.protocol.messages import Command
 from tests.e2e.helpers import swarm_up
 
 INTRUDER_WHEELS = (40.0, -40.0)
@@ -44,7 +44,7 @@ def router(profile: tuple[Path, Path, str], run_id: str, tmp_path: Path) -> Iter
     _, router_config, endpoint = profile
     with (tmp_path / "router.log").open("wb") as log:
         process = subprocess.Popen(
-            [sys.executable, "-m", "swarm.router", "--run", run_id,
+            [sys.executable, "-m", "swarm.bus.router", "--run", run_id,
              "--zenoh-config", str(router_config)],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
         )  # fmt: skip
@@ -155,14 +155,14 @@ def test_robot_1_cannot_move_robot_2(
 def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
     run_id: str, tmp_path: Path
 ) -> None:
-    from swarm.deploy import write_mtls_profile
+    from swarm.launch.deploy import write_mtls_profile
 
     endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
     profile = tmp_path / "mtls"
     write_mtls_profile(profile, 8, [endpoint], ["127.0.0.1"])
     with (tmp_path / "router.log").open("wb") as log:
         process = subprocess.Popen(
-            [sys.executable, "-m", "swarm.router", "--run", run_id,
+            [sys.executable, "-m", "swarm.bus.router", "--run", run_id,
              "--zenoh-config", str(profile / "router.json5")],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
         )  # fmt: skip

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from swarm.faults import FaultPlanError
-from swarm.runlog import read_run
+from swarm.logs.runlog import read_run
+from swarm.protocol.faults import FaultPlanError
 from swarm.testing import run_scenario
 
 

@@ -17,8 +17,8 @@ from typing import IO
 import pytest
 import zenoh
 
-from swarm.bus import BusConfig, LivelinessWatch, open_session
-from swarm.process import PARENT_PID_ENV
+from swarm.bus.process import PARENT_PID_ENV
+from swarm.bus.session import BusConfig, LivelinessWatch, open_session
 from tests.recorder.recorder_testlib import RecorderProcess, free_port, wait_listening
 
 START_TIMEOUT_S = 20.0

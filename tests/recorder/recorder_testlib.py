@@ -18,7 +18,7 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import Channel, Message, Schema
 
-from swarm.messages import RobotPose, WorldState
+from swarm.protocol.messages import RobotPose, WorldState
 
 # What mcap's readers raise on a file cut short: a missing record (EndOfFile, an McapError),
 # a record cut inside a fixed-size field (struct.error) or a chunk cut inside its zstd frame.

@@ -16,8 +16,8 @@ from pathlib import Path
 import msgpack
 import zenoh
 
-from swarm import keys
-from swarm.messages import (
+from swarm.protocol import keys
+from swarm.protocol.messages import (
     Command,
     WorldEvent,
     WorldStep,
@@ -25,7 +25,7 @@ from swarm.messages import (
     decode_world_event,
     decode_world_state,
 )
-from swarm.scenario import BUILTIN, scenario_from_dict
+from swarm.protocol.scenario import BUILTIN, scenario_from_dict
 from tests.recorder.recorder_testlib import (
     RecorderProcess,
     read_finished,

@@ -10,9 +10,9 @@ from typing import Any
 import pytest
 
 from recorder.recording import SceneSampler
-from swarm.scenario import BUILTIN
-from swarm.scene import encode_scene, scene_update, sim_time
-from swarm.scene_schema import LINE_STRIP, SCENE_UPDATE_SCHEMA, schema_bytes
+from swarm.foxglove.scene import encode_scene, scene_update, sim_time
+from swarm.foxglove.scene_schema import LINE_STRIP, SCENE_UPDATE_SCHEMA, schema_bytes
+from swarm.protocol.scenario import BUILTIN
 from tests.recorder.recorder_testlib import schema_errors, world_state
 
 FIG13 = BUILTIN["fig13"]

@@ -17,10 +17,10 @@ from mcap.writer import Writer
 
 from recorder.node import Inbox, drain, pump
 from recorder.recording import SCENE_TOPIC, Recording
-from recorder.writer import McapLog, close_chunk_and_flush
-from swarm import keys
-from swarm.messages import Command
-from swarm.scenario import BUILTIN, scenario_from_dict
+from swarm.logs.writer import McapLog, close_chunk_and_flush
+from swarm.protocol import keys
+from swarm.protocol.messages import Command
+from swarm.protocol.scenario import BUILTIN, scenario_from_dict
 from tests.recorder.recorder_testlib import (
     TRUNCATION_ERRORS,
     read_finished,

@@ -9,8 +9,8 @@ import pytest
 from robot_agent.control import Gains
 from robot_agent.controller import Controller, RobotConfig
 from robot_agent.heading import HeadingPolicy
-from swarm.messages import Observation
-from swarm.scenario import BUILTIN
+from swarm.protocol.messages import Observation
+from swarm.protocol.scenario import BUILTIN
 
 GAINS = Gains(4.0, 2.0, 200.0, 0.3, 3.0)
 R, W = 0.02, 0.05

@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from recorder.recording import Recording
-from recorder.writer import McapLog
 from robot_agent.controller import Controller, RobotConfig
-from swarm import keys
-from swarm.messages import Carried, FaultItem, FaultReport, WorldEvent, WorldStep
-from swarm.scenario import Scenario, load_scenario
+from swarm.logs.writer import McapLog
+from swarm.protocol import keys
+from swarm.protocol.messages import Carried, FaultItem, FaultReport, WorldEvent, WorldStep
+from swarm.protocol.scenario import Scenario, load_scenario
 from world.sim import WorldSim
 
 RUN_ID = "fixture-run"

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from swarm.scenario import BUILTIN
+from swarm.protocol.scenario import BUILTIN
 from world.sim import WorldSim
 
 

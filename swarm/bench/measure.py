@@ -1,0 +1,406 @@
+"""``swarm bench``: the runtime's speed against Zenoh's own round trip, on this machine.
+
+Every figure comes from real processes over real Zenoh sessions: a two-process echo for the
+baseline, full lockstep runs (world, robots, optionally the recorder) for steps per second, a
+real-time run for control latency, and a recorder fed as fast as a publisher can go.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import numpy as np
+import zenoh
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
+
+from swarm.bench.echo_peer import ping_key, pong_key
+from swarm.bus.process import PARENT_PID_ENV
+from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
+from swarm.launch.supervisor import Supervisor, free_tcp_port, make_spec, run_swarm
+from swarm.logs.runlog import read_run
+from swarm.protocol import keys
+from swarm.protocol.messages import (
+    Command,
+    Observation,
+    RobotPose,
+    Telemetry,
+    WorldState,
+    WorldStep,
+)
+from swarm.protocol.scenario import load_scenario
+
+Report = Callable[[str], None]
+
+
+def _percentiles_ms(values_s: Sequence[float]) -> dict[str, float]:
+    arr = np.asarray(values_s) * 1e3
+    return {
+        "p50": round(float(np.percentile(arr, 50)), 4),
+        "p99": round(float(np.percentile(arr, 99)), 4),
+    }
+
+
+def _typical_command() -> bytes:
+    """A command the size the runtime sends, its telemetry included."""
+    telemetry = Telemetry(
+        seq=1,
+        step=1,
+        t_s=0.005,
+        v_desired=(0.3, -0.2),
+        formation=(-2.68, 1.34),
+        role="non-end",
+        target_seen=True,
+        theta_odom_rad=-1.5,
+        theta_dot_rad_s=2.5,
+        wall_ns=time.time_ns(),
+    )
+    return Command(1, 1, 0.005, 12.5, -3.25, telemetry.wall_ns, telemetry).encode()
+
+
+def _typical_step(n: int, step: int, observation: bytes, command: bytes) -> bytes:
+    """The world's frame of one step at ``n`` robots: state, n observations, n commands."""
+    state = WorldState(
+        seq=step + 1,
+        step=step,
+        t_s=step * 0.005,
+        robots=[RobotPose(i, 0.5 * i, 5.0, -1.57, 10.0, 10.0, True) for i in range(1, n + 1)],
+        target=(0.0, 0.0),
+        target_velocity=(0.0, 0.0),
+        held_commands=0,
+    ).encode()
+    carried = [(i, observation) for i in range(1, n + 1)], [(i, command) for i in range(1, n + 1)]
+    return WorldStep(step + 1, step, step * 0.005, state, *carried, time.time_ns()).encode()
+
+
+def _typical_observation() -> bytes:
+    """An observation the size the runtime sends at n = 8 (two neighbours, one other robot)."""
+    return Observation(
+        seq=1,
+        step=1,
+        t_s=0.005,
+        encoders_rad=(1.0, 2.0),
+        neighbors=[(0.5, 0.1), (-0.5, 0.2)],
+        others=[(1.0, 0.0)],
+        obstacles=[],
+        target=(0.1, -2.9),
+        wall_ns=time.time_ns(),
+    ).encode()
+
+
+def _child(argv: list[str]) -> subprocess.Popen[bytes]:
+    env = dict(os.environ)
+    env[PARENT_PID_ENV] = str(os.getpid())
+    return subprocess.Popen(
+        argv,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+        env=env,
+    )
+
+
+def _stop(process: subprocess.Popen[bytes]) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGTERM)
+    try:
+        process.wait(5)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+
+
+def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
+    """Zenoh round trip between this process and an echo process, observation-sized payloads."""
+    run = f"bench{os.getpid()}"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    session = open_session(BusConfig(listen=(endpoint,)))
+    echo = _child(
+        [
+            sys.executable,
+            "-m",
+            "swarm.bench.echo_peer",
+            "--run",
+            run,
+            *BusConfig(connect=(endpoint,)).to_args(),
+        ]
+    )
+    try:
+        replies = session.declare_subscriber(pong_key(run), zenoh.handlers.FifoChannel(16))
+        ping = publisher(session, ping_key(run))
+        watch = LivelinessWatch(session, run)
+        if watch.wait_for({"echo"}, 30.0):
+            raise RuntimeError("the echo peer did not come up")
+        time.sleep(0.2)
+        payload = _typical_observation()
+        rtts = []
+        for k in range(samples + 200):
+            t0 = time.perf_counter()
+            ping.put(payload)
+            replies.recv()
+            if k >= 200:  # warm-up
+                rtts.append(time.perf_counter() - t0)
+        watch.undeclare()
+        return {"payload_bytes": len(payload), **_percentiles_ms(rtts)}
+    finally:
+        _stop(echo)
+        session.close()
+
+
+def _robot_rss_mb(supervisor: Supervisor) -> list[float]:
+    out = []
+    for robot in supervisor.robots.values():
+        try:
+            status = Path(f"/proc/{robot.pid}/status").read_text()
+        except OSError:
+            continue
+        for line in status.splitlines():
+            if line.startswith("VmRSS:"):
+                out.append(int(line.split()[1]) / 1024)
+    return out
+
+
+_TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process, all its threads (0 if it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) * _TICK_S
+
+
+class _CpuMeter:
+    """CPU per part of the run between two marks in simulated time: where a step's time goes."""
+
+    def __init__(self, start_t_s: float, end_t_s: float) -> None:
+        self.start_t_s, self.end_t_s = start_t_s, end_t_s
+        self._marks: list[tuple[int, dict[str, float]]] = []
+
+    def _read(self, supervisor: Supervisor) -> dict[str, float]:
+        parts = {
+            "router": _cpu_s(supervisor.router.pid) if supervisor.router else 0.0,
+            "world": _cpu_s(supervisor.world.pid) if supervisor.world else 0.0,
+            "recorder": _cpu_s(supervisor.recorder.pid) if supervisor.recorder else 0.0,
+            "robots": sum(_cpu_s(r.pid) for r in supervisor.robots.values()),
+        }
+        parts["supervisor"] = _cpu_s(os.getpid())
+        return parts
+
+    def sample(self, supervisor: Supervisor) -> None:
+        due = self.start_t_s if not self._marks else self.end_t_s
+        if len(self._marks) < 2 and supervisor.sim_t_s >= due:
+            self._marks.append((supervisor.sim_step, self._read(supervisor)))
+
+    def ms_per_step(self) -> dict[str, float] | None:
+        if len(self._marks) < 2:
+            return None
+        (step0, cpu0), (step1, cpu1) = self._marks
+        steps = max(step1 - step0, 1)
+        return {part: round((cpu1[part] - cpu0[part]) * 1e3 / steps, 3) for part in cpu0}
+
+
+def _unrecorded(path: Path, run: str, n: int, steps: int) -> int:
+    """Messages the run published on its per-step channels that the log does not hold."""
+    from swarm.logs.info import run_info
+
+    counts = {c["topic"]: c["messages"] for c in run_info(path)["channels"]}
+    expected = {keys.world_state(run): steps + 1}
+    for i in range(1, n + 1):
+        for key in (keys.robot_obs(run, i), keys.robot_cmd(run, i)):
+            expected[key] = steps
+    return sum(max(0, want - counts.get(key, 0)) for key, want in expected.items())
+
+
+def measure_lockstep(
+    n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto"
+) -> dict[str, Any]:
+    scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
+    spec = make_spec(scenario, None, workdir / "runs", record_log=record, topology=topology)
+    rss: list[float] = []
+    cpu = _CpuMeter(sim_s * 0.2, sim_s * 0.9)
+
+    def sample(supervisor: Supervisor) -> None:
+        if not rss and supervisor.sim_t_s >= sim_s / 2:
+            rss.extend(_robot_rss_mb(supervisor))
+        cpu.sample(supervisor)
+
+    result = run_swarm(spec, monitor=sample)
+    if not result.completed or result.stepping_s is None:
+        raise RuntimeError(f"lockstep n={n} did not complete: {result.failures}")
+    steps = scenario.steps
+    ms_per_step = result.stepping_s * 1e3 / steps
+    lost = _unrecorded(result.record_path, spec.run, n, steps) if record else None
+    return {
+        "recorder_lost": lost,
+        "n": n,
+        "topology": "router" if spec.here.router else "mesh",
+        "cpu_ms_per_step": cpu.ms_per_step(),
+        "recorder": record,
+        "steps": steps,
+        "steps_per_s": round(steps / result.stepping_s, 1),
+        "ms_per_step": round(ms_per_step, 4),
+        "ms_per_step_per_robot": round(ms_per_step / n, 5),
+        "robot_rss_mb_max": round(max(rss), 1) if rss else None,
+        "robot_rss_mb_mean": round(float(np.mean(rss)), 1) if rss else None,
+    }
+
+
+def _obs_to_cmd_latencies(paths: list[Path]) -> list[float]:
+    sent: dict[tuple[int, int], int] = {}
+    latencies = []
+    for path in paths:
+        channels: dict[int, str] = {}
+        with path.open("rb") as stream:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message):
+                    topic = channels.get(record.channel_id, "")
+                    if not topic.endswith(("/obs", "/cmd")):
+                        continue
+                    robot = keys.robot_id_of_key(topic)
+                    msg = msgpack.unpackb(record.data)
+                    key = (robot or 0, int(msg["step"]))
+                    if topic.endswith("/obs"):
+                        sent[key] = int(msg["wall_ns"])
+                    elif key in sent:
+                        latencies.append((int(msg["wall_ns"]) - sent.pop(key)) / 1e9)
+    return latencies
+
+
+def measure_realtime(n: int, sim_s: float, workdir: Path) -> dict[str, Any]:
+    scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
+    spec = make_spec(scenario, None, workdir / "runs", realtime=True)
+    result = run_swarm(spec)
+    if not result.completed:
+        raise RuntimeError(f"real-time n={n} did not complete: {result.failures}")
+    log = read_run(result.record_paths)
+    finished = [e for e in log.events if e.kind == "finished"][-1]
+    missed = finished.counts.get("missed_periods", 0)
+    latencies = _obs_to_cmd_latencies(result.record_paths)
+    return {
+        "n": n,
+        "rate_hz": round(1.0 / scenario.dt_s),
+        "periods": scenario.steps,
+        "missed_periods": missed,
+        "missed_share": round(missed / scenario.steps, 5),
+        "obs_to_cmd_latency_ms": _percentiles_ms(latencies) if latencies else None,
+    }
+
+
+def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any]:
+    """Publish world steps of ``n`` robots (each carrying 2n + 1 messages) as fast as possible
+    into a recorder, ``messages`` messages in all; count what it wrote."""
+    run = f"benchrec{os.getpid()}"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    output = workdir / "recorder-bench.mcap"
+    session = open_session(BusConfig(listen=(endpoint,)))
+    recorder = _child(
+        [
+            sys.executable,
+            "-m",
+            "recorder",
+            "--run",
+            run,
+            "--output",
+            str(output),
+            *BusConfig(connect=(endpoint,)).to_args(),
+        ]
+    )
+    try:
+        watch = LivelinessWatch(session, run)
+        if watch.wait_for({"recorder"}, 30.0):
+            raise RuntimeError("the recorder did not come up")
+        time.sleep(0.3)
+        steps = publisher(session, keys.world_step(run))
+        observation, command = _typical_observation(), _typical_command()
+        frames = [
+            _typical_step(n, k, observation, command)
+            for k in range(max(1, messages // (2 * n + 1)))
+        ]
+        messages = len(frames) * (2 * n + 1)
+        cpu_before_s = _cpu_s(recorder.pid)
+        started = time.perf_counter()
+        for frame in frames:
+            steps.put(frame)
+        publish_s = time.perf_counter() - started
+        # The frames arrive faster than they are written: the recorder's CPU time until it
+        # goes idle is what writing them took.
+        cpu_s, idle = 0.0, 0
+        while idle < 3:
+            time.sleep(0.1)
+            now_s = _cpu_s(recorder.pid) - cpu_before_s
+            idle = idle + 1 if now_s - cpu_s < 0.005 else 0
+            cpu_s = now_s
+        watch.undeclare()
+    finally:
+        _stop(recorder)
+        session.close()
+    recorded = 0
+    with output.open("rb") as stream:
+        channels: dict[int, str] = {}
+        for record in StreamReader(stream).records:
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Message) and channels.get(record.channel_id) != "/scene":
+                recorded += 1
+    return {
+        "robots_per_step": n,
+        "published": messages,
+        "recorded": recorded,
+        "lost": messages - recorded,
+        "publish_rate_per_s": round(messages / publish_s),
+        "record_rate_per_cpu_s": round(recorded / cpu_s) if cpu_s > 0 else None,
+    }
+
+
+def run_bench(
+    sizes: Sequence[int] = (8, 16, 32, 64),
+    sim_s: float = 3.0,
+    realtime_s: float = 10.0,
+    recorder_messages: int = 100_000,
+    report: Report | None = None,
+) -> dict[str, Any]:
+    say = report or (lambda _line: None)
+    out: dict[str, Any] = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
+    with tempfile.TemporaryDirectory(prefix="swarm-bench-") as scratch:
+        workdir = Path(scratch)
+        say("baseline: zenoh round trip")
+        rtt = measure_round_trip()
+        out["round_trip_ms"] = rtt
+        out["lockstep"] = []
+        for n in sizes:
+            for record in (True, False):
+                say(f"lockstep n={n} recorder {'on' if record else 'off'}")
+                row = measure_lockstep(n, record, sim_s, workdir)
+                row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
+                out["lockstep"].append(row)
+        # the topology auto did not pick, at the smallest and largest n, recorder on
+        out["other_topology"] = []
+        for n in sorted({sizes[0], sizes[-1]}):
+            picked = next(r["topology"] for r in out["lockstep"] if r["n"] == n)
+            other = "mesh" if picked == "router" else "router"
+            say(f"lockstep n={n} recorder on, {other}")
+            row = measure_lockstep(n, True, sim_s, workdir, topology=other)
+            row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
+            out["other_topology"].append(row)
+        say("real time n=8 at 200 Hz")
+        out["realtime"] = measure_realtime(8, realtime_s, workdir)
+        say("recorder alone")
+        out["recorder"] = measure_recorder(recorder_messages, workdir)
+    return out

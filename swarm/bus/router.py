@@ -1,0 +1,88 @@
+"""``swarm router``: a Zenoh router, from the Python binding, so that a swarm spread over
+several hosts needs nothing else installed. Clients on every host connect to it; its config
+file (``deploy/``) carries authentication and access control.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+
+import zenoh
+
+from swarm.bus.process import bind_to_parent, setup_logging, stop_event
+from swarm.bus.session import BusConfig, BusError, open_session
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def router_config(
+    listen: tuple[str, ...],
+    connect: tuple[str, ...] = (),
+    config_file: str | None = None,
+    lowlatency: bool = False,
+) -> BusConfig:
+    """``listen`` empty: the config file's endpoints, or DEFAULT_LISTEN without a file."""
+    if not listen and config_file is None:
+        listen = (DEFAULT_LISTEN,)
+    return BusConfig(
+        mode="router",
+        listen=listen,
+        connect=connect,
+        config_file=config_file,
+        identity="router",
+        lowlatency=lowlatency,
+    )
+
+
+def serve(config: BusConfig, stop: threading.Event, log: logging.Logger) -> None:
+    """Run the router until ``stop`` is set, logging every session that joins or leaves."""
+    session = open_session(config)
+
+    def on_transport(event: zenoh.TransportEvent) -> None:
+        verb = "joined" if event.kind == zenoh.SampleKind.PUT else "left"
+        log.info("%s %s %s", event.transport.whatami, event.transport.zid, verb)
+
+    try:
+        listener = session.info.declare_transport_events_listener(on_transport)
+        endpoints = ", ".join(config.listen) or f"the endpoints of {config.config_file}"
+        log.info("router %s listening on %s", session.info.zid(), endpoints)
+        stop.wait()
+        listener.undeclare()
+    finally:
+        session.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m swarm.bus.router", description="A Zenoh router for a multi-host swarm."
+    )
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    parser.add_argument(
+        "--connect", action="append", default=[], metavar="ENDPOINT", help="other routers"
+    )
+    parser.add_argument("--zenoh-config", default=None, metavar="FILE")
+    parser.add_argument(
+        "--run", default=None, help="the run that started it (a label: it serves any run)"
+    )
+    parser.add_argument(
+        "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
+    )
+    args = parser.parse_args(argv)
+    log = setup_logging("router")
+    stop = stop_event()
+    bind_to_parent(stop)
+    config = router_config(
+        tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency
+    )
+    try:
+        serve(config, stop, log)
+    except BusError as exc:
+        log.error("%s", exc)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

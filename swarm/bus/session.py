@@ -1,0 +1,290 @@
+"""The Zenoh edge shared by every process: one session each, explicit endpoints, no multicast.
+
+Peer mode on loopback is the default. Multicast scouting is always off so that tests and
+concurrent runs never find each other; gossip over the explicit endpoints lets peers that
+connected to the same hub open direct links to each other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import threading
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import zenoh
+
+from swarm.errors import SwarmError
+from swarm.protocol import keys
+
+LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
+
+
+class BusError(SwarmError):
+    """The Zenoh session could not be opened or configured."""
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How one process joins the bus."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = (LOOPBACK_ANY_PORT,)
+    config_file: str | None = None
+    extra_json5: dict[str, str] = field(default_factory=dict)
+    must_connect: bool = False
+    """Fail at open when a connect endpoint cannot be reached (tools), instead of retrying."""
+    credentials_file: str | None = None
+    """``user:password`` lines (Zenoh's usrpwd dictionary format); the session authenticates
+    as ``identity`` with the password on that user's line."""
+    tls_dir: str | None = None
+    """``ca.pem`` plus ``<identity>.pem`` / ``<identity>.key``: mutual TLS on tls/ endpoints."""
+    identity: str | None = None
+    """Who this process is on a secured bus: world, recorder, supervisor, router, robot<i>."""
+    lowlatency: bool = False
+    """Zenoh's low-latency transport (with QoS off, as it requires): a message is written by
+    the thread that sends it instead of being handed to a transmit thread, one thread wake-up
+    less per message. A session without it still talks to one with it (the pair falls back to
+    the usual transport)."""
+
+    def to_args(self) -> list[str]:
+        """Command-line arguments that rebuild this config in a child (see add_bus_arguments);
+        the child sets its own identity."""
+        args = ["--mode", self.mode]
+        for endpoint in self.connect:
+            args += ["--connect", endpoint]
+        for endpoint in self.listen:
+            args += ["--listen", endpoint]
+        if self.config_file:
+            args += ["--zenoh-config", self.config_file]
+        if self.credentials_file:
+            args += ["--credentials", self.credentials_file]
+        if self.tls_dir:
+            args += ["--tls", self.tls_dir]
+        if self.lowlatency:
+            args.append("--lowlatency")
+        return args
+
+    def as_identity(self, identity: str) -> BusConfig:
+        return replace(self, identity=identity)
+
+    @property
+    def secured(self) -> bool:
+        return bool(self.credentials_file or self.tls_dir)
+
+    def zenoh_config(self) -> zenoh.Config:
+        try:
+            config = (
+                zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+            )
+            config.insert_json5("mode", json.dumps(self.mode))
+            config.insert_json5("scouting/multicast/enabled", "false")
+            if self.lowlatency:
+                config.insert_json5("transport/unicast/lowlatency", "true")
+                config.insert_json5("transport/unicast/qos/enabled", "false")
+            if self.connect:
+                config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+            if self.mode != "client" and self.listen:
+                config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+            if self.must_connect:
+                config.insert_json5("connect/exit_on_failure", "true")
+                config.insert_json5("connect/timeout_ms", "3000")
+            elif self.mode == "client":
+                # A client may start before its router; after that it reconnects on its own.
+                config.insert_json5("connect/timeout_ms", str(CLIENT_CONNECT_TIMEOUT_MS))
+            if self.mode != "router":
+                config.insert_json5("connect/retry", json.dumps(RECONNECT))
+            if self.mode != "peer":
+                for path, value in ACROSS_HOSTS.items():
+                    config.insert_json5(path, value)
+            for path, value in self._security_json5().items():
+                config.insert_json5(path, value)
+            for path, value in self.extra_json5.items():
+                config.insert_json5(path, value)
+        except zenoh.ZError as exc:
+            raise BusError(f"zenoh config: {exc}") from None
+        return config
+
+    def _security_json5(self) -> dict[str, str]:
+        if not self.secured:
+            return {}
+        if self.identity is None:
+            raise BusError("a secured bus needs the process's identity")
+        out: dict[str, str] = {}
+        if self.credentials_file:
+            password = read_credentials(self.credentials_file).get(self.identity)
+            if password is None:
+                raise BusError(f"{self.credentials_file}: no line for user {self.identity!r}")
+            out["transport/auth/usrpwd/user"] = json.dumps(self.identity)
+            out["transport/auth/usrpwd/password"] = json.dumps(password)
+        if self.tls_dir:
+            tls = Path(self.tls_dir)
+            files = {
+                "root_ca_certificate": tls / "ca.pem",
+                "connect_certificate": tls / f"{self.identity}.pem",
+                "connect_private_key": tls / f"{self.identity}.key",
+            }
+            for path in files.values():
+                if not path.is_file():
+                    raise BusError(f"{path}: no such file (make them with swarm deploy mtls)")
+            for name, path in files.items():
+                out[f"transport/link/tls/{name}"] = json.dumps(str(path))
+            out["transport/link/tls/enable_mtls"] = "true"
+        # Refused credentials must stop the process at start, never leave it running alone
+        # (a peer that cannot authenticate otherwise opens fine and stays isolated).
+        out["connect/exit_on_failure"] = "true"
+        out["connect/timeout_ms"] = str(SECURED_CONNECT_TIMEOUT_MS)
+        return out
+
+
+CLIENT_CONNECT_TIMEOUT_MS = 30_000
+SECURED_CONNECT_TIMEOUT_MS = 10_000
+RECONNECT = {
+    "period_init_ms": 100,
+    "period_max_ms": 500,
+    "period_increase_factor": 1.5,
+}
+"""Redial a lost router every 0.1-0.5 s, so a restarted router is back within a second."""
+
+ACROSS_HOSTS = {
+    "transport/link/tx/lease": "2000",
+    "transport/link/tx/queue/congestion_control/block/wait_before_close": "500000",
+}
+"""Sessions of a run split over hosts (clients and routers) give up on a silent link after
+2 s, and on a link that cannot take a message for 0.5 s: with Zenoh's defaults (10 s, 5 s)
+one unreachable host stalls the router's pipeline, and with it every other host."""
+
+
+def read_credentials(path: str) -> dict[str, str]:
+    """``user:password`` per line (blank lines and ``#`` comments allowed)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise BusError(f"{path}: {exc.strerror}") from None
+    out: dict[str, str] = {}
+    for number, line in enumerate(text.splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        user, sep, password = line.partition(":")
+        if not sep or not user or not password:
+            raise BusError(f"{path}:{number}: expected user:password")
+        out[user] = password
+    return out
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--mode", choices=("peer", "client", "router"), default="peer")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    parser.add_argument("--zenoh-config", default=None, metavar="FILE")
+    parser.add_argument(
+        "--credentials", default=None, metavar="FILE", help="user:password lines (usrpwd auth)"
+    )
+    parser.add_argument(
+        "--tls", default=None, metavar="DIR", help="ca.pem and <identity>.pem/.key (mutual TLS)"
+    )
+    parser.add_argument(
+        "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
+    )
+
+
+def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
+    return BusConfig(
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=tuple(args.listen) or (LOOPBACK_ANY_PORT,),
+        config_file=args.zenoh_config,
+        credentials_file=args.credentials,
+        tls_dir=args.tls,
+        identity=identity,
+        lowlatency=args.lowlatency,
+    )
+
+
+def open_session(config: BusConfig) -> zenoh.Session:
+    zenoh.init_log_from_env_or("error")
+    zenoh_config = config.zenoh_config()
+    try:
+        return zenoh.open(zenoh_config)
+    except zenoh.ZError as exc:
+        reason = str(exc).split(" at ", 1)[0]
+        if config.secured:
+            raise BusError(
+                f"cannot join the bus at {', '.join(config.connect)} as {config.identity!r}: "
+                f"refused or unreachable (check this identity's credentials or certificate, "
+                f"and that the router is up): {reason}"
+            ) from None
+        where = f" at {', '.join(config.connect)}" if config.connect else ""
+        raise BusError(f"cannot join the bus{where} ({config.mode}): {reason}") from None
+
+
+def publisher(
+    session: zenoh.Session, key: str, *, express: bool = True, lossy: bool = False
+) -> zenoh.Publisher:
+    """A publisher that never drops: lockstep waits for every message, and the log must hold
+    them all, so a full queue blocks the sender instead (Zenoh's default drops).
+
+    ``lossy`` (real-time runs) drops instead: a late message is worth nothing on the wall
+    clock, and a message blocked on one congested or cut-off link stalls the router's
+    forwarding to every other host too."""
+    congestion = zenoh.CongestionControl.DROP if lossy else zenoh.CongestionControl.BLOCK
+    return session.declare_publisher(key, congestion_control=congestion, express=express)
+
+
+class LivelinessWatch:
+    """The roles (``world``, ``recorder``, ``robot/3`` ...) whose tokens are alive in a run."""
+
+    def __init__(self, session: zenoh.Session, run: str) -> None:
+        self._alive: set[str] = set()
+        self._changed = threading.Condition()
+        self._subscriber = session.liveliness().declare_subscriber(
+            keys.alive_all(run), self._on_sample, history=True
+        )
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        role = keys.role_of_alive_key(str(sample.key_expr))
+        if role is None:
+            return
+        with self._changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(role)
+            else:
+                self._alive.discard(role)
+            self._changed.notify_all()
+
+    def alive(self) -> set[str]:
+        with self._changed:
+            return set(self._alive)
+
+    def wait_for(self, roles: Iterable[str], timeout_s: float) -> set[str]:
+        """Block until every role is alive; return the ones still missing at the timeout."""
+        wanted = set(roles)
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while not wanted <= self._alive:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                self._changed.wait(remaining)
+            return wanted - self._alive
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()
+
+
+def query_scenario_toml(session: zenoh.Session, run: str, patience_s: float = 3.0) -> str | None:
+    """The run's scenario as its world serves it, or None if no world answers within
+    ``patience_s`` (asked again every 0.5 s: a fresh session's routes take a moment)."""
+    deadline = time.monotonic() + patience_s
+    while True:
+        for reply in session.get(keys.scenario(run), timeout=0.5):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes().decode("utf-8", errors="replace")
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.1)

@@ -1,0 +1,233 @@
+"""Security profiles for a swarm split over hosts (``swarm deploy usrpwd|mtls``): the router's
+Zenoh config with authentication and access control, and the secrets every process signs in
+with.
+
+Every process has an identity: ``world``, ``recorder``, ``supervisor`` (each host's
+``swarm up``), ``viewer`` (``swarm ls/echo/view``) and ``robot<i>``. Every identity may
+listen to the run; the router lets each say only what its role says, and denies the rest:
+
+- the world publishes ``world/**``, ``faults``, every ``robot/*/obs`` and serves ``scenario``;
+- robot i publishes only ``robot/i/cmd`` (its commands carry its telemetry);
+- a supervisor publishes only ``faults``;
+- the recorder and the viewer publish nothing;
+- each holds only its own liveliness token (``alive/<role>``).
+"""
+
+from __future__ import annotations
+
+import datetime
+import ipaddress
+import json
+import secrets
+from pathlib import Path
+from typing import Any
+
+from cryptography import x509
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric import ec
+from cryptography.x509.oid import NameOID
+
+from swarm.errors import SwarmError
+from swarm.protocol import keys
+
+CERT_DAYS = 825
+
+
+class DeployError(SwarmError):
+    """A security profile could not be written."""
+
+
+def identities(n: int) -> list[str]:
+    return [
+        "world",
+        "recorder",
+        "supervisor",
+        "viewer",
+        *(keys.robot_identity(i) for i in range(1, n + 1)),
+    ]
+
+
+def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict[str, Any]:
+    return {
+        "id": rule_id,
+        "permission": "allow",
+        "flows": [flow],
+        "messages": messages,
+        "key_exprs": key_exprs,
+    }
+
+
+def access_control(n: int, subject_kind: str) -> dict[str, Any]:
+    """Zenoh's ``access_control`` section for n robots; ``subject_kind`` is ``usernames``
+    (usrpwd) or ``cert_common_names`` (mutual TLS).
+
+    Listening is open to every identity (subscribe, query, and the router telling a
+    publisher who listens); what a process may *say* (put, liveliness token, queryable) is
+    limited to its own keys."""
+    run = "swarm/*"
+    rules = [
+        _rule(
+            "listen_in",
+            "ingress",
+            ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query",
+             "reply"],
+            ["swarm/**"],
+        ),
+        _rule(
+            "listen_out",
+            "egress",
+            ["put", "delete", "reply", "query", "declare_subscriber", "declare_queryable",
+             "liveliness_token", "liveliness_query"],
+            ["swarm/**"],
+        ),
+        _rule(
+            "world_says",
+            "ingress",
+            ["put", "declare_queryable"],
+            [f"{run}/world/**", f"{run}/faults", f"{run}/robot/*/obs", f"{run}/scenario"],
+        ),
+        _rule("supervisor_says", "ingress", ["put"], [f"{run}/faults"]),
+    ]  # fmt: skip
+    policies = [
+        {"id": "everyone", "rules": ["listen_in", "listen_out"], "subjects": identities(n)},
+        {"id": "world", "rules": ["world_says"], "subjects": ["world"]},
+        {"id": "supervisor", "rules": ["supervisor_says"], "subjects": ["supervisor"]},
+    ]
+    tokens = {role: f"{run}/alive/{role}" for role in ("world", "recorder", "supervisor")}
+    tokens |= {keys.robot_identity(i): f"{run}/alive/robot/{i}" for i in range(1, n + 1)}
+    for who, token_key in tokens.items():
+        rules.append(_rule(f"{who}_token", "ingress", ["liveliness_token"], [token_key]))
+        policies.append({"id": f"{who}_token", "rules": [f"{who}_token"], "subjects": [who]})
+    for i in range(1, n + 1):
+        robot = keys.robot_identity(i)
+        rules.append(_rule(f"{robot}_says", "ingress", ["put"], [f"{run}/robot/{i}/cmd"]))
+        policies.append({"id": f"{robot}_says", "rules": [f"{robot}_says"], "subjects": [robot]})
+    subjects = [{"id": who, subject_kind: [who]} for who in identities(n)]
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
+
+
+def _write(path: Path, text: str, private: bool = False) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    if private:
+        path.chmod(0o600)
+
+
+def write_usrpwd_profile(
+    out: Path, n: int, listen: list[str], installed_at: Path | None = None
+) -> list[Path]:
+    """``credentials`` (one random password per identity) and ``router.json5``, whose paths
+    point into ``installed_at`` (where the folder will live on the router host; default:
+    ``out`` itself)."""
+    home = installed_at or out.resolve()
+    credentials = out / "credentials"
+    lines = [f"{who}:{secrets.token_urlsafe(18)}" for who in identities(n)]
+    _write(credentials, "# user:password, one line per process identity\n" + "\n".join(lines)
+           + "\n", private=True)  # fmt: skip
+    config = {
+        "mode": "router",
+        "listen": {"endpoints": listen},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"auth": {"usrpwd": {"dictionary_file": str(home / "credentials")}}},
+        "access_control": access_control(n, "usernames"),
+    }
+    router = out / "router.json5"
+    _write(router, json.dumps(config, indent=2) + "\n")
+    return [credentials, router]
+
+
+def _name(common_name: str) -> x509.Name:
+    return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common_name)])
+
+
+def _key_pem(key: ec.EllipticCurvePrivateKey) -> str:
+    return key.private_bytes(
+        serialization.Encoding.PEM,
+        serialization.PrivateFormat.PKCS8,
+        serialization.NoEncryption(),
+    ).decode()
+
+
+def _certificate(
+    subject: str,
+    key: ec.EllipticCurvePrivateKey,
+    issuer: x509.Name,
+    signer: ec.EllipticCurvePrivateKey,
+    *,
+    ca: bool = False,
+    names: list[str] | None = None,
+) -> x509.Certificate:
+    now = datetime.datetime.now(datetime.UTC)
+    builder = (
+        x509.CertificateBuilder()
+        .subject_name(_name(subject))
+        .issuer_name(issuer)
+        .public_key(key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now - datetime.timedelta(minutes=5))
+        .not_valid_after(now + datetime.timedelta(days=CERT_DAYS))
+        .add_extension(x509.BasicConstraints(ca=ca, path_length=None), critical=True)
+    )
+    if names:
+        alt: list[x509.GeneralName] = []
+        for name in names:
+            try:
+                alt.append(x509.IPAddress(ipaddress.ip_address(name)))
+            except ValueError:
+                alt.append(x509.DNSName(name))
+        builder = builder.add_extension(x509.SubjectAlternativeName(alt), critical=False)
+    return builder.sign(signer, hashes.SHA256())
+
+
+def write_mtls_profile(
+    out: Path,
+    n: int,
+    listen: list[str],
+    router_names: list[str],
+    installed_at: Path | None = None,
+) -> list[Path]:
+    """``tls/ca.pem``, ``tls/<identity>.pem|.key`` for every identity and the router (whose
+    certificate names ``router_names``: the addresses clients dial), and ``router.json5``
+    (paths into ``installed_at``, as for the usrpwd profile)."""
+    home = installed_at or out.resolve()
+    if not router_names:
+        raise DeployError("--router-name: give the router's address or DNS name (as dialled)")
+    tls = out / "tls"
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca_name = _name("swarm CA")
+    ca_cert = _certificate("swarm CA", ca_key, ca_name, ca_key, ca=True)
+    written = [tls / "ca.pem"]
+    _write(tls / "ca.pem", ca_cert.public_bytes(serialization.Encoding.PEM).decode())
+    _write(tls / "ca.key", _key_pem(ca_key), private=True)
+    for who in ["router", *identities(n)]:
+        key = ec.generate_private_key(ec.SECP256R1())
+        names = router_names if who == "router" else None
+        cert = _certificate(who, key, ca_name, ca_key, names=names)
+        _write(tls / f"{who}.pem", cert.public_bytes(serialization.Encoding.PEM).decode())
+        _write(tls / f"{who}.key", _key_pem(key), private=True)
+        written.append(tls / f"{who}.pem")
+    config = {
+        "mode": "router",
+        "listen": {"endpoints": listen},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {
+            "link": {
+                "tls": {
+                    "root_ca_certificate": str(home / "tls" / "ca.pem"),
+                    "listen_certificate": str(home / "tls" / "router.pem"),
+                    "listen_private_key": str(home / "tls" / "router.key"),
+                    "enable_mtls": True,
+                }
+            }
+        },
+        "access_control": access_control(n, "cert_common_names"),
+    }
+    router = out / "router.json5"
+    _write(router, json.dumps(config, indent=2) + "\n")
+    return [*written, router]

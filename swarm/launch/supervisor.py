@@ -1,0 +1,759 @@
+"""Start a run's processes, watch them, carry out the fault plan's process events, and stop
+them all: the library behind ``swarm up``.
+
+Every child runs in its own session (process group) with SWARM_PARENT_PID set, so it gets
+SIGTERM if this supervisor dies, and is killed with its group when the run stops. The
+supervisor's own Zenoh session is the hub the children connect to; it follows
+``world/step`` (newest sample only) for progress and for the fault plan's clock, and
+publishes the process faults it injects on ``faults``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import FrameType
+
+import zenoh
+
+from swarm.bus.process import PARENT_PID_ENV
+from swarm.bus.session import (
+    BusConfig,
+    LivelinessWatch,
+    open_session,
+    publisher,
+    query_scenario_toml,
+)
+from swarm.errors import LaunchError, MessageError, SwarmError
+from swarm.protocol import keys
+from swarm.protocol.faults import FaultPlanError, ProcessEvent
+from swarm.protocol.messages import (
+    FaultItem,
+    FaultReport,
+    decode_world_event,
+    decode_world_step,
+    wall_ns,
+)
+from swarm.protocol.scenario import Scenario, scenario_from_toml
+
+STOP_GRACE_S = 5.0
+RESTART_POLICIES = ("never", "on-failure")
+TOPOLOGIES = ("auto", "mesh", "router")
+WORLD_GONE_S = 2.0
+ROUTER_FROM_N = 48
+"""From this many robots on one host, processes are clients of a router rather than a peer
+mesh: a robot in a mesh holds a link to every other process, and its resident memory grows
+from 44 MB (n = 8) to 53 MB (32) and 64 MB (64, over the 60 MB budget); as a client it holds
+one link and stays at 42 MB, for 0-17 % fewer steps per second at n = 64 and 15 % fewer at
+n = 8 (two hops instead of one; ``swarm bench``, 2 cores)."""
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def port_is_free(port: int, host: str = "127.0.0.1") -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def new_run_id(scenario_name: str) -> str:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return keys.check_run_id(f"{scenario_name}-{stamp}-{secrets.token_hex(2)}")
+
+
+def part_path(record_path: Path, part: int) -> Path:
+    """Where a restarted recorder writes: ``run.mcap``, then ``run.part2.mcap``, ..."""
+    if part == 1:
+        return record_path
+    return record_path.with_name(f"{record_path.stem}.part{part}{record_path.suffix}")
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    log_path: Path
+    process: subprocess.Popen[bytes] | None = None
+    expected_exit: bool = False
+    starts: int = 0
+
+    def start(self, env: dict[str, str]) -> None:
+        self.starts += 1
+        self.expected_exit = False
+        with self.log_path.open("ab") as log:
+            self.process = subprocess.Popen(
+                self.argv,
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                env=env,
+            )
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid if self.process else -1
+
+    def poll(self) -> int | None:
+        return self.process.poll() if self.process else None
+
+    def running(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def signal_group(self, signum: int) -> None:
+        if self.process is None:
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.process.pid, signum)
+
+    def log_tail(self, lines: int = 5) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return "\n".join(text[-lines:])
+
+
+@dataclass(frozen=True)
+class Parts:
+    """Which of a run's processes this host runs (all of them, unless split over hosts)."""
+
+    robots: tuple[int, ...]
+    world: bool = True
+    recorder: bool = True
+    router: bool = False
+
+    @classmethod
+    def everything(cls, n: int) -> Parts:
+        return cls(robots=tuple(range(1, n + 1)))
+
+    def roles(self) -> list[str]:
+        out = ["router"] if self.router else []
+        out += ["world"] if self.world else []
+        out += ["recorder"] if self.recorder else []
+        return out + [keys.alive_robot(i) for i in self.robots]
+
+    def describe(self) -> str:
+        named: list[str] = [r for r in ("router", "world", "recorder") if r in self.roles()]
+        if self.robots:
+            named.append(f"robots {format_robot_range(self.robots)}")
+        return ", ".join(named) or "nothing"
+
+
+def parse_robot_range(text: str, n: int) -> tuple[int, ...]:
+    """``"5-8"``, ``"1,3,5-6"`` or ``"all"`` -> robot ids, each within 1..n."""
+    if text.strip() == "all":
+        return tuple(range(1, n + 1))
+    ids: set[int] = set()
+    for item in text.split(","):
+        low, sep, high = item.strip().partition("-")
+        try:
+            first, last = int(low), int(high) if sep else int(low)
+        except ValueError:
+            raise LaunchError(f"--robots {text!r}: expected ids and ranges like 1-4,7") from None
+        if first > last or first < 1 or last > n:
+            raise LaunchError(f"--robots {text!r}: {item.strip()} is not within 1..{n}")
+        ids.update(range(first, last + 1))
+    return tuple(sorted(ids))
+
+
+def format_robot_range(ids: tuple[int, ...]) -> str:
+    spans: list[str] = []
+    for i in ids:
+        if spans and spans[-1].split("-")[-1] == str(i - 1):
+            spans[-1] = f"{spans[-1].split('-')[0]}-{i}"
+        else:
+            spans.append(str(i))
+    return ",".join(spans)
+
+
+@dataclass
+class RunSpec:
+    """What to run: the scenario (already validated, fault plan included), where to record,
+    how to reach the bus, and how to treat crashed children.
+
+    On one host (``connect`` empty, no router here) the supervisor's session is the hub its
+    children join as peers on ``listen_endpoint``. Split over hosts, every process of this host
+    is a client of the routers at ``connect`` (or of the router this host starts)."""
+
+    scenario: Scenario
+    run: str
+    record_path: Path
+    run_dir: Path
+    listen_endpoint: str
+    realtime: bool = False
+    restart: str = "never"
+    record: bool = True
+    """Whether the run has a recorder (on whichever host): the world waits for it."""
+    python: str = sys.executable
+    extra_env: dict[str, str] = field(default_factory=dict)
+    placement: Placement | None = None
+    """This host's share of a run split over hosts; None runs everything here."""
+
+    @property
+    def here(self) -> Parts:
+        if self.placement is not None:
+            return self.placement.parts
+        return replace(Parts.everything(self.scenario.n), recorder=self.record)
+
+    @property
+    def distributed(self) -> bool:
+        return self.placement is not None
+
+    @property
+    def host(self) -> str | None:
+        return self.placement.host if self.placement else None
+
+    def bus(self) -> BusConfig:
+        """How this host's processes join the bus."""
+        if self.placement is None:
+            return BusConfig(connect=(self.listen_endpoint,))
+        return self.placement.bus()
+
+
+@dataclass(frozen=True)
+class Placement:
+    """This host's share of a multi-host run: its parts, and how they reach the routers."""
+
+    parts: Parts
+    connect: tuple[str, ...] = ()
+    router_listen: tuple[str, ...] = ()
+    router_config: str | None = None
+    credentials_file: str | None = None
+    tls_dir: str | None = None
+    host: str | None = None
+    """This host's name (inventory): marks its supervisor's fault reports."""
+    lowlatency: bool = False
+    """Zenoh's low-latency transport on every session of this host (BusConfig.lowlatency)."""
+
+    def bus(self) -> BusConfig:
+        return BusConfig(
+            mode="client",
+            connect=self.connect or tuple(_dialable(e) for e in self.router_listen),
+            credentials_file=self.credentials_file,
+            tls_dir=self.tls_dir,
+            lowlatency=self.lowlatency,
+        )
+
+    def check(self) -> None:
+        if not self.connect and not self.parts.router:
+            raise LaunchError(
+                "a run split over hosts needs --connect ROUTER_ENDPOINT (or --router here)"
+            )
+        if self.parts.router and not self.router_listen:
+            raise LaunchError("--router needs --listen ENDPOINT (where the other hosts dial)")
+
+
+def _dialable(endpoint: str) -> str:
+    """A listen endpoint on every address (0.0.0.0) is reached here through loopback."""
+    return endpoint.replace("/0.0.0.0:", "/127.0.0.1:").replace("/[::]:", "/[::1]:")
+
+
+@dataclass
+class RunResult:
+    run: str
+    record_paths: list[Path]
+    completed: bool
+    wall_s: float
+    sim_s: float
+    failures: list[str]
+    restarts: list[str] = field(default_factory=list)
+    interrupted: bool = False
+    stepping_s: float | None = None
+    """Wall time the world spent stepping (from its ``finished`` event), start-up excluded."""
+
+    @property
+    def record_path(self) -> Path:
+        return self.record_paths[0]
+
+
+ProgressFn = Callable[[float], None]
+
+
+def check_events(scenario: Scenario) -> None:
+    """Process events the supervisor cannot carry out are refused before anything starts."""
+    for k, event in enumerate(scenario.faults.events):
+        if event.target == "world" and event.action == "restart":
+            raise FaultPlanError(
+                f"faults.events[{k}]: restarting the world is not supported: its state lives "
+                "only in its process"
+            )
+
+
+class Supervisor:
+    def __init__(self, spec: RunSpec) -> None:
+        self.spec = spec
+        here = spec.here
+        spec.run_dir.mkdir(parents=True, exist_ok=True)
+        if here.recorder:
+            spec.record_path.parent.mkdir(parents=True, exist_ok=True)
+        self.scenario_file = spec.run_dir / "scenario.toml"
+        self.scenario_file.write_text(spec.scenario.to_toml(), encoding="utf-8")
+        common = ["--run", spec.run, "--scenario", str(self.scenario_file), *spec.bus().to_args()]
+        logs = spec.run_dir / "logs"
+        logs.mkdir(exist_ok=True)
+
+        def child(name: str, module: str, *args: str, run_args: bool = True) -> Child:
+            return Child(
+                name,
+                [spec.python, "-m", module, *(common if run_args else []), *args],
+                logs / f"{name.replace(' ', '')}.log",
+            )
+
+        self.record_parts = [spec.record_path] if here.recorder else []
+        self.router: Child | None = None
+        if spec.placement is not None and here.router:
+            router_args = ["--run", spec.run]
+            router_args += [a for e in spec.placement.router_listen for a in ("--listen", e)]
+            if spec.placement.router_config:
+                router_args += ["--zenoh-config", spec.placement.router_config]
+            if spec.placement.lowlatency:
+                router_args.append("--lowlatency")
+            self.router = child("router", "swarm.bus.router", *router_args, run_args=False)
+        self.recorder: Child | None = None
+        if here.recorder:
+            self.recorder = child("recorder", "recorder", "--output", str(spec.record_path))
+        awaited = ["--await", "recorder"] if spec.record else []
+        robot_args = ["--await", "world", *awaited]
+        if spec.realtime:
+            robot_args += ["--watchdog-s", str(spec.scenario.observation_timeout_s)]
+        self.robots = {
+            i: child(f"robot {i}", "robot_agent", "--id", str(i), *robot_args) for i in here.robots
+        }
+        self.world: Child | None = None
+        if here.world:
+            world_args = [*awaited, *(["--realtime"] if spec.realtime else [])]
+            self.world = child("world", "world", *world_args)
+        self.children = [
+            c for c in [self.router, self.recorder, *self.robots.values(), self.world] if c
+        ]
+        self.fault_source = f"supervisor@{spec.host}" if spec.host else "supervisor"
+        self._scenario_checked = False
+        self._world_seen_at: float | None = None
+        self.world_finished: bool | None = None
+        """Set from the world's ``finished`` event: True if it ran every step."""
+        self.restarts: list[str] = []
+        self._session: zenoh.Session | None = None
+        self._step_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
+        self._fault_pub: zenoh.Publisher | None = None
+        self._watch: LivelinessWatch | None = None
+        self._reports: list[FaultReport] = []
+        self._unrecorded_from = 0  # index into _reports of the first the recorder may lack
+        self.sim_t_s = 0.0
+        self.sim_step = 0
+        self.stepping_s: float | None = None
+        self._event_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
+        self._sim_moved_at = time.monotonic()
+
+    @property
+    def session(self) -> zenoh.Session | None:
+        return self._session
+
+    @property
+    def watch(self) -> LivelinessWatch | None:
+        return self._watch
+
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env[PARENT_PID_ENV] = str(os.getpid())
+        env.update(self.spec.extra_env)
+        return env
+
+    def child_named(self, target: str) -> Child | None:
+        """The child a fault plan's target names, or None if it runs on another host."""
+        if target == "world":
+            return self.world
+        if target == "recorder":
+            return self.recorder
+        return self.robots.get(int(target.split("/")[1]))
+
+    def _own_bus(self) -> BusConfig:
+        if self.spec.distributed:
+            return self.spec.bus().as_identity("supervisor")
+        return BusConfig(listen=(self.spec.listen_endpoint,))
+
+    def start(self) -> None:
+        env = self._env()
+        if self.router is not None:
+            self.router.start(env)
+        self._session = open_session(self._own_bus())
+        self._step_sub = self._session.declare_subscriber(
+            keys.world_step(self.spec.run), zenoh.handlers.RingChannel(1)
+        )
+        self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
+        self._watch = LivelinessWatch(self._session, self.spec.run)
+        self._event_sub = self._session.declare_subscriber(
+            keys.world_event(self.spec.run), self._on_world_event
+        )
+        for c in self.children:
+            if c is not self.router:
+                c.start(env)
+
+    def _on_world_event(self, sample: zenoh.Sample) -> None:
+        try:
+            event = decode_world_event(sample.payload.to_bytes())
+        except MessageError:
+            return
+        if event.kind == "finished":
+            self.world_finished = "steps" in event.counts
+            if "stepping_us" in event.counts:
+                self.stepping_s = event.counts["stepping_us"] / 1e6
+
+    def poll_sim_time(self) -> float | None:
+        """The newest simulated time seen on ``world/step``, or None if nothing new."""
+        if self._step_sub is None:
+            return None
+        sample = self._step_sub.try_recv()
+        if sample is None:
+            return None
+        try:
+            frame = decode_world_step(sample.payload.to_bytes())
+        except MessageError:
+            return None
+        if frame.step != self.sim_step:
+            self._sim_moved_at = time.monotonic()
+        self.sim_t_s, self.sim_step = frame.t_s, frame.step
+        return frame.t_s
+
+    def sim_held_s(self) -> float:
+        """How long simulated time has stood still (lockstep holds it while no recorder)."""
+        return time.monotonic() - self._sim_moved_at
+
+    # -- faults on processes ------------------------------------------------------------------
+
+    def report(self, items: list[FaultItem]) -> None:
+        if self._fault_pub is None:
+            return
+        fault = FaultReport(
+            seq=len(self._reports) + 1,
+            step=self.sim_step,
+            t_s=self.sim_t_s,
+            source=self.fault_source,
+            items=items,
+            wall_ns=wall_ns(),
+        )
+        self._reports.append(fault)
+        self._fault_pub.put(fault.encode())
+
+    def kill(self, child: Child, why: str) -> None:
+        child.expected_exit = True
+        child.signal_group(signal.SIGKILL)
+        if child.process is not None:
+            child.process.wait()
+        if child is self.recorder:
+            self._unrecorded_from = len(self._reports)
+            self._wait_until_gone("recorder")
+        self.report([FaultItem(_role(child), "kill", detail=why)])
+
+    def _wait_until_gone(self, role: str, timeout_s: float = 10.0) -> None:
+        """Until the bus has seen a killed process's token go: only then does a token for the
+        same role mean its successor is up."""
+        deadline = time.monotonic() + timeout_s
+        while self._watch is not None and role in self._watch.alive():
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.01)
+
+    def restart(self, child: Child, why: str) -> None:
+        """Start a child again; a recorder continues the run in a new part file."""
+        if child is self.recorder:
+            part = part_path(self.spec.record_path, len(self.record_parts) + 1)
+            self.record_parts.append(part)
+            at = child.argv.index("--output") + 1
+            child.argv[at] = str(part)
+        child.start(self._env())
+        self.restarts.append(f"{child.name} restarted ({why})")
+        self.report([FaultItem(_role(child), "restart", detail=why)])
+        if child is self.recorder:
+            self._replay_to_new_recorder()
+
+    def _replay_to_new_recorder(self) -> None:
+        """Re-publish the supervisor's reports the dead recorder may have lost (the analysis
+        drops repeats by (source, seq)), once the new recorder listens."""
+        if self._watch is None or self._fault_pub is None:
+            return
+        if self._watch.wait_for({"recorder"}, 30.0):
+            return
+        for fault in self._reports[self._unrecorded_from :]:
+            self._fault_pub.put(fault.encode())
+
+    def check_scenario(self) -> str | None:
+        """Once another host's world is up: why its scenario differs from ours, if it does.
+        Hosts given different scenarios (or -n) would wait for each other forever."""
+        if self._scenario_checked or self.world is not None or self._session is None:
+            return None
+        if self._watch is None or "world" not in self._watch.alive():
+            return None
+        self._scenario_checked = True
+        theirs = query_scenario_toml(self._session, self.spec.run)
+        if theirs is None or theirs == self.spec.scenario.to_toml():
+            return None
+        try:
+            other = scenario_from_toml(theirs, "the world's scenario")
+        except SwarmError:
+            return "the world serves a scenario this host cannot read"
+        return (
+            f"this host's scenario ({self.spec.scenario.name}, n={self.spec.scenario.n}) "
+            f"differs from the world's ({other.name}, n={other.n}): give every host the same "
+            "--scenario, -n, --duration and faults"
+        )
+
+    def world_done(self) -> bool | None:
+        """True once the world has run every step, False if it stopped early, None while it
+        runs. A world on another host is followed through its ``finished`` event."""
+        if self.world is not None:
+            return True if self.world.poll() == 0 else None
+        if self.world_finished is not None:
+            return self.world_finished
+        # Its finished event can be lost (real time drops late messages): a world that has
+        # left the bus after its last step has finished too.
+        alive = self._watch is not None and "world" in self._watch.alive()
+        now = time.monotonic()
+        if alive:
+            self._world_seen_at = now
+        elif self._world_seen_at is not None and now - self._world_seen_at > WORLD_GONE_S:
+            return self.sim_step >= self.spec.scenario.steps
+        return None
+
+    def unexpected_exits(self) -> list[Child]:
+        out = []
+        for c in self.children:
+            code = c.poll()
+            if code is not None and not c.expected_exit and not (c is self.world and code == 0):
+                out.append(c)
+        return out
+
+    def stop(self) -> None:
+        """SIGTERM every child (world and robots before the recorder so it records to the
+        end), wait, then SIGKILL any group still there."""
+        started = [c for c in self.children if c.process is not None]
+        last = [c for c in started if c in (self.recorder, self.router)]
+        for group in ([c for c in started if c not in last], last):
+            for c in group:
+                c.expected_exit = True
+                c.signal_group(signal.SIGTERM)
+            deadline = time.monotonic() + STOP_GRACE_S
+            for c in group:
+                if c.process is None:
+                    continue
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    c.process.wait(max(0.0, deadline - time.monotonic()))
+                c.signal_group(signal.SIGKILL)
+                c.process.wait()
+
+    def close(self) -> None:
+        if self._watch is not None:
+            self._watch.undeclare()
+            self._watch = None
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+
+def _role(child: Child) -> str:
+    return child.name.replace(" ", "/")
+
+
+def describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f"signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"signal {-code}"
+    return f"code {code}"
+
+
+class _Events:
+    """The plan's process events still to do, in time order."""
+
+    def __init__(self, events: tuple[ProcessEvent, ...]) -> None:
+        self.pending = sorted(events, key=lambda e: e.at_s)
+
+    def due(self, supervisor: Supervisor) -> list[ProcessEvent]:
+        out = []
+        for event in list(self.pending):
+            child = supervisor.child_named(event.target)
+            if child is None:  # another host's supervisor carries it out
+                self.pending.remove(event)
+                continue
+            # Lockstep holds simulated time while the recorder is down, so a recorder restart
+            # cannot wait for its at_s: it happens as soon as the world is seen waiting.
+            held = (
+                event.target == "recorder"
+                and event.action == "restart"
+                and not child.running()
+                and supervisor.sim_held_s() > 0.2
+            )
+            if supervisor.sim_t_s >= event.at_s or held:
+                out.append(event)
+                self.pending.remove(event)
+        return out
+
+
+def run_swarm(
+    spec: RunSpec,
+    on_progress: ProgressFn | None = None,
+    poll_s: float = 0.02,
+    monitor: Callable[[Supervisor], None] | None = None,
+) -> RunResult:
+    """Run to the end (world exits 0), to a child's unexpected death, or to Ctrl-C/SIGTERM."""
+    check_events(spec.scenario)
+    supervisor = Supervisor(spec)
+    events = _Events(spec.scenario.faults.events)
+    started = time.monotonic()
+    failures: list[str] = []
+    interrupted = False
+    completed = False
+    restore = _sigterm_as_interrupt()
+    try:
+        try:
+            supervisor.start()
+        except SwarmError as exc:  # this host's own session: e.g. the router is not there
+            failures.append(str(exc))
+        while not failures:
+            t = supervisor.poll_sim_time()
+            if t is not None and on_progress:
+                on_progress(t)
+            if monitor is not None:
+                monitor(supervisor)
+            for event in events.due(supervisor):
+                child = supervisor.child_named(event.target)
+                assert child is not None  # due() keeps only this host's events
+                if event.action == "kill":
+                    supervisor.kill(child, f"fault plan: kill at t = {event.at_s} s")
+                elif not child.running():
+                    supervisor.restart(child, f"fault plan: restart at t = {event.at_s} s")
+            for child in supervisor.unexpected_exits():
+                code = describe_exit(child.poll() or 0)
+                if spec.restart == "on-failure" and child is not supervisor.world:
+                    supervisor.report([FaultItem(_role(child), "down", detail=f"exited: {code}")])
+                    supervisor.restart(child, f"--restart on-failure after {code}")
+                else:
+                    failures.append(f"{child.name} (pid {child.pid}) exited with {code}")
+            if failures:
+                break
+            mismatch = supervisor.check_scenario()
+            if mismatch:
+                failures.append(mismatch)
+                break
+            world_done = supervisor.world_done()
+            if world_done is not None:
+                completed = world_done
+                if not completed:
+                    failures.append("the world stopped before the end of the scenario")
+                elif on_progress:
+                    on_progress(spec.scenario.duration_s)
+                break
+            time.sleep(poll_s)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        restore()
+        wall_s = time.monotonic() - started
+        supervisor.stop()
+        supervisor.close()
+    for c in supervisor.children:
+        if any(f.startswith(c.name + " ") for f in failures):
+            tail = c.log_tail()
+            if tail:
+                failures.append(f"last lines of {c.log_path}:\n{tail}")
+    return RunResult(
+        run=spec.run,
+        record_paths=supervisor.record_parts,
+        completed=completed,
+        wall_s=wall_s,
+        sim_s=spec.scenario.duration_s if completed else supervisor.sim_t_s,
+        failures=failures,
+        restarts=supervisor.restarts,
+        interrupted=interrupted,
+        stepping_s=supervisor.stepping_s,
+    )
+
+
+def _sigterm_as_interrupt() -> Callable[[], None]:
+    """Make SIGTERM stop the run like Ctrl-C (children stopped, log finished); returns the undo."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handle(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handle)
+
+    def undo() -> None:
+        signal.signal(signal.SIGTERM, previous)
+
+    return undo
+
+
+def make_spec(
+    scenario: Scenario,
+    record: Path | None,
+    runs_dir: Path,
+    run: str | None = None,
+    *,
+    realtime: bool = False,
+    restart: str = "never",
+    record_log: bool = True,
+    placement: Placement | None = None,
+    topology: str = "auto",
+) -> RunSpec:
+    """``topology`` (one host): ``mesh`` makes every process a peer of every other; ``router``
+    makes them clients of one local router; ``auto`` takes the router from ROUTER_FROM_N
+    robots on (``swarm bench`` measures both)."""
+    if restart not in RESTART_POLICIES:
+        raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
+    if topology not in TOPOLOGIES:
+        raise LaunchError(f"--topology {topology!r}: expected one of {', '.join(TOPOLOGIES)}")
+    check_events(scenario)
+    if placement is None and (
+        topology == "router" or (topology == "auto" and scenario.n >= ROUTER_FROM_N)
+    ):
+        parts = replace(Parts.everything(scenario.n), recorder=record_log, router=True)
+        # Every session of this bus is ours, so all can take the low-latency transport (in a
+        # peer mesh it left pairs of peers unconnected; with one router it does not).
+        placement = Placement(
+            parts=parts,
+            router_listen=(f"tcp/127.0.0.1:{free_tcp_port()}",),
+            lowlatency=True,
+        )
+    elif placement is not None:
+        placement.check()
+        if not run:
+            raise LaunchError(
+                "--run-id is needed when the run is split over hosts: every host must use the "
+                "same one"
+            )
+    run_id = keys.check_run_id(run) if run else new_run_id(scenario.name)
+    run_dir = runs_dir / run_id
+    record_path = record if record is not None else run_dir / f"{scenario.name}.mcap"
+    if record_path.exists() and record_path.is_dir():
+        raise LaunchError(f"--record {record_path}: is a directory")
+    return RunSpec(
+        scenario=scenario,
+        run=run_id,
+        record_path=record_path,
+        run_dir=run_dir,
+        listen_endpoint=f"tcp/127.0.0.1:{free_tcp_port()}",
+        realtime=realtime,
+        restart=restart,
+        record=record_log,
+        placement=placement,
+    )

@@ -1,0 +1,208 @@
+"""The live view of a run for ``swarm up``: one row per robot, a header with the run's pace.
+
+``DashboardFeed`` follows the bus cheaply: the newest ``world/step`` (ground truth and the
+commands, which carry the robots' telemetry) is kept by Zenoh (a ring channel of one) and read
+a few times a second; only the world's rare events go through a Python callback. ``render``
+turns a snapshot into a rich table and ``plain_line`` into one line for logs, so both are
+testable without a terminal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import zenoh
+from rich.console import Group
+from rich.table import Table
+from rich.text import Text
+
+from swarm.bus.session import LivelinessWatch
+from swarm.errors import MessageError
+from swarm.protocol import keys
+from swarm.protocol.messages import (
+    Telemetry,
+    WorldState,
+    decode_command,
+    decode_world_event,
+    decode_world_state,
+    decode_world_step,
+)
+
+
+@dataclass
+class RobotRow:
+    robot_id: int
+    alive: bool = False
+    role: str = "-"
+    sees_target: bool | None = None
+    distance_m: float | None = None
+    speed_demand_mps: float | None = None
+    messages_per_s: float = 0.0
+    missed_commands: int = 0
+
+
+@dataclass
+class Snapshot:
+    run: str
+    sim_s: float
+    duration_s: float
+    wall_s: float
+    steps_per_s: float
+    robots: list[RobotRow] = field(default_factory=list)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else 0.0
+
+
+class DashboardFeed:
+    def __init__(
+        self, session: zenoh.Session, run: str, n: int, duration_s: float, watch: LivelinessWatch
+    ) -> None:
+        self.run = run
+        self.n = n
+        self.duration_s = duration_s
+        self.watch = watch
+        self._steps = session.declare_subscriber(
+            keys.world_step(run), zenoh.handlers.RingChannel(1)
+        )
+        self._events = session.declare_subscriber(keys.world_event(run), self._on_event)
+        self._lock = threading.Lock()
+        self._missed: dict[int, int] = {}
+        self._last_state: WorldState | None = None
+        self._last_telemetry: dict[int, Telemetry] = {}
+        self._rate_mark: dict[int, tuple[float, int]] = {}
+        self._rates: dict[int, float] = {}
+        self.finished = False
+        """The world has said ``finished``."""
+        self._started = time.monotonic()
+        self._step_mark: tuple[float, int] = (self._started, 0)
+        self._steps_per_s = 0.0
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        try:
+            event = decode_world_event(sample.payload.to_bytes())
+        except MessageError:
+            return
+        if event.kind == "held_command":
+            with self._lock:
+                self._missed[event.robot] = self._missed.get(event.robot, 0) + 1
+        elif event.kind == "finished":
+            self.finished = True
+
+    @property
+    def latest_state(self) -> WorldState | None:
+        return self._last_state
+
+    @property
+    def latest_telemetry(self) -> dict[int, Telemetry]:
+        return self._last_telemetry
+
+    def refresh(self) -> None:
+        """Take the newest world step Zenoh kept since the last call: its state, and the
+        telemetry in its commands (a robot without a command there keeps its last)."""
+        sample = self._steps.try_recv()
+        if sample is None:
+            return
+        try:
+            frame = decode_world_step(sample.payload.to_bytes())
+            self._last_state = decode_world_state(frame.state)
+        except MessageError:
+            return
+        for robot_id, payload in frame.commands:
+            with contextlib.suppress(MessageError):
+                telemetry = decode_command(payload).telemetry
+                if telemetry is not None and robot_id <= self.n:
+                    self._last_telemetry[robot_id] = telemetry
+
+    def snapshot(self) -> Snapshot:
+        now = time.monotonic()
+        self.refresh()
+        state = self._last_state
+        if state is not None:
+            mark_t, mark_step = self._step_mark
+            if now - mark_t >= 0.5:
+                self._steps_per_s = (state.step - mark_step) / (now - mark_t)
+                self._step_mark = (now, state.step)
+        alive = self.watch.alive()
+        rows = []
+        for robot_id in range(1, self.n + 1):
+            row = RobotRow(robot_id, alive=keys.alive_robot(robot_id) in alive)
+            telemetry = self._last_telemetry.get(robot_id)
+            if telemetry is not None:
+                row.role = telemetry.role
+                row.sees_target = telemetry.target_seen
+                row.speed_demand_mps = math.hypot(*telemetry.v_desired)
+                mark = self._rate_mark.get(robot_id)
+                if mark is None or now - mark[0] >= 0.5:
+                    if mark is not None:  # one command per seq step
+                        self._rates[robot_id] = (telemetry.seq - mark[1]) / (now - mark[0])
+                    self._rate_mark[robot_id] = (now, telemetry.seq)
+                row.messages_per_s = self._rates.get(robot_id, 0.0)
+            if state is not None and robot_id <= len(state.robots):
+                pose = state.robots[robot_id - 1]
+                row.distance_m = math.hypot(pose.x - state.target[0], pose.y - state.target[1])
+            with self._lock:
+                row.missed_commands = self._missed.get(robot_id, 0)
+            rows.append(row)
+        return Snapshot(
+            run=self.run,
+            sim_s=state.t_s if state else 0.0,
+            duration_s=self.duration_s,
+            wall_s=now - self._started,
+            steps_per_s=self._steps_per_s,
+            robots=rows,
+        )
+
+
+def _number(value: float | None, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def render(snap: Snapshot) -> Group:
+    header = Text.assemble(
+        ("t ", "bold"),
+        f"{snap.sim_s:5.1f} / {snap.duration_s:g} s   ",
+        f"{snap.real_time_factor:4.2f}x real time   ",
+        f"{snap.steps_per_s:5.0f} steps/s",
+    )
+    table = Table(
+        "robot",
+        "alive",
+        "role",
+        "TARGET",
+        "dist (m)",
+        "|v~| (m/s)",
+        "msg/s",
+        "missed",
+        expand=False,
+        pad_edge=False,
+    )
+    for row in snap.robots:
+        seen = "-" if row.sees_target is None else ("seen" if row.sees_target else "hidden")
+        table.add_row(
+            f"R{row.robot_id}",
+            Text("up", style="green") if row.alive else Text("down", style="bold red"),
+            row.role,
+            seen,
+            _number(row.distance_m),
+            _number(row.speed_demand_mps, 3),
+            f"{row.messages_per_s:.0f}",
+            Text(str(row.missed_commands), style="bold red" if row.missed_commands else ""),
+        )
+    return Group(header, table)
+
+
+def plain_line(snap: Snapshot) -> str:
+    up = sum(row.alive for row in snap.robots)
+    missed = sum(row.missed_commands for row in snap.robots)
+    seen = sum(bool(row.sees_target) for row in snap.robots)
+    return (
+        f"t={snap.sim_s:.1f}/{snap.duration_s:g}s {snap.real_time_factor:.2f}x "
+        f"{snap.steps_per_s:.0f} steps/s robots up {up}/{len(snap.robots)} "
+        f"seeing TARGET {seen} missed {missed}"
+    )

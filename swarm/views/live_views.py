@@ -1,0 +1,71 @@
+"""What ``swarm up`` and ``swarm view`` show of a live run: the terminal dashboard (redrawn 4
+times a second on a terminal, a plain line every 2 s in a log, nothing when quiet) and the
+Foxglove live scene, both fed from one session's :class:`~swarm.views.dashboard.DashboardFeed`."""
+
+from __future__ import annotations
+
+import time
+
+import zenoh
+from rich.console import Console
+from rich.live import Live
+
+from swarm.bus.session import LivelinessWatch
+from swarm.protocol.scenario import Scenario
+from swarm.views.dashboard import DashboardFeed, plain_line, render
+
+
+class LiveViews:
+    def __init__(
+        self,
+        console: Console,
+        session: zenoh.Session,
+        watch: LivelinessWatch,
+        scenario: Scenario,
+        run: str,
+        *,
+        quiet: bool,
+        foxglove_port: int | None,
+    ) -> None:
+        self.console = console
+        self.quiet = quiet
+        self.duration_s = scenario.duration_s
+        self.feed = DashboardFeed(session, run, scenario.n, scenario.duration_s, watch)
+        self.foxglove = None
+        if foxglove_port is not None:
+            from swarm.views.foxglove_live import FoxgloveLive
+
+            self.foxglove = FoxgloveLive(self.feed, scenario, foxglove_port)
+            console.print(f"foxglove: {self.foxglove.url}", highlight=False, soft_wrap=True)
+        self.live: Live | None = None
+        if console.is_terminal and not quiet:
+            self.live = Live(console=console, auto_refresh=False, transient=False)
+            self.live.start()
+        self._last_draw = 0.0
+
+    @property
+    def finished(self) -> bool:
+        return self.feed.finished
+
+    def tick(self, world_done: bool = False) -> None:
+        if self.foxglove is not None:
+            self.foxglove.tick()
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if now - self._last_draw < (0.25 if self.live is not None else 2.0):
+            return
+        self._last_draw = now
+        snap = self.feed.snapshot()
+        if self.live is not None:
+            self.live.update(render(snap), refresh=True)
+            if snap.sim_s >= self.duration_s - 1e-9 or world_done:
+                self.live.stop()
+        else:
+            self.console.print(plain_line(snap), highlight=False)
+
+    def stop(self) -> None:
+        if self.live is not None and self.live.is_started:
+            self.live.stop()
+        if self.foxglove is not None:
+            self.foxglove.stop()

@@ -1,0 +1,74 @@
+from __future__ import annotations
+
+import json
+import stat
+from pathlib import Path
+
+import pytest
+import zenoh
+from cryptography import x509
+from cryptography.x509.oid import NameOID
+
+from swarm.bus.session import BusConfig, BusError, read_credentials
+from swarm.launch.deploy import access_control, identities, write_mtls_profile, write_usrpwd_profile
+
+DEPLOY = Path(__file__).parents[3] / "deploy"
+
+
+@pytest.mark.parametrize(
+    ("name", "subject_kind"),
+    [("router-usrpwd.json5", "usernames"), ("router-mtls.json5", "cert_common_names")],
+)
+def test_the_committed_router_configs_are_what_swarm_deploy_writes(
+    name: str, subject_kind: str
+) -> None:
+    committed = json.loads((DEPLOY / name).read_text())
+    assert committed["access_control"] == access_control(8, subject_kind)
+    zenoh.Config.from_file(str(DEPLOY / name))  # Zenoh itself accepts it
+
+
+def test_the_client_example_is_a_zenoh_config() -> None:
+    config = zenoh.Config.from_file(str(DEPLOY / "client.json5"))
+    assert json.loads(config.get_json("transport/link/tx/lease")) == 2000
+
+
+def test_the_usrpwd_profile_has_one_private_password_per_identity(tmp_path: Path) -> None:
+    credentials, router = write_usrpwd_profile(tmp_path, 3, ["tcp/0.0.0.0:7447"])
+    users = read_credentials(str(credentials))
+    assert sorted(users) == sorted(identities(3))
+    assert len(set(users.values())) == len(users)
+    assert stat.S_IMODE(credentials.stat().st_mode) == 0o600
+    config = json.loads(router.read_text())
+    assert config["transport"]["auth"]["usrpwd"]["dictionary_file"] == str(credentials)
+
+
+def test_the_mtls_profile_signs_every_identity_with_its_ca(tmp_path: Path) -> None:
+    write_mtls_profile(tmp_path, 2, ["tls/0.0.0.0:7447"], ["10.0.0.1", "router.lab"])
+    tls = tmp_path / "tls"
+    ca = x509.load_pem_x509_certificate((tls / "ca.pem").read_bytes())
+    for who in ["router", *identities(2)]:
+        cert = x509.load_pem_x509_certificate((tls / f"{who}.pem").read_bytes())
+        cert.verify_directly_issued_by(ca)
+        assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == who
+        assert stat.S_IMODE((tls / f"{who}.key").stat().st_mode) == 0o600
+    router = x509.load_pem_x509_certificate((tls / "router.pem").read_bytes())
+    names = router.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert [str(ip) for ip in names.get_values_for_type(x509.IPAddress)] == ["10.0.0.1"]
+    assert names.get_values_for_type(x509.DNSName) == ["router.lab"]
+
+
+def test_a_broken_credentials_file_names_its_line(tmp_path: Path) -> None:
+    path = tmp_path / "credentials"
+    path.write_text("# comment\nworld:pw\nrobot1\n")
+    with pytest.raises(BusError, match=r"credentials:3: expected user:password"):
+        read_credentials(str(path))
+
+
+def test_a_secured_session_without_its_own_line_is_refused_before_dialling(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "credentials"
+    path.write_text("world:pw\n")
+    config = BusConfig(mode="client", credentials_file=str(path), identity="robot3")
+    with pytest.raises(BusError, match="no line for user 'robot3'"):
+        config.zenoh_config()

@@ -1,0 +1,49 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from swarm.errors import LaunchError
+from swarm.launch.supervisor import ROUTER_FROM_N, Parts, Placement, make_spec
+from swarm.protocol.scenario import load_scenario
+
+FIG7 = load_scenario("fig7")
+
+
+def test_auto_topology_is_a_mesh_for_few_robots_and_a_router_for_many(tmp_path: Path) -> None:
+    few = make_spec(FIG7, None, tmp_path)
+    many = make_spec(FIG7.with_n(ROUTER_FROM_N), None, tmp_path)
+    assert not few.here.router and few.bus().mode == "peer"
+    assert many.here.router and many.bus().mode == "client"
+    assert many.here.robots == tuple(range(1, ROUTER_FROM_N + 1))
+    assert make_spec(FIG7, None, tmp_path, topology="router").here.router
+    assert not make_spec(FIG7.with_n(64), None, tmp_path, topology="mesh").here.router
+
+
+def test_a_split_run_needs_a_shared_run_id_and_a_router(tmp_path: Path) -> None:
+    robots = Placement(parts=Parts(robots=(1, 2), world=False, recorder=False))
+    with pytest.raises(LaunchError, match="--connect ROUTER_ENDPOINT"):
+        make_spec(FIG7, None, tmp_path, "lab", placement=robots)
+    dialled = Placement(parts=robots.parts, connect=("tcp/10.0.0.1:7447",))
+    with pytest.raises(LaunchError, match="--run-id is needed"):
+        make_spec(FIG7, None, tmp_path, placement=dialled)
+    spec = make_spec(FIG7, None, tmp_path, "lab", placement=dialled)
+    assert spec.here.roles() == ["robot/1", "robot/2"]
+    assert spec.bus().connect == ("tcp/10.0.0.1:7447",)
+    with pytest.raises(LaunchError, match="--topology"):
+        make_spec(FIG7, None, tmp_path, topology="star")
+
+
+def test_a_local_router_topology_takes_the_low_latency_transport_and_passes_it_on(
+    tmp_path: Path,
+) -> None:
+    bus = make_spec(FIG7, None, tmp_path, topology="router").bus()
+    assert bus.lowlatency and "--lowlatency" in bus.to_args()
+    config = bus.zenoh_config()
+    assert config.get_json("transport/unicast/lowlatency") == "true"
+    assert config.get_json("transport/unicast/qos/enabled") == "false"
+    # a peer mesh, and a run split over hosts (whose routers are the user's), keep Zenoh's usual
+    assert not make_spec(FIG7, None, tmp_path).bus().lowlatency
+    split = Placement(Parts.everything(8), connect=("tcp/10.0.0.1:7447",))
+    assert not make_spec(FIG7, None, tmp_path, "r1", placement=split).bus().lowlatency

@@ -1,0 +1,330 @@
+"""swarm.protocol.messages: round trips and MessageError for every malformed payload."""
+
+from __future__ import annotations
+
+import math
+
+import msgpack
+import pytest
+
+from swarm.errors import MessageError
+from swarm.protocol.messages import (
+    Command,
+    Observation,
+    RobotPose,
+    Telemetry,
+    WorldEvent,
+    WorldState,
+    WorldStep,
+    decode_command,
+    decode_observation,
+    decode_world_event,
+    decode_world_state,
+    decode_world_step,
+    peek_wall_ns,
+    readable,
+)
+
+OBS = Observation(
+    seq=3,
+    step=2,
+    t_s=0.01,
+    encoders_rad=(1.5, -0.25),
+    neighbors=[(0.0, 0.5), (0.1, -0.5)],
+    others=[(1.0, 0.0)],
+    obstacles=[(-1.2, 0.0), (2.0, 3.0)],
+    target=(3.0, 1.75),
+    wall_ns=123,
+)
+OBS_NO_TARGET = Observation(
+    seq=1,
+    step=0,
+    t_s=0.0,
+    encoders_rad=(0.0, 0.0),
+    neighbors=[(0.0, 1.0)],
+    others=[],
+    obstacles=[],
+    target=None,
+    wall_ns=0,
+)
+CMD = Command(seq=9, step=8, t_s=0.04, phi1_dot=20.5, phi2_dot=-10.25, wall_ns=456)
+TEL = Telemetry(
+    seq=9,
+    step=8,
+    t_s=0.04,
+    v_desired=(1.0, -2.0),
+    formation=(-2.683, 1.342),
+    role="end",
+    target_seen=True,
+    theta_odom_rad=-1.5,
+    theta_dot_rad_s=2.5,
+    rx_malformed=1,
+    rx_stale=2,
+    wall_ns=456,
+)
+CMD_TEL = Command(
+    seq=9, step=8, t_s=0.04, phi1_dot=20.5, phi2_dot=-10.25, wall_ns=456, telemetry=TEL
+)
+STATE = WorldState(
+    seq=5,
+    step=4,
+    t_s=0.02,
+    robots=[
+        RobotPose(1, 1.25, 5.0, -1.57, 1.0, 2.0, True),
+        RobotPose(2, 1.75, 5.0, -1.57, 0.0, 0.0, False),
+    ],
+    target=(3.0, 2.0),
+    target_velocity=(-0.1, -0.05),
+    held_commands=1,
+    wall_ns=111,
+)
+EVENT = WorldEvent(
+    seq=2,
+    step=10,
+    t_s=0.05,
+    kind="held_command",
+    robot=3,
+    detail="late",
+    counts={"held_commands": 1, "malformed_commands": 0},
+    wall_ns=222,
+)
+
+STEP = WorldStep(
+    seq=5,
+    step=4,
+    t_s=0.02,
+    state=STATE.encode(),
+    observations=[(1, OBS.encode()), (2, OBS_NO_TARGET.encode())],
+    commands=[(2, CMD_TEL.encode()), (1, b"\xc1 malformed, carried as heard")],
+    wall_ns=333,
+)
+
+CASES = [
+    (OBS, decode_observation),
+    (OBS_NO_TARGET, decode_observation),
+    (CMD, decode_command),
+    (CMD_TEL, decode_command),
+    (STATE, decode_world_state),
+    (STEP, decode_world_step),
+    (EVENT, decode_world_event),
+]
+DECODERS = [
+    decode_observation,
+    decode_command,
+    decode_world_state,
+    decode_world_step,
+    decode_world_event,
+]
+
+
+@pytest.mark.parametrize("message, decode", CASES)
+def test_round_trip(message, decode):
+    assert decode(message.encode()) == message
+
+
+@pytest.mark.parametrize("message, decode", CASES)
+def test_peek_wall_ns(message, decode):
+    assert peek_wall_ns(message.encode()) == message.wall_ns
+
+
+def test_peek_wall_ns_on_garbage():
+    assert peek_wall_ns(b"\xc1") is None
+    assert peek_wall_ns(msgpack.packb([1, 2])) is None
+
+
+def tamper(message, **changes):
+    """The message's map with fields changed; ``telemetry__role`` reaches into the nested
+    telemetry map."""
+    obj = msgpack.unpackb(message.encode(), raw=False)
+    for path, value in changes.items():
+        *outer, key = path.split("__")
+        where = obj
+        for name in outer:
+            where = where[name]
+        if value is DELETE:
+            del where[key]
+        else:
+            where[key] = value
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+DELETE = object()
+
+
+@pytest.mark.parametrize("decode", DECODERS)
+def test_not_msgpack(decode):
+    with pytest.raises(MessageError, match="not msgpack"):
+        decode(b"\xc1")  # 0xc1 is never used by msgpack
+
+
+@pytest.mark.parametrize("decode", DECODERS)
+def test_truncated_and_empty(decode):
+    with pytest.raises(MessageError):
+        decode(CMD.encode()[:-3])
+    with pytest.raises(MessageError):
+        decode(b"")
+
+
+@pytest.mark.parametrize("decode", DECODERS)
+def test_list_instead_of_map(decode):
+    with pytest.raises(MessageError, match="map"):
+        decode(msgpack.packb([1, 0, 0.0]))
+
+
+@pytest.mark.parametrize("message, decode", CASES)
+@pytest.mark.parametrize("version", [1, 3, 0, "2", None])
+def test_wrong_version(message, decode, version):
+    with pytest.raises(MessageError, match="version"):
+        decode(tamper(message, v=version))
+
+
+@pytest.mark.parametrize("message, decode", CASES)
+def test_missing_version(message, decode):
+    with pytest.raises(MessageError, match="version"):
+        decode(tamper(message, v=DELETE))
+
+
+def test_bool_or_float_is_not_the_version():
+    # 2.0 == 2 in Python (and True == 1), but neither is an integer format version
+    accepted = []
+    for message, decode in CASES:
+        for version in (True, 2.0):
+            try:
+                decode(tamper(message, v=version))
+            except MessageError:
+                continue
+            accepted.append((type(message).__name__, version))
+    assert accepted == []
+
+
+@pytest.mark.parametrize(
+    "message, decode, field",
+    [
+        (OBS, decode_observation, "t_s"),
+        (OBS, decode_observation, "step"),
+        (OBS, decode_observation, "encoders_rad"),
+        (OBS, decode_observation, "neighbors"),
+        (CMD, decode_command, "phi1_dot"),
+        (CMD, decode_command, "seq"),
+        (CMD_TEL, decode_command, "telemetry__role"),
+        (CMD_TEL, decode_command, "telemetry__target_seen"),
+        (CMD_TEL, decode_command, "telemetry__v_desired"),
+        (STATE, decode_world_state, "robots"),
+        (STEP, decode_world_step, "state"),
+        (STEP, decode_world_step, "obs"),
+        (STEP, decode_world_step, "cmd"),
+        (STATE, decode_world_state, "target"),
+        (EVENT, decode_world_event, "kind"),
+    ],
+)
+def test_missing_field_is_named(message, decode, field):
+    with pytest.raises(MessageError, match=field.replace("__", r"\.")):
+        decode(tamper(message, **{field: DELETE}))
+
+
+@pytest.mark.parametrize(
+    "message, decode, field, value",
+    [
+        (OBS, decode_observation, "t_s", "0.01"),  # string instead of number
+        (CMD, decode_command, "phi1_dot", "20.5"),
+        (CMD, decode_command, "phi2_dot", True),  # bool instead of number
+        (OBS, decode_observation, "step", False),
+        (OBS, decode_observation, "step", 2.0),  # float instead of integer
+        (CMD_TEL, decode_command, "telemetry__theta_dot_rad_s", True),
+        (CMD_TEL, decode_command, "telemetry__target_seen", 1),
+        (CMD_TEL, decode_command, "telemetry__role", "middle"),
+        (CMD_TEL, decode_command, "telemetry__formation", [1.0]),
+        (CMD_TEL, decode_command, "telemetry", [1.0]),
+        (STEP, decode_world_step, "state", "bytes please"),
+        (STEP, decode_world_step, "obs", [[0, b"robot ids start at 1"]]),
+        (STEP, decode_world_step, "obs", [[True, b""]]),
+        (STEP, decode_world_step, "cmd", [[1, "a string, not bytes"]]),
+        (STEP, decode_world_step, "cmd", [[1]]),
+        (OBS, decode_observation, "neighbors", [[0.0, "a"]]),
+        (OBS, decode_observation, "others", [[True, 0.0]]),
+        (OBS, decode_observation, "target", "ahead"),
+        (STATE, decode_world_state, "robots", "none"),
+        (EVENT, decode_world_event, "kind", "exploded"),
+        (EVENT, decode_world_event, "counts", {"held_commands": "1"}),
+    ],
+)
+def test_wrong_type_is_named(message, decode, field, value):
+    with pytest.raises(MessageError, match=field.replace("__", r"\.")):
+        decode(tamper(message, **{field: value}))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize(
+    "message, decode, field",
+    [
+        (OBS, decode_observation, "t_s"),
+        (CMD, decode_command, "phi1_dot"),
+        (CMD, decode_command, "phi2_dot"),
+        (CMD_TEL, decode_command, "telemetry__theta_odom_rad"),
+        (STATE, decode_world_state, "t_s"),
+        (STEP, decode_world_step, "t_s"),
+    ],
+)
+def test_non_finite_numbers(message, decode, field, bad):
+    with pytest.raises(MessageError, match=field.replace("__", r"\.")):
+        decode(tamper(message, **{field: bad}))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_in_vectors(bad):
+    with pytest.raises(MessageError, match=r"obs\.neighbors\[1\]"):
+        decode_observation(tamper(OBS, neighbors=[[0.0, 0.5], [bad, 0.0]]))
+    with pytest.raises(MessageError, match=r"obs\.target"):
+        decode_observation(tamper(OBS, target=[0.0, bad]))
+    with pytest.raises(MessageError, match=r"obs\.encoders_rad"):
+        decode_observation(tamper(OBS, encoders_rad=[bad, 0.0]))
+    with pytest.raises(MessageError, match=r"cmd\.telemetry\.v_desired"):
+        decode_command(tamper(CMD_TEL, telemetry__v_desired=[bad, 0.0]))
+
+
+def test_telemetry_shares_its_command_header():
+    command = decode_command(CMD_TEL.encode())
+    assert command.telemetry is not None
+    assert (command.telemetry.seq, command.telemetry.step, command.telemetry.wall_ns) == (
+        command.seq,
+        command.step,
+        command.wall_ns,
+    )
+    assert decode_command(CMD.encode()).telemetry is None
+
+
+def test_world_step_carries_payloads_byte_for_byte():
+    frame = decode_world_step(STEP.encode())
+    assert decode_world_state(frame.state) == STATE
+    assert [decode_observation(p) for _, p in frame.observations] == [OBS, OBS_NO_TARGET]
+    assert frame.commands[1] == (1, b"\xc1 malformed, carried as heard")
+
+
+def test_world_state_nested_errors_are_named():
+    obj = msgpack.unpackb(STATE.encode(), raw=False)
+    obj["robots"][1]["x"] = math.nan
+    with pytest.raises(MessageError, match=r"robots\[1\]\.x"):
+        decode_world_state(msgpack.packb(obj))
+    obj = msgpack.unpackb(STATE.encode(), raw=False)
+    obj["robots"][0] = [1, 2, 3]
+    with pytest.raises(MessageError, match=r"robots\[0\]"):
+        decode_world_state(msgpack.packb(obj))
+    obj = msgpack.unpackb(STATE.encode(), raw=False)
+    obj["target"]["vx"] = "fast"
+    with pytest.raises(MessageError, match=r"target\.vx"):
+        decode_world_state(msgpack.packb(obj))
+
+
+def test_world_state_live_must_be_boolean():
+    obj = msgpack.unpackb(STATE.encode(), raw=False)
+    obj["robots"][1]["live"] = "no"
+    with pytest.raises(MessageError, match="live"):
+        decode_world_state(msgpack.packb(obj))
+
+
+def test_readable_unpacks_what_a_world_step_carries():
+    shown = readable(STEP.encode())
+    assert shown["state"]["robots"][0]["id"] == 1
+    assert shown["obs"][0] == [1, msgpack.unpackb(OBS.encode())]
+    assert shown["cmd"][1] == [1, {"undecodable_hex": b"\xc1 malformed, carried as heard".hex()}]
+    assert readable(CMD.encode()) == msgpack.unpackb(CMD.encode())
