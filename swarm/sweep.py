@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rich.table import Table
 
 from swarm.errors import SwarmError
 from swarm.protocol.faults import plan_from_dict
@@ -105,3 +106,33 @@ def summarize(cells: list[Cell]) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def sweep_table(rows: list[dict[str, Any]], scenario: str, on: str) -> Table:
+    """The summary rows as a terminal table (errors after the best rotation about TARGET)."""
+    table = Table(
+        "drop",
+        "delay each way (ms)",
+        "converged",
+        "diverged",
+        "mean error (m)",
+        "worst error (m)",
+        "closest pair (m)",
+        title=f"{scenario}: outcome against loss and delay on {on} "
+        "(error after the best rotation about TARGET)",
+    )
+
+    def error(value: float | None) -> str:
+        return "-" if value is None else (f"{value:.4f}" if value <= DIVERGED_M else "diverged")
+
+    for row in rows:
+        table.add_row(
+            f"{row['drop']:g}",
+            f"{row['delay_ms']:g}",
+            f"{row['converged']}/{row['runs']}",
+            f"{row['diverged']}/{row['runs']}",
+            error(row["mean_error_m"]),
+            error(row["max_error_m"]),
+            str(row["min_pair_m"]),
+        )
+    return table

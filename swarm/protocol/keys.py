@@ -95,6 +95,18 @@ def role_of_alive_key(key: str) -> str | None:
     return None
 
 
+def run_of_key(key: str) -> str | None:
+    """``swarm/<run>/...`` -> ``<run>``; None if the key is not a run's."""
+    parts = key.split("/", 2)
+    return parts[1] if len(parts) == 3 and parts[0] == ROOT and parts[1] else None
+
+
+def robot_id_of_role(role: str) -> int | None:
+    """``robot/3`` (a token's role) -> 3; None for ``world``, ``recorder`` and the like."""
+    kind, _, number = role.partition("/")
+    return int(number) if kind == "robot" and number.isdecimal() else None
+
+
 def robot_id_of_key(key: str) -> int | None:
     """The robot id in ``swarm/<run>/robot/<i>/...``, or None."""
     parts = key.split("/")

@@ -1,0 +1,363 @@
+"""``swarm up`` and ``swarm router``: start a run (or this host's share of it), serve a router."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from swarm.cli.common import console, err, fail
+
+if TYPE_CHECKING:
+    from swarm.launch.supervisor import Placement, RunResult, RunSpec, Supervisor
+    from swarm.protocol.faults import FaultPlan
+    from swarm.protocol.scenario import Scenario
+
+app = typer.Typer()
+
+
+@app.command()
+def up(
+    n: Annotated[
+        int | None, typer.Option("-n", help="Number of robots (default: the scenario's own).")
+    ] = None,
+    scenario: Annotated[
+        str | None, typer.Option("--scenario", "-s", help="Built-in name or TOML file [fig7].")
+    ] = None,
+    record: Annotated[Path | None, typer.Option(help="Where to write the MCAP log.")] = None,
+    duration: Annotated[float | None, typer.Option(help="Simulated seconds.")] = None,
+    seed: Annotated[
+        int | None,
+        typer.Option(help="Seed of every fault decision (default: the plan's, or 0)."),
+    ] = None,
+    faults: Annotated[
+        Path | None, typer.Option(help="Fault plan TOML (rules, partitions, events).")
+    ] = None,
+    drop: Annotated[
+        float | None, typer.Option(help="Drop probability on --on traffic.", min=0.0, max=1.0)
+    ] = None,
+    delay: Annotated[str | None, typer.Option(help="Delay on --on traffic, e.g. 50ms.")] = None,
+    jitter: Annotated[str | None, typer.Option(help="Delay jitter, e.g. 10ms.")] = None,
+    on: Annotated[
+        str, typer.Option(help="Keys --drop/--delay act on, relative to the run.")
+    ] = "robot/**",
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Integrate on the wall clock, not in lockstep.")
+    ] = False,
+    restart: Annotated[
+        str, typer.Option(help="Restart crashed robots and recorder: never or on-failure.")
+    ] = "never",
+    topology: Annotated[
+        str,
+        typer.Option(
+            help="On one host: mesh (every process a peer), router (clients of a local "
+            "router; less memory for many robots) or auto (router from 48 robots)."
+        ),
+    ] = "auto",
+    foxglove: Annotated[
+        bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
+    ] = False,
+    foxglove_port: Annotated[
+        int, typer.Option(help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any).")
+    ] = 8765,
+    runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
+    run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    robots: Annotated[
+        str | None,
+        typer.Option(
+            help="Split over hosts: run only these robots here, e.g. 5-8 or 1,3.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    world: Annotated[
+        bool, typer.Option("--world", help="Run the world here.", rich_help_panel="Several hosts")
+    ] = False,
+    recorder: Annotated[
+        bool,
+        typer.Option("--recorder", help="Run the recorder here.", rich_help_panel="Several hosts"),
+    ] = False,
+    router: Annotated[
+        bool,
+        typer.Option(
+            "--router",
+            help="Run a Zenoh router here (on --listen).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = False,
+    connect: Annotated[
+        list[str],
+        typer.Option(
+            help="Router endpoint this host's processes dial, e.g. tcp/10.0.0.1:7447.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = [],  # noqa: B006
+    listen: Annotated[
+        list[str],
+        typer.Option(
+            help="Where this host's router listens, e.g. tcp/0.0.0.0:7447.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = [],  # noqa: B006
+    router_config: Annotated[
+        Path | None,
+        typer.Option(
+            help="Zenoh config of the router (auth, access control; see deploy/).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    credentials: Annotated[
+        Path | None,
+        typer.Option(
+            help="user:password file: each process signs in as its role.",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    tls: Annotated[
+        Path | None,
+        typer.Option(
+            help="Folder with ca.pem and ROLE.pem/.key (mutual TLS).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    inventory: Annotated[
+        Path | None,
+        typer.Option(
+            help="Host inventory TOML: which parts run where (see deploy/).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
+    host: Annotated[
+        str | None,
+        typer.Option(help="This host's name in --inventory.", rich_help_panel="Several hosts"),
+    ] = None,
+) -> None:
+    """Start the world, the recorder and one process per robot; run the scenario to its end.
+
+    Split over hosts, each host runs its share (--robots, --world, --recorder, --router, or
+    its entry in --inventory) and every process dials the router (--connect)."""
+    from swarm.errors import LaunchError, SwarmError
+    from swarm.launch.supervisor import Parts, Placement, make_spec, run_swarm
+
+    try:
+        placement: Placement | None = None
+        record_log = True
+        if inventory is not None:
+            placement, scenario, run_id, record_log = _inventory_share(
+                inventory, host, n, scenario, run_id
+            )
+        chosen = _chosen_scenario(
+            scenario, n, duration, faults, fault_flags_plan(drop, delay, jitter, on, seed)
+        )
+        if placement is None and (robots or world or recorder or router or connect):
+            placement = Placement(
+                parts=Parts(
+                    robots=_robot_range(robots, chosen.n),
+                    world=world,
+                    recorder=recorder,
+                    router=router,
+                ),
+                connect=tuple(connect),
+                router_listen=tuple(listen),
+                router_config=str(router_config) if router_config else None,
+                credentials_file=str(credentials) if credentials else None,
+                tls_dir=str(tls) if tls else None,
+            )
+        elif placement is None and (credentials or tls or listen or router_config):
+            raise LaunchError(
+                "--credentials, --tls, --listen and --router-config are for a run split over "
+                "hosts (with --connect or --router); on one host the bus stays on loopback"
+            )
+        spec = make_spec(
+            chosen,
+            record,
+            runs_dir,
+            run_id,
+            realtime=realtime,
+            restart=restart,
+            record_log=record_log,
+            placement=placement,
+            topology=topology,
+        )
+        if foxglove:
+            check_foxglove_port(foxglove_port)
+    except (SwarmError, ValueError) as exc:
+        raise fail(str(exc)) from None
+    if not quiet:
+        _print_banner(spec, chosen, realtime)
+    monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
+    try:
+        result = run_swarm(spec, monitor=monitor)
+    finally:
+        stop_views()
+    _report(result)
+
+
+def _inventory_share(
+    inventory: Path, host: str | None, n: int | None, scenario: str | None, run_id: str | None
+) -> tuple[Placement, str | None, str | None, bool]:
+    """This host's placement from the inventory, and the scenario, run id and recording it
+    names unless the command line did."""
+    from swarm.errors import LaunchError
+    from swarm.launch.inventory import load_inventory
+
+    hosts = load_inventory(inventory, n)
+    if host is None:
+        raise LaunchError(f"--inventory needs --host NAME (one of {hosts.hosts()})")
+    return hosts.placement(host), scenario or hosts.scenario, run_id or hosts.run, hosts.records
+
+
+def _chosen_scenario(
+    name: str | None,
+    n: int | None,
+    duration_s: float | None,
+    faults: Path | None,
+    flags_plan: FaultPlan,
+) -> Scenario:
+    """The scenario as the command line changes it: robots, duration, fault plan file, flags."""
+    from swarm.protocol.faults import load_plan
+    from swarm.protocol.scenario import load_scenario
+
+    chosen = load_scenario(name or "fig7")
+    if n is not None:
+        chosen = chosen.with_n(n)
+    if duration_s is not None:
+        chosen = chosen.with_duration(duration_s)
+    if faults is not None:
+        chosen = chosen.with_faults(load_plan(faults), str(faults))
+    return chosen.with_faults(flags_plan)
+
+
+def _robot_range(robots: str | None, n: int) -> tuple[int, ...]:
+    from swarm.launch.supervisor import parse_robot_range
+
+    return parse_robot_range(robots, n) if robots else ()
+
+
+def _print_banner(spec: RunSpec, chosen: Scenario, realtime: bool) -> None:
+    mode = "real time" if realtime else "lockstep"
+    here = spec.here
+    console.print(
+        f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
+        f"{chosen.duration_s:g} s simulated ({mode}), {len(here.roles())} processes"
+        + (f" here ({here.describe()})" if spec.distributed else "")
+    )
+    bus = spec.bus()
+    shown = ", ".join(bus.connect) if spec.distributed else spec.listen_endpoint
+    console.print(f"bus {shown}", highlight=False)
+
+
+def _report(result: RunResult) -> None:
+    """The run's outcome on the terminal, and the exit code that says it."""
+    for line in result.restarts:
+        err.print(f"note: {line}", highlight=False)
+    if result.failures:
+        for line in result.failures:
+            err.print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
+        raise typer.Exit(1)
+    factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
+    console.print(
+        f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
+        f"({factor:.2f}x real time)"
+    )
+    if result.record_paths:
+        console.print(f"recorded to {', '.join(map(str, result.record_paths))}")
+    if result.interrupted:
+        err.print("interrupted: children stopped, log finished")
+        raise typer.Exit(130)
+    if not result.completed:
+        raise typer.Exit(1)
+
+
+def fault_flags_plan(
+    drop: float | None, delay: str | None, jitter: str | None, on: str, seed: int | None
+) -> FaultPlan:
+    """The plan the short flags describe: one rule on ``on``."""
+    from swarm.protocol.faults import parse_duration_s, plan_from_dict
+
+    rule: dict[str, object] = {"on": on}
+    if drop is not None:
+        rule["drop"] = drop
+    if delay is not None:
+        rule["delay_ms"] = parse_duration_s(delay) * 1e3
+    if jitter is not None:
+        rule["jitter_ms"] = parse_duration_s(jitter) * 1e3
+    data: dict[str, object] = {"rules": [rule]} if len(rule) > 1 else {}
+    if seed is not None:
+        data["seed"] = seed
+    return plan_from_dict(data, "command line")
+
+
+def check_foxglove_port(port: int) -> None:
+    from swarm.errors import LaunchError
+    from swarm.launch.supervisor import port_is_free
+
+    if port and not port_is_free(port):
+        raise LaunchError(
+            f"--foxglove-port {port}: already in use on 127.0.0.1; "
+            "pick another (0 takes any free port)"
+        )
+
+
+def _live_view(
+    scenario: Scenario, run: str, quiet: bool, foxglove_port: int | None
+) -> tuple[Callable[[Supervisor], None], Callable[[], None]]:
+    """The run's live views, started once the supervisor's session is up. Returns the
+    per-poll hook for run_swarm and a function that stops what it started."""
+    from swarm.views.live_views import LiveViews
+
+    views: list[LiveViews] = []
+
+    def tick(supervisor: Supervisor) -> None:
+        if not views:
+            if supervisor.session is None or supervisor.watch is None:
+                return
+            views.append(
+                LiveViews(
+                    console,
+                    supervisor.session,
+                    supervisor.watch,
+                    scenario,
+                    run,
+                    quiet=quiet,
+                    foxglove_port=foxglove_port,
+                )
+            )
+        views[0].tick(world_done=supervisor.world_done() is not None)
+
+    def stop() -> None:
+        for view in views:
+            view.stop()
+
+    return tick, stop
+
+
+@app.command("router")
+def router_cmd(
+    listen: Annotated[
+        list[str], typer.Option(help="Endpoint to listen on, e.g. tcp/0.0.0.0:7447.")
+    ] = [],  # noqa: B006
+    connect: Annotated[list[str], typer.Option(help="Other routers to link to.")] = [],  # noqa: B006
+    zenoh_config: Annotated[
+        Path | None, typer.Option(help="Zenoh config file (auth, access control; see deploy/).")
+    ] = None,
+    run: Annotated[
+        str | None, typer.Option(help="A label for process listings: it serves any run.")
+    ] = None,
+) -> None:
+    """A Zenoh router (from the Python binding) for a swarm split over hosts; Ctrl-C stops it.
+
+    Without --listen: the config file's endpoints, or tcp/127.0.0.1:7447."""
+    from swarm.bus.process import setup_logging, stop_event
+    from swarm.bus.router import router_config, serve
+    from swarm.errors import SwarmError
+
+    config = router_config(
+        tuple(listen), tuple(connect), str(zenoh_config) if zenoh_config else None
+    )
+    try:
+        serve(config, stop_event(), setup_logging("router"))
+    except SwarmError as exc:
+        raise fail(str(exc)) from None

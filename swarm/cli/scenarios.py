@@ -1,0 +1,114 @@
+"""Scenarios: ``scenarios`` (the built-in ones) and ``formation design`` (a new shape)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from swarm.cli.common import console, fail
+
+app = typer.Typer()
+
+
+@app.command()
+def scenarios(
+    show: Annotated[str | None, typer.Option(help="Print this scenario as TOML.")] = None,
+) -> None:
+    """List the built-in scenarios (or print one as a TOML file to start from)."""
+    from swarm.errors import SwarmError
+    from swarm.protocol.scenario import BUILTIN, load_scenario
+
+    if show is not None:
+        try:
+            console.print(load_scenario(show).to_toml(), markup=False, highlight=False)
+        except SwarmError as exc:
+            raise fail(str(exc)) from None
+        return
+    table = Table("name", "n", "heading", "formation", "TARGET", "obstacles", "description")
+    for s in BUILTIN.values():
+        target = f"({s.target.x:g}, {s.target.y:g})"
+        if s.target.vx_mps or s.target.vy_mps:
+            target += f" v=({s.target.vx_mps:g}, {s.target.vy_mps:g})"
+        table.add_row(
+            s.name,
+            str(s.n),
+            s.control.heading,
+            s.control.formation,
+            target,
+            str(len(s.obstacles)),
+            s.description,
+        )
+    console.print(table)
+
+
+formation_app = typer.Typer(
+    help="Formation vectors for a wanted shape (eq. 23).", no_args_is_help=True
+)
+
+
+@formation_app.command("design")
+def formation_design(
+    shape: Annotated[
+        str,
+        typer.Argument(
+            help="line, arc, triangle, circle, or a file of "
+            "relative positions (CSV x,y or TOML positions)."
+        ),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Scenario TOML to write.")],
+    n: Annotated[int, typer.Option("-n", help="Robots (built-in shapes).")] = 8,
+    size: Annotated[
+        float | None,
+        typer.Option(
+            help="The shape's size in m (radius, length or side; default keeps 0.4 m clearance)."
+        ),
+    ] = None,
+    base: Annotated[
+        str, typer.Option(help="Scenario to take TARGET, gains and start from.")
+    ] = "fig7",
+    name: Annotated[str | None, typer.Option(help="Name of the new scenario.")] = None,
+) -> None:
+    """Compute fixed formation vectors for SHAPE, write a scenario using them, and print
+    where eq. (24) places the troop relative to TARGET."""
+    from swarm.analysis.formation import (
+        SHAPE_SIZE_PARAMETER,
+        builtin_shape,
+        design_scenario,
+        load_shape_file,
+    )
+    from swarm.errors import SwarmError
+    from swarm.protocol.scenario import load_scenario
+
+    try:
+        if shape in SHAPE_SIZE_PARAMETER:
+            sizes = {SHAPE_SIZE_PARAMETER[shape]: size} if size is not None else {}
+            wanted = builtin_shape(shape, n, **sizes)
+        else:
+            wanted = load_shape_file(shape)
+        scenario, predicted = design_scenario(
+            wanted, load_scenario(base), name or f"{Path(shape).stem}-{len(wanted)}"
+        )
+        out.write_text(scenario.to_toml(), encoding="utf-8")
+    except (SwarmError, OSError) as exc:
+        raise fail(str(exc)) from None
+    table = Table(
+        "robot",
+        "wanted x, y (m)",
+        "eq. (24) x, y (m)",
+        "d x, y (static)",
+        title=f"{scenario.name}: troop placement relative to TARGET",
+    )
+    for i, (w, p, d) in enumerate(
+        zip(wanted, predicted, scenario.control.fixed_formation_vectors, strict=True)
+    ):
+        table.add_row(
+            f"R{i + 1}",
+            f"{w[0]:+.3f}, {w[1]:+.3f}",
+            f"{p[0]:+.3f}, {p[1]:+.3f}",
+            f"{d[0]:+.3f}, {d[1]:+.3f}",
+        )
+    console.print(table)
+    console.print(f"wrote {out}; run it with: swarm up --scenario {out}")
