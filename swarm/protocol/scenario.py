@@ -224,77 +224,18 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
     command_timeout_s = top.number("command_timeout_s", 1.0, positive=True)
     command_hold_s = top.number("command_hold_s", 0.5, positive=True)
     observation_timeout_s = top.number("observation_timeout_s", 0.25, positive=True)
-
     t = top.table_of("target")
     target = Target(t.number("x"), t.number("y"), t.number("vx_mps", 0.0), t.number("vy_mps", 0.0))
     t.finish()
-
-    r = top.table_of("robots")
-    if r.has("start"):
-        starts = _vectors(r.raw("start"), r, "start", 3)
-        robots = tuple(RobotStart(*s) for s in starts)
-    else:
-        count = r.number("n", 8.0, positive=True)
-        if count != int(count) or count < 2:
-            raise r.fail("n", f"must be an integer >= 2, got {count}")
-        robots = start_line(
-            int(count), target.x, r.number("line_y", 5.0), r.number("theta", -math.pi / 2)
-        )
-    r.finish()
-    if len(robots) < 2:
-        raise ScenarioError(f"{source}: robots.start: the chain needs at least 2 robots")
-
+    robots = _robots_from(top.table_of("robots"), target, source)
     obstacles = []
     for o in top.tables("obstacles"):
         obstacles.append(
             Obstacle(o.number("x"), o.number("y"), o.number("radius_m", positive=True))
         )
         o.finish()
-
-    c = top.table_of("control")
-    defaults = Control()
-    formation = c.text("formation", defaults.formation, choices=FORMATION_RULES)
-    fixed: tuple[tuple[float, float], ...] = ()
-    if c.has("fixed_formation_vectors"):
-        fixed = tuple(
-            (v[0], v[1])
-            for v in _vectors(c.raw("fixed_formation_vectors"), c, "fixed_formation_vectors", 2)
-        )
-    if formation == "fixed" and len(fixed) != len(robots):
-        raise c.fail(
-            "fixed_formation_vectors",
-            f"formation = 'fixed' needs one vector per robot ({len(robots)}), got {len(fixed)}",
-        )
-    control = Control(
-        tau_chain=c.number("tau_chain", defaults.tau_chain, positive=True),
-        tau_target=c.number("tau_target", defaults.tau_target, positive=True),
-        delta=c.number("delta", defaults.delta, minimum=0.0),
-        repulsion_distance_m=c.number(
-            "repulsion_distance_m", defaults.repulsion_distance_m, positive=True
-        ),
-        formation_norm=c.number("formation_norm", defaults.formation_norm, minimum=0.0),
-        formation=formation,
-        fixed_formation_vectors=fixed,
-        heading=c.text("heading", defaults.heading, choices=HEADING_POLICIES),
-        omega_rad_s=c.number("omega_rad_s", defaults.omega_rad_s),
-        osc_gain=c.number("osc_gain", defaults.osc_gain, positive=True),
-        osc_center_rad=c.number("osc_center_rad", defaults.osc_center_rad),
-        osc_amplitude_rad=c.number("osc_amplitude_rad", defaults.osc_amplitude_rad, minimum=0.0),
-        osc_decay_gain=c.number("osc_decay_gain", defaults.osc_decay_gain, minimum=0.0),
-    )
-    c.finish()
-
-    b = top.table_of("body")
-    body_defaults = Body()
-    body = Body(
-        wheel_radius_m=b.number("wheel_radius_m", body_defaults.wheel_radius_m, positive=True),
-        half_wheelbase_m=b.number(
-            "half_wheelbase_m", body_defaults.half_wheelbase_m, positive=True
-        ),
-        radius_m=b.number("radius_m", body_defaults.radius_m, positive=True),
-        sensing_range_m=b.number("sensing_range_m", body_defaults.sensing_range_m, positive=True),
-    )
-    b.finish()
+    control = _control_from(top.table_of("control"), len(robots))
+    body = _body_from(top.table_of("body"))
     faults = FaultPlan()
     if top.has("faults"):
         try:
@@ -320,6 +261,75 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         observation_timeout_s=observation_timeout_s,
         faults=faults,
     )
+
+
+def _robots_from(r: Fields, target: Target, source: str) -> tuple[RobotStart, ...]:
+    """``[robots]``: explicit starts, or ``n`` robots on a line facing TARGET's side."""
+    if r.has("start"):
+        starts = _vectors(r.raw("start"), r, "start", 3)
+        robots = tuple(RobotStart(*s) for s in starts)
+    else:
+        count = r.number("n", 8.0, positive=True)
+        if count != int(count) or count < 2:
+            raise r.fail("n", f"must be an integer >= 2, got {count}")
+        robots = start_line(
+            int(count), target.x, r.number("line_y", 5.0), r.number("theta", -math.pi / 2)
+        )
+    r.finish()
+    if len(robots) < 2:
+        raise ScenarioError(f"{source}: robots.start: the chain needs at least 2 robots")
+    return robots
+
+
+def _control_from(c: Fields, n: int) -> Control:
+    """``[control]``: the gains and rules, each defaulting to fig7's."""
+    defaults = Control()
+    formation = c.text("formation", defaults.formation, choices=FORMATION_RULES)
+    fixed: tuple[tuple[float, float], ...] = ()
+    if c.has("fixed_formation_vectors"):
+        fixed = tuple(
+            (v[0], v[1])
+            for v in _vectors(c.raw("fixed_formation_vectors"), c, "fixed_formation_vectors", 2)
+        )
+    if formation == "fixed" and len(fixed) != n:
+        raise c.fail(
+            "fixed_formation_vectors",
+            f"formation = 'fixed' needs one vector per robot ({n}), got {len(fixed)}",
+        )
+    control = Control(
+        tau_chain=c.number("tau_chain", defaults.tau_chain, positive=True),
+        tau_target=c.number("tau_target", defaults.tau_target, positive=True),
+        delta=c.number("delta", defaults.delta, minimum=0.0),
+        repulsion_distance_m=c.number(
+            "repulsion_distance_m", defaults.repulsion_distance_m, positive=True
+        ),
+        formation_norm=c.number("formation_norm", defaults.formation_norm, minimum=0.0),
+        formation=formation,
+        fixed_formation_vectors=fixed,
+        heading=c.text("heading", defaults.heading, choices=HEADING_POLICIES),
+        omega_rad_s=c.number("omega_rad_s", defaults.omega_rad_s),
+        osc_gain=c.number("osc_gain", defaults.osc_gain, positive=True),
+        osc_center_rad=c.number("osc_center_rad", defaults.osc_center_rad),
+        osc_amplitude_rad=c.number("osc_amplitude_rad", defaults.osc_amplitude_rad, minimum=0.0),
+        osc_decay_gain=c.number("osc_decay_gain", defaults.osc_decay_gain, minimum=0.0),
+    )
+    c.finish()
+    return control
+
+
+def _body_from(b: Fields) -> Body:
+    """``[body]``: wheel and body geometry and the sensing range."""
+    body_defaults = Body()
+    body = Body(
+        wheel_radius_m=b.number("wheel_radius_m", body_defaults.wheel_radius_m, positive=True),
+        half_wheelbase_m=b.number(
+            "half_wheelbase_m", body_defaults.half_wheelbase_m, positive=True
+        ),
+        radius_m=b.number("radius_m", body_defaults.radius_m, positive=True),
+        sensing_range_m=b.number("sensing_range_m", body_defaults.sensing_range_m, positive=True),
+    )
+    b.finish()
+    return body
 
 
 def start_line(

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
@@ -150,59 +151,7 @@ class RecorderProcess:
 
 # -- a JSON Schema check for the keywords our schema uses (jsonschema is not a dependency) --
 
-_TYPES: dict[str, tuple[type, ...]] = {
-    "object": (dict,),
-    "array": (list,),
-    "string": (str,),
-    "boolean": (bool,),
-    "integer": (int,),
-    "number": (int, float),
-}
-_KNOWN_KEYWORDS = {
-    "$schema",
-    "title",
-    "description",
-    "type",
-    "properties",
-    "required",
-    "additionalProperties",
-    "items",
-    "enum",
-    "minimum",
-    "maximum",
-}
-
-
-def schema_errors(schema: dict[str, Any], value: Any, where: str = "$") -> list[str]:
-    """Violations of ``schema`` by ``value`` (empty if it conforms)."""
-    unknown = set(schema) - _KNOWN_KEYWORDS
-    if unknown:
-        return [f"{where}: schema uses keywords this checker does not know: {sorted(unknown)}"]
-    errors: list[str] = []
-    kind = schema.get("type")
-    if kind is not None:
-        ok = isinstance(value, _TYPES[kind]) and not (
-            kind in ("integer", "number") and isinstance(value, bool)
-        )
-        if not ok:
-            return [f"{where}: expected {kind}, got {type(value).__name__}"]
-    if "enum" in schema and value not in schema["enum"]:
-        errors.append(f"{where}: {value!r} not in {schema['enum']}")
-    if "minimum" in schema and value < schema["minimum"]:
-        errors.append(f"{where}: {value} < {schema['minimum']}")
-    if "maximum" in schema and value > schema["maximum"]:
-        errors.append(f"{where}: {value} > {schema['maximum']}")
-    if isinstance(value, dict):
-        properties = schema.get("properties", {})
-        for name in schema.get("required", []):
-            if name not in value:
-                errors.append(f"{where}: missing {name}")
-        for name, item in value.items():
-            if name in properties:
-                errors += schema_errors(properties[name], item, f"{where}.{name}")
-            elif schema.get("additionalProperties") is False:
-                errors.append(f"{where}: unexpected {name}")
-    if isinstance(value, list) and "items" in schema:
-        for k, item in enumerate(value):
-            errors += schema_errors(schema["items"], item, f"{where}[{k}]")
-    return errors
+def schema_errors(schema: dict[str, Any], value: Any) -> list[str]:
+    """Violations of ``schema`` by ``value`` (empty if it conforms), by the jsonschema package."""
+    validator = jsonschema.validators.validator_for(schema)(schema)
+    return [f"{error.json_path}: {error.message}" for error in validator.iter_errors(value)]
