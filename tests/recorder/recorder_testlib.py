@@ -151,6 +151,7 @@ class RecorderProcess:
 
 # -- a JSON Schema check for the keywords our schema uses (jsonschema is not a dependency) --
 
+
 def schema_errors(schema: dict[str, Any], value: Any) -> list[str]:
     """Violations of ``schema`` by ``value`` (empty if it conforms), by the jsonschema package."""
     validator = jsonschema.validators.validator_for(schema)(schema)
