@@ -44,7 +44,7 @@ class RobotStart:
 
 @dataclass(frozen=True)
 class Control:
-    """Gains of eq. (1) and the rules for the formation vector and heading (SPEC.md)."""
+    """Gains of eq. (1) and the rules for the formation vector and heading (docs/MODEL.md §2)."""
 
     tau_chain: float = 4.0
     tau_target: float = 2.0
@@ -63,7 +63,7 @@ class Control:
 
 @dataclass(frozen=True)
 class Body:
-    """Robot geometry and sensing; R and W cancel out of the motion (SPEC.md, eq. 5)."""
+    """Robot geometry and sensing; R and W cancel out of the motion (docs/MODEL.md §3.1, §8.4)."""
 
     wheel_radius_m: float = 0.02
     half_wheelbase_m: float = 0.05
@@ -330,7 +330,7 @@ def start_line(
     return tuple(RobotStart(x0 + spacing_m * k, y, theta) for k in range(n))
 
 
-# -- the paper's scenarios (SPEC.md's table) ------------------------------------------------
+# -- the paper's scenarios (docs/MODEL.md §5) ----------------------------------------------
 
 FIG14_FORMATION_VECTORS = (
     (-2.2, -1.6),

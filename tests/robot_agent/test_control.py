@@ -1,4 +1,4 @@
-"""robot_agent.control against hand-computed values (SPEC.md: eq. 1, Fig. 4, eqs. 9-12).
+"""robot_agent.control against hand-computed values (docs/MODEL.md §2: eq. 1, Fig. 4, eqs. 9-12).
 
 Gains throughout: tau_ij = 4, tau = 2, delta = 200, D = 0.3, |d| = 3 (Section 5).
 """

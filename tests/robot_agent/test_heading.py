@@ -1,4 +1,4 @@
-"""robot_agent.heading: the heading policies of Section 5 and odometry (SPEC.md)."""
+"""robot_agent.heading: the heading policies of Section 5 and odometry (docs/MODEL.md §2.4-2.5)."""
 
 from __future__ import annotations
 

@@ -68,7 +68,7 @@ def test_reproduces_paper_fig7():
 
 
 def test_paper_fig7_needs_tau_2():
-    """SPEC.md: the reported theta follows from the reported d only with tau = 2.0."""
+    """docs/MODEL.md §8.1: the reported theta follows from the reported d only with tau = 2.0."""
     theta = predicted_relative_positions(FIG7_D, 4.0, 1.0)
     assert max_coordinate_error(theta, FIG7_THETA) > 0.1
 
