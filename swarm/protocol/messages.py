@@ -1,25 +1,52 @@
-"""Every message that crosses the bus: msgpack maps with a format version ``v``.
+"""Every message that crosses the bus, each declared once: a frozen dataclass whose fields carry
+their wire type, unit and meaning (:func:`~swarm.protocol.wire.wire`).
 
-docs/PROTOCOL.md is the reference for fields, units and frames; the dataclasses here are its
-code form. ``decode_*`` raise :class:`MessageError` on anything that is not a well-formed
-message of that kind (not msgpack, wrong version, wrong types, NaN or infinite numbers), so a
-process can count and log bad input instead of crashing on it.
+Encoding, decoding and validation (swarm/protocol/wire.py), the JSON Schemas of
+``swarm export --foxglove`` and the check of docs/PROTOCOL.md's tables all come from these
+declarations. ``decode_*`` raise :class:`MessageError` on anything that is not a well-formed
+message of that kind (not msgpack, wrong version, wrong types, NaN or infinite numbers, out of a
+declared range), so a process can count and log bad input instead of crashing on it.
+
+Besides the declared fields, every message carries the header of :data:`HEADER`
+(``seq``, ``step``, ``t_s``, ``wall_ns``; the telemetry shares its command's).
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import ClassVar, Self
 
 import msgpack
 
 from swarm.errors import MessageError
+from swarm.protocol.wire import (
+    FORMAT_VERSION,
+    HEADER,
+    Blob,
+    Boolean,
+    Counts,
+    Integer,
+    ListOf,
+    Message,
+    Nullable,
+    Number,
+    Pair,
+    PairInMap,
+    Record,
+    RobotPayload,
+    Text,
+    decode_message,
+    wire,
+)
 
-FORMAT_VERSION = 2
+__all__ = ["FORMAT_VERSION", "HEADER"]  # re-exported: the envelope every message shares
 
 Vec2 = tuple[float, float]
+XY = Pair(("x", "y"))
+POINTS = ListOf(XY)
+COUNTER = Integer(minimum=0)
 
 
 def wall_ns() -> int:
@@ -27,145 +54,67 @@ def wall_ns() -> int:
     return time.time_ns()
 
 
-# -- validation helpers -------------------------------------------------------------------
+class Named(StrEnum):
+    """A name that goes on the wire, with what it means (for the JSON Schemas and the docs)."""
 
+    meaning: str
 
-def _unpack(payload: bytes, kind: str) -> dict[str, Any]:
-    try:
-        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
-    except Exception as exc:  # msgpack raises several unrelated types
-        raise MessageError(f"{kind}: not msgpack ({type(exc).__name__})") from None
-    if not isinstance(obj, dict):
-        raise MessageError(f"{kind}: expected a map, got {type(obj).__name__}")
-    version = obj.get("v")
-    if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
-        raise MessageError(f"{kind}: format version {version!r}, expected {FORMAT_VERSION}")
-    return obj
-
-
-def _num(obj: dict[str, Any], name: str, kind: str) -> float:
-    value = obj.get(name)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise MessageError(f"{kind}.{name}: expected a number, got {type(value).__name__}")
-    if not math.isfinite(value):
-        raise MessageError(f"{kind}.{name}: not finite ({value})")
-    return float(value)
-
-
-def _int(obj: dict[str, Any], name: str, kind: str) -> int:
-    value = obj.get(name)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise MessageError(f"{kind}.{name}: expected an integer, got {type(value).__name__}")
-    return value
-
-
-def _vec(value: Any, where: str) -> Vec2:
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise MessageError(f"{where}: expected [x, y]")
-    x, y = value
-    for c in (x, y):
-        if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c):
-            raise MessageError(f"{where}: expected two finite numbers")
-    return (float(x), float(y))
-
-
-def _vec_list(obj: dict[str, Any], name: str, kind: str) -> list[Vec2]:
-    value = obj.get(name)
-    if not isinstance(value, list):
-        raise MessageError(f"{kind}.{name}: expected a list of [x, y]")
-    return [_vec(item, f"{kind}.{name}[{k}]") for k, item in enumerate(value)]
-
-
-def _bool(obj: dict[str, Any], name: str, kind: str) -> bool:
-    value = obj.get(name)
-    if not isinstance(value, bool):
-        raise MessageError(f"{kind}.{name}: expected a boolean, got {type(value).__name__}")
-    return value
-
-
-def _str(obj: dict[str, Any], name: str, kind: str) -> str:
-    value = obj.get(name)
-    if not isinstance(value, str):
-        raise MessageError(f"{kind}.{name}: expected a string, got {type(value).__name__}")
-    return value
-
-
-class _Stamped(Protocol):
-    @property
-    def seq(self) -> int: ...
-    @property
-    def step(self) -> int: ...
-    @property
-    def t_s(self) -> float: ...
-    @property
-    def wall_ns(self) -> int: ...
-
-
-def _header(msg: _Stamped) -> dict[str, Any]:
-    """The fields every message starts with (docs/PROTOCOL.md, "Messages")."""
-    return {
-        "v": FORMAT_VERSION,
-        "seq": msg.seq,
-        "step": msg.step,
-        "t_s": msg.t_s,
-        "wall_ns": msg.wall_ns,
-    }
-
-
-def _pack(obj: dict[str, Any]) -> bytes:
-    return msgpack.packb(obj, use_bin_type=True)  # type: ignore[no-any-return]
+    def __new__(cls, value: str, meaning: str) -> Self:
+        member = str.__new__(cls, value)
+        member._value_ = value
+        member.meaning = meaning
+        return member
 
 
 # -- observation: world -> robot i ---------------------------------------------------------
 
 
 @dataclass(frozen=True, slots=True)
-class Observation:
-    """What robot i senses at one step, every position in its own frame Sigma_i (m)."""
+class Observation(Message):
+    """What robot i senses at one step, every position in its own frame Sigma_i (m): origin at
+    its centre, x along its heading."""
+
+    KIND: ClassVar[str] = "obs"
 
     seq: int
     step: int
     t_s: float
-    encoders_rad: Vec2
-    neighbors: list[Vec2]
-    others: list[Vec2]
-    obstacles: list[Vec2]
-    target: Vec2 | None
-    wall_ns: int = 0
-
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "encoders_rad": list(self.encoders_rad),
-                "neighbors": [list(p) for p in self.neighbors],
-                "others": [list(p) for p in self.others],
-                "obstacles": [list(p) for p in self.obstacles],
-                "target": None if self.target is None else list(self.target),
-            }
+    encoders_rad: Vec2 = field(
+        metadata=wire(Pair(("phi1", "phi2")), "wheel angles since the start; its odometry", "rad")
+    )
+    neighbors: list[Vec2] = field(
+        metadata=wire(
+            POINTS, "chain neighbours L_i (always sensed): one for an end robot, two otherwise", "m"
         )
+    )
+    others: list[Vec2] = field(
+        metadata=wire(
+            POINTS, "other robots M_i within the sensing range (chain neighbours excluded)", "m"
+        )
+    )
+    obstacles: list[Vec2] = field(
+        metadata=wire(POINTS, "nearest surface point of every obstacle N_i", "m")
+    )
+    target: Vec2 | None = field(
+        metadata=wire(Nullable(XY), "TARGET; nil when the line of sight crosses an obstacle", "m")
+    )
+    wall_ns: int = 0
 
 
 def decode_observation(payload: bytes) -> Observation:
-    kind = "obs"
-    obj = _unpack(payload, kind)
-    target_raw = obj.get("target")
-    return Observation(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
-        encoders_rad=_vec(obj.get("encoders_rad"), f"{kind}.encoders_rad"),
-        neighbors=_vec_list(obj, "neighbors", kind),
-        others=_vec_list(obj, "others", kind),
-        obstacles=_vec_list(obj, "obstacles", kind),
-        target=None if target_raw is None else _vec(target_raw, f"{kind}.target"),
-    )
+    return decode_message(Observation, payload)
 
 
 # -- telemetry: what robot i computed, carried in its command --------------------------------
 
-ROLES = ("end", "non-end", "isolated")
+
+class Role(Named):
+    END = "end", "one chain neighbour sensed"
+    NON_END = "non-end", "two chain neighbours sensed"
+    ISOLATED = "isolated", "no chain neighbour sensed"
+
+
+ROLES = tuple(Role)
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,101 +125,59 @@ class Telemetry:
     seq: int
     step: int
     t_s: float
-    v_desired: Vec2
-    formation: Vec2
-    role: str
-    target_seen: bool
-    theta_odom_rad: float
-    theta_dot_rad_s: float
-    rx_malformed: int = 0
-    rx_stale: int = 0
-    rx_duplicate: int = 0
-    wall_ns: int = 0
-
-    def fields(self) -> dict[str, Any]:
-        """The map nested in the command (everything but the shared header)."""
-        return {
-            "v_desired": list(self.v_desired),
-            "formation": list(self.formation),
-            "role": self.role,
-            "target_seen": self.target_seen,
-            "theta_odom_rad": self.theta_odom_rad,
-            "theta_dot_rad_s": self.theta_dot_rad_s,
-            "rx_malformed": self.rx_malformed,
-            "rx_stale": self.rx_stale,
-            "rx_duplicate": self.rx_duplicate,
-        }
-
-
-def _telemetry_from(obj: Any, header: _Stamped) -> Telemetry:
-    kind = "cmd.telemetry"
-    if not isinstance(obj, dict):
-        raise MessageError(f"{kind}: expected a map or nil")
-    role = _str(obj, "role", kind)
-    if role not in ROLES:
-        raise MessageError(f"{kind}.role: {role!r} is not one of {ROLES}")
-    return Telemetry(
-        seq=header.seq,
-        step=header.step,
-        t_s=header.t_s,
-        wall_ns=header.wall_ns,
-        v_desired=_vec(obj.get("v_desired"), f"{kind}.v_desired"),
-        formation=_vec(obj.get("formation"), f"{kind}.formation"),
-        role=role,
-        target_seen=_bool(obj, "target_seen", kind),
-        theta_odom_rad=_num(obj, "theta_odom_rad", kind),
-        theta_dot_rad_s=_num(obj, "theta_dot_rad_s", kind),
-        rx_malformed=_int(obj, "rx_malformed", kind),
-        rx_stale=_int(obj, "rx_stale", kind),
-        rx_duplicate=_int(obj, "rx_duplicate", kind),
+    v_desired: Vec2 = field(metadata=wire(XY, "desired velocity ṽ of eq. (1), Σ_i", "m/s"))
+    formation: Vec2 = field(metadata=wire(XY, "formation vector d, Σ_i", "m"))
+    role: str = field(metadata=wire(Text(ROLES), "the robot's place in the chain"))
+    target_seen: bool = field(metadata=wire(Boolean(), "TARGET was in sight"))
+    theta_odom_rad: float = field(
+        metadata=wire(Number(), "the robot's heading from odometry (static frame origin)", "rad")
     )
+    theta_dot_rad_s: float = field(
+        metadata=wire(Number(), "heading rate its policy asked for", "rad/s")
+    )
+    rx_malformed: int = field(
+        default=0, metadata=wire(COUNTER, "observations rejected as malformed so far")
+    )
+    rx_stale: int = field(
+        default=0,
+        metadata=wire(COUNTER, "observations rejected as older than the newest used so far"),
+    )
+    rx_duplicate: int = field(
+        default=0, metadata=wire(COUNTER, "observations rejected as repeated so far")
+    )
+    wall_ns: int = 0
 
 
 # -- command: robot i -> world -------------------------------------------------------------
 
 
 @dataclass(frozen=True, slots=True)
-class Command:
+class Command(Message):
     """Wheel angular velocities (rad/s) robot i asks for, answering the observation of ``step``,
     with the telemetry of that decision (None for a watchdog's stop command).
 
     Telemetry rides in the command rather than on a key of its own: one message a robot a
     step instead of two, which is a quarter of the bus traffic of a step (docs/PROTOCOL.md)."""
 
+    KIND: ClassVar[str] = "cmd"
+
     seq: int
     step: int
     t_s: float
-    phi1_dot: float
-    phi2_dot: float
+    phi1_dot: float = field(metadata=wire(Number(), "wheel 1 angular velocity, eq. (9)", "rad/s"))
+    phi2_dot: float = field(metadata=wire(Number(), "wheel 2 angular velocity, eq. (9)", "rad/s"))
     wall_ns: int = 0
-    telemetry: Telemetry | None = None
-
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "phi1_dot": self.phi1_dot,
-                "phi2_dot": self.phi2_dot,
-                "telemetry": None if self.telemetry is None else self.telemetry.fields(),
-            }
-        )
+    telemetry: Telemetry | None = field(
+        default=None,
+        metadata=wire(
+            Nullable(Record(Telemetry)),
+            "what the robot computed for this command; nil for a watchdog's stop command",
+        ),
+    )
 
 
 def decode_command(payload: bytes) -> Command:
-    kind = "cmd"
-    obj = _unpack(payload, kind)
-    command = Command(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
-        phi1_dot=_num(obj, "phi1_dot", kind),
-        phi2_dot=_num(obj, "phi2_dot", kind),
-    )
-    telemetry = obj.get("telemetry")
-    if telemetry is None:
-        return command
-    return replace(command, telemetry=_telemetry_from(telemetry, command))
+    return decode_message(Command, payload)
 
 
 # -- world state: ground truth, every step -------------------------------------------------
@@ -278,93 +185,45 @@ def decode_command(payload: bytes) -> Command:
 
 @dataclass(frozen=True, slots=True)
 class RobotPose:
-    """One robot's ground truth in the static frame: position (m), heading (rad), wheels (rad/s)."""
+    """One robot's ground truth in the static frame."""
 
-    id: int
-    x: float
-    y: float
-    theta: float
-    phi1_dot: float
-    phi2_dot: float
-    live: bool
+    id: int = field(metadata=wire(Integer(minimum=1), "robot id, 1..n along the chain"))
+    x: float = field(metadata=wire(Number(), "x", "m"))
+    y: float = field(metadata=wire(Number(), "y", "m"))
+    theta: float = field(metadata=wire(Number(), "heading", "rad"))
+    phi1_dot: float = field(
+        metadata=wire(Number(), "wheel 1 speed applied over this step", "rad/s")
+    )
+    phi2_dot: float = field(
+        metadata=wire(Number(), "wheel 2 speed applied over this step", "rad/s")
+    )
+    live: bool = field(metadata=wire(Boolean(), "the robot's liveliness token is up"))
 
 
 @dataclass(frozen=True, slots=True)
-class WorldState:
-    """Ground truth at ``step`` (time ``t_s``), before that step is integrated."""
+class WorldState(Message):
+    """Ground truth at ``step`` (time ``t_s``), before that step is integrated; static frame."""
+
+    KIND: ClassVar[str] = "world/state"
 
     seq: int
     step: int
     t_s: float
-    robots: list[RobotPose]
-    target: Vec2
-    target_velocity: Vec2
-    held_commands: int
+    robots: list[RobotPose] = field(metadata=wire(ListOf(Record(RobotPose)), "every robot, by id"))
+    target: Vec2 = field(
+        metadata=wire(PairInMap(("x", "y")), "TARGET's position", "m", into="target")
+    )
+    target_velocity: Vec2 = field(
+        metadata=wire(PairInMap(("vx", "vy")), "TARGET's velocity", "m/s", into="target")
+    )
+    held_commands: int = field(
+        metadata=wire(COUNTER, "commands replaced by the last one so far (all robots)")
+    )
     wall_ns: int = 0
-
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "robots": [
-                    {
-                        "id": r.id,
-                        "x": r.x,
-                        "y": r.y,
-                        "theta": r.theta,
-                        "phi1_dot": r.phi1_dot,
-                        "phi2_dot": r.phi2_dot,
-                        "live": r.live,
-                    }
-                    for r in self.robots
-                ],
-                "target": {
-                    "x": self.target[0],
-                    "y": self.target[1],
-                    "vx": self.target_velocity[0],
-                    "vy": self.target_velocity[1],
-                },
-                "held_commands": self.held_commands,
-            }
-        )
 
 
 def decode_world_state(payload: bytes) -> WorldState:
-    kind = "world/state"
-    obj = _unpack(payload, kind)
-    robots_raw = obj.get("robots")
-    if not isinstance(robots_raw, list):
-        raise MessageError(f"{kind}.robots: expected a list")
-    robots = []
-    for k, r in enumerate(robots_raw):
-        where = f"{kind}.robots[{k}]"
-        if not isinstance(r, dict):
-            raise MessageError(f"{where}: expected a map")
-        robots.append(
-            RobotPose(
-                id=_int(r, "id", where),
-                x=_num(r, "x", where),
-                y=_num(r, "y", where),
-                theta=_num(r, "theta", where),
-                phi1_dot=_num(r, "phi1_dot", where),
-                phi2_dot=_num(r, "phi2_dot", where),
-                live=_bool(r, "live", where),
-            )
-        )
-    target = obj.get("target")
-    if not isinstance(target, dict):
-        raise MessageError(f"{kind}.target: expected a map")
-    where = f"{kind}.target"
-    return WorldState(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
-        robots=robots,
-        target=(_num(target, "x", where), _num(target, "y", where)),
-        target_velocity=(_num(target, "vx", where), _num(target, "vy", where)),
-        held_commands=_int(obj, "held_commands", kind),
-    )
+    return decode_message(WorldState, payload)
 
 
 # -- world step: one step as the world saw it, for the recorder and live views -------------
@@ -372,9 +231,11 @@ def decode_world_state(payload: bytes) -> WorldState:
 Carried = tuple[int, bytes]
 """A message the world sent or received for robot i: (i, payload exactly as on the bus)."""
 
+CARRIED = ListOf(RobotPayload())
+
 
 @dataclass(frozen=True, slots=True)
-class WorldStep:
+class WorldStep(Message):
     """Step ``step`` as the world saw it: the ground truth (an encoded :class:`WorldState`),
     the observations it put on the bus this step and the commands it heard this step
     (malformed and stale ones included), each payload byte for byte.
@@ -383,60 +244,33 @@ class WorldStep:
     command once, to the world, and the world sends each observation once, to its robot,
     instead of every message twice (docs/PROTOCOL.md, "What the recorder hears")."""
 
+    KIND: ClassVar[str] = "world/step"
+
     seq: int
     step: int
     t_s: float
-    state: bytes
-    observations: list[Carried]
-    commands: list[Carried]
-    wall_ns: int = 0
-
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "state": self.state,
-                "obs": [list(c) for c in self.observations],
-                "cmd": [list(c) for c in self.commands],
-            }
+    state: bytes = field(metadata=wire(Blob(), "the step's WorldState, encoded"))
+    observations: list[Carried] = field(
+        metadata=wire(
+            CARRIED,
+            "the observations the world put on the bus this step, robot id and payload as sent",
+            key="obs",
         )
-
-
-def _carried(obj: dict[str, Any], name: str, kind: str) -> list[Carried]:
-    value = obj.get(name)
-    if not isinstance(value, list):
-        raise MessageError(f"{kind}.{name}: expected a list of [robot, payload]")
-    out = []
-    for k, item in enumerate(value):
-        if (
-            not isinstance(item, list)
-            or len(item) != 2
-            or isinstance(item[0], bool)
-            or not isinstance(item[0], int)
-            or item[0] < 1
-            or not isinstance(item[1], bytes)
-        ):
-            raise MessageError(f"{kind}.{name}[{k}]: expected [robot id >= 1, payload bytes]")
-        out.append((item[0], item[1]))
-    return out
+    )
+    commands: list[Carried] = field(
+        metadata=wire(
+            CARRIED,
+            "the payloads it heard on robot/<i>/cmd since the last frame, as received, "
+            "malformed ones included",
+            key="cmd",
+        )
+    )
+    wall_ns: int = 0
 
 
 def decode_world_step(payload: bytes) -> WorldStep:
     """The frame only; its state and commands are decoded by who needs them."""
-    kind = "world/step"
-    obj = _unpack(payload, kind)
-    state = obj.get("state")
-    if not isinstance(state, bytes):
-        raise MessageError(f"{kind}.state: expected bytes, got {type(state).__name__}")
-    return WorldStep(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
-        state=state,
-        observations=_carried(obj, "obs", kind),
-        commands=_carried(obj, "cmd", kind),
-    )
+    return decode_message(WorldStep, payload)
 
 
 def readable(payload: bytes) -> object:
@@ -459,67 +293,58 @@ def readable(payload: bytes) -> object:
 
 # -- world events: anything the world did that is not the plain law -------------------------
 
-EVENT_KINDS = (
-    "started",
-    "finished",
-    "held_command",
-    "malformed_command",
-    "stale_command",
-    "robot_lost",
-    "robot_joined",
-    "robot_stopped",
-    "duplicate_command",
-    "paused",
-    "resumed",
-)
+
+class EventKind(Named):
+    """Every kind of :class:`WorldEvent` the world emits."""
+
+    STARTED = "started", "the world starts stepping"
+    FINISHED = "finished", "the run ended: completed, stopped, or gave up waiting"
+    HELD_COMMAND = "held_command", "a robot's command did not come in time; its last one held"
+    ROBOT_LOST = "robot_lost", "a robot's liveliness token went; its body stays, stopped"
+    ROBOT_JOINED = "robot_joined", "a robot's liveliness token came back; it is waited for again"
+    ROBOT_STOPPED = "robot_stopped", "no command applied for command_hold_s; its wheels stopped"
+    RESUMED = "resumed", "the simulation, held while an awaited part was down, goes on"
+
+
+EVENT_KINDS = tuple(EventKind)
+
+
+class Count(Named):
+    """The running totals a :class:`WorldEvent` carries in ``counts``."""
+
+    HELD_COMMANDS = "held_commands", "commands replaced by the last one so far (all robots)"
+    MALFORMED_COMMANDS = "malformed_commands", "commands that did not decode so far"
+    STALE_COMMANDS = "stale_commands", "commands for another step, or from a robot not waited for"
+    DUPLICATE_COMMANDS = (
+        "duplicate_commands",
+        "commands whose seq was not newer than the last applied",
+    )
+    MISSED_PERIODS = "missed_periods", "real time: steps that started late"
+    STEPS = "steps", "steps run (finished, when the run completed)"
+    STEPPING_US = "stepping_us", "wall time from the first step to the last (µs; finished)"
 
 
 @dataclass(frozen=True, slots=True)
-class WorldEvent:
+class WorldEvent(Message):
     """A counted, recorded incident: ``kind`` from EVENT_KINDS, ``robot`` 0 when not one robot's."""
+
+    KIND: ClassVar[str] = "world/event"
 
     seq: int
     step: int
     t_s: float
-    kind: str
-    robot: int
-    detail: str = ""
-    counts: dict[str, int] = field(default_factory=dict)
+    kind: str = field(metadata=wire(Text(EVENT_KINDS), "what happened"))
+    robot: int = field(metadata=wire(Integer(minimum=0), "robot concerned, 0 for none"))
+    detail: str = field(default="", metadata=wire(Text(), "human-readable detail"))
+    counts: dict[str, int] = field(
+        default_factory=dict,
+        metadata=wire(Counts(tuple(Count)), "running totals", optional=True),
+    )
     wall_ns: int = 0
-
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "kind": self.kind,
-                "robot": self.robot,
-                "detail": self.detail,
-                "counts": self.counts,
-            }
-        )
 
 
 def decode_world_event(payload: bytes) -> WorldEvent:
-    kind = "world/event"
-    obj = _unpack(payload, kind)
-    event_kind = _str(obj, "kind", kind)
-    if event_kind not in EVENT_KINDS:
-        raise MessageError(f"{kind}.kind: {event_kind!r} is not one of {EVENT_KINDS}")
-    counts = obj.get("counts", {})
-    if not isinstance(counts, dict) or not all(
-        isinstance(k, str) and isinstance(v, int) for k, v in counts.items()
-    ):
-        raise MessageError(f"{kind}.counts: expected a map of string to integer")
-    return WorldEvent(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
-        kind=event_kind,
-        robot=_int(obj, "robot", kind),
-        detail=_str(obj, "detail", kind),
-        counts=counts,
-    )
+    return decode_message(WorldEvent, payload)
 
 
 def peek_wall_ns(payload: bytes) -> int | None:
@@ -537,80 +362,49 @@ def peek_wall_ns(payload: bytes) -> int | None:
 
 # -- injected faults: what the fault plan did, where and when --------------------------------
 
-FAULT_ACTIONS = (
-    "drop",
-    "burst",
-    "partition",
-    "delay",
-    "duplicate",
-    "reorder",  # on messages
-    "kill",
-    "restart",
-    "down",  # on processes
-)
+
+class FaultAction(Named):
+    DROP = "drop", "a message dropped"
+    BURST = "burst", "a message dropped in a burst of losses"
+    PARTITION = "partition", "a message dropped by a partition"
+    DELAY = "delay", "a message delayed by delay_s"
+    DUPLICATE = "duplicate", "a message sent twice"
+    REORDER = "reorder", "a message held back behind the next"
+    KILL = "kill", "a process killed"
+    RESTART = "restart", "a process started again"
+    DOWN = "down", "a process found exited"
+
+
+FAULT_ACTIONS = tuple(FaultAction)
 
 
 @dataclass(frozen=True, slots=True)
 class FaultItem:
-    """One injected fault: ``key`` relative to the run (``robot/3/obs``, or a process role)."""
+    """One injected fault."""
 
-    key: str
-    action: str
-    delay_s: float = 0.0
-    detail: str = ""
+    key: str = field(
+        metadata=wire(Text(), "relative key (robot/3/obs) or process (robot/4, recorder)")
+    )
+    action: str = field(metadata=wire(Text(FAULT_ACTIONS), "what was done"))
+    delay_s: float = field(default=0.0, metadata=wire(Number(minimum=0.0), "the delay given", "s"))
+    detail: str = field(default="", metadata=wire(Text(), "human-readable detail"))
 
 
 @dataclass(frozen=True, slots=True)
-class FaultReport:
-    """The faults one process injected at one step; ``source`` is ``world`` or ``supervisor``."""
+class FaultReport(Message):
+    """The faults one process injected at one step; (``source``, ``seq``) identifies it."""
+
+    KIND: ClassVar[str] = "faults"
 
     seq: int
     step: int
     t_s: float
-    source: str
-    items: list[FaultItem]
+    source: str = field(
+        metadata=wire(Text(), "who injected them: world, supervisor, or supervisor@HOST")
+    )
+    items: list[FaultItem] = field(metadata=wire(ListOf(Record(FaultItem)), "one entry per fault"))
     wall_ns: int = 0
-
-    def encode(self) -> bytes:
-        return _pack(
-            {
-                **_header(self),
-                "source": self.source,
-                "items": [
-                    {"key": f.key, "action": f.action, "delay_s": f.delay_s, "detail": f.detail}
-                    for f in self.items
-                ],
-            }
-        )
 
 
 def decode_fault_report(payload: bytes) -> FaultReport:
-    kind = "faults"
-    obj = _unpack(payload, kind)
-    items_raw = obj.get("items")
-    if not isinstance(items_raw, list):
-        raise MessageError(f"{kind}.items: expected a list")
-    items = []
-    for k, item in enumerate(items_raw):
-        where = f"{kind}.items[{k}]"
-        if not isinstance(item, dict):
-            raise MessageError(f"{where}: expected a map")
-        action = _str(item, "action", where)
-        if action not in FAULT_ACTIONS:
-            raise MessageError(f"{where}.action: {action!r} is not one of {FAULT_ACTIONS}")
-        items.append(
-            FaultItem(
-                key=_str(item, "key", where),
-                action=action,
-                delay_s=_num(item, "delay_s", where),
-                detail=_str(item, "detail", where),
-            )
-        )
-    return FaultReport(
-        seq=_int(obj, "seq", kind),
-        step=_int(obj, "step", kind),
-        t_s=_num(obj, "t_s", kind),
-        wall_ns=_int(obj, "wall_ns", kind),
-        source=_str(obj, "source", kind),
-        items=items,
-    )
+    return decode_message(FaultReport, payload)
