@@ -43,6 +43,8 @@ from swarm.protocol.faults import Decision, LinkFaults
 from swarm.protocol.messages import (
     Carried,
     Command,
+    Count,
+    EventKind,
     FaultItem,
     FaultReport,
     WorldEvent,
@@ -192,15 +194,19 @@ class WorldNode:
     # -- records ------------------------------------------------------------------------------
 
     def event(
-        self, kind: str, robot: int = 0, detail: str = "", extra: dict[str, int] | None = None
+        self,
+        kind: EventKind,
+        robot: int = 0,
+        detail: str = "",
+        extra: dict[str, int] | None = None,
     ) -> None:
         self._event_seq += 1
         counts = (extra or {}) | {
-            "held_commands": self.held_commands,
-            "malformed_commands": self.inbox.malformed,
-            "stale_commands": self.inbox.stale,
-            "duplicate_commands": self.duplicates,
-            "missed_periods": self.missed_periods,
+            Count.HELD_COMMANDS: self.held_commands,
+            Count.MALFORMED_COMMANDS: self.inbox.malformed,
+            Count.STALE_COMMANDS: self.inbox.stale,
+            Count.DUPLICATE_COMMANDS: self.duplicates,
+            Count.MISSED_PERIODS: self.missed_periods,
         }
         self._event_pub.put(
             WorldEvent(
@@ -272,14 +278,16 @@ class WorldNode:
             self.sim.set_wheels(robot_id, 0.0, 0.0)
             self.stopped.add(robot_id)
             self.inbox.forget(robot_id)
-            self.event("robot_lost", robot_id, "liveliness token gone; body stays, stopped")
+            self.event(EventKind.ROBOT_LOST, robot_id, "liveliness token gone; body stays, stopped")
         for robot_id in sorted(alive - self.live):
             # A restarted robot counts its steps and sequence numbers afresh.
             self.last_sent_step[robot_id] = -1
             self.last_applied_seq[robot_id] = 0
             self.last_applied_t[robot_id] = self.sim.t_s
             if self.sim.step > 0:
-                self.event("robot_joined", robot_id, "liveliness token back; waited for again")
+                self.event(
+                    EventKind.ROBOT_JOINED, robot_id, "liveliness token back; waited for again"
+                )
         self.live = alive
 
     def _send_observations(self, now: float) -> dict[int, set[int]]:
@@ -336,7 +344,9 @@ class WorldNode:
                 self.sim.set_wheels(robot_id, 0.0, 0.0)
                 self.stopped.add(robot_id)
                 self.event(
-                    "robot_stopped", robot_id, f"no command applied for {hold_s} s; wheels stopped"
+                    EventKind.ROBOT_STOPPED,
+                    robot_id,
+                    f"no command applied for {hold_s} s; wheels stopped",
                 )
 
     def _wait_for_awaited(self, watch: LivelinessWatch, timeout_s: float) -> bool:
@@ -353,7 +363,7 @@ class WorldNode:
             )
             return False
         self.event(
-            "resumed",
+            EventKind.RESUMED,
             detail=f"held the simulation {time.monotonic() - started:.3f} s "
             f"while {', '.join(sorted(missing))} was down",
         )
@@ -369,7 +379,7 @@ class WorldNode:
         for robot_id in sorted(missing & self.live):
             self.held_commands += 1
             self.event(
-                "held_command",
+                EventKind.HELD_COMMAND,
                 robot_id,
                 f"no command for step {self.sim.step} within {timeout_s} s; holding the last",
             )
@@ -397,13 +407,14 @@ class WorldNode:
         self._update_live(watch.alive())
         mode = "real time" if self.realtime else "lockstep"
         self.event(
-            "started", detail=f"{scenario.name}: n={scenario.n}, {scenario.steps} steps, {mode}"
+            EventKind.STARTED,
+            detail=f"{scenario.name}: n={scenario.n}, {scenario.steps} steps, {mode}",
         )
         period_s = scenario.dt_s
         started = next_tick = time.monotonic()
         while self.sim.step < scenario.steps:
             if stop.is_set():
-                self.event("finished", detail=f"stopped at step {self.sim.step}")
+                self.event(EventKind.FINISHED, detail=f"stopped at step {self.sim.step}")
                 return False
             if self.realtime:
                 self.step_realtime(watch)
@@ -417,15 +428,15 @@ class WorldNode:
                     time.sleep(-lag)
             else:
                 if not self._wait_for_awaited(watch, pause_timeout_s):
-                    self.event("finished", detail=f"gave up at step {self.sim.step}")
+                    self.event(EventKind.FINISHED, detail=f"gave up at step {self.sim.step}")
                     return False
                 self.step_lockstep(watch, scenario.command_timeout_s)
         self.publish_step(self.ground_truth())
         stepping_us = round((time.monotonic() - started) * 1e6)
         self.event(
-            "finished",
+            EventKind.FINISHED,
             detail=f"completed {scenario.steps} steps",
-            extra={"steps": scenario.steps, "stepping_us": stepping_us},
+            extra={Count.STEPS: scenario.steps, Count.STEPPING_US: stepping_us},
         )
         return True
 

@@ -38,6 +38,8 @@ from swarm.errors import LaunchError, MessageError, SwarmError
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
+    Count,
+    EventKind,
     FaultItem,
     FaultReport,
     decode_world_event,
@@ -411,10 +413,10 @@ class Supervisor:
             event = decode_world_event(sample.payload.to_bytes())
         except MessageError:
             return
-        if event.kind == "finished":
-            self.world_finished = "steps" in event.counts
-            if "stepping_us" in event.counts:
-                self.stepping_s = event.counts["stepping_us"] / 1e6
+        if event.kind == EventKind.FINISHED:
+            self.world_finished = Count.STEPS in event.counts
+            if Count.STEPPING_US in event.counts:
+                self.stepping_s = event.counts[Count.STEPPING_US] / 1e6
 
     def poll_sim_time(self) -> float | None:
         """The newest simulated time seen on ``world/step``, or None if nothing new."""

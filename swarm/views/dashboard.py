@@ -24,6 +24,7 @@ from swarm.bus.session import LivelinessWatch
 from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.messages import (
+    EventKind,
     Telemetry,
     WorldState,
     decode_command,
@@ -88,10 +89,10 @@ class DashboardFeed:
             event = decode_world_event(sample.payload.to_bytes())
         except MessageError:
             return
-        if event.kind == "held_command":
+        if event.kind == EventKind.HELD_COMMAND:
             with self._lock:
                 self._missed[event.robot] = self._missed.get(event.robot, 0) + 1
-        elif event.kind == "finished":
+        elif event.kind == EventKind.FINISHED:
             self.finished = True
 
     @property
