@@ -8,7 +8,9 @@ kinds we do not use), so Foxglove can list the fields and other tools can valida
 from __future__ import annotations
 
 import json
-from typing import Any
+
+from swarm.foxglove import jsonschema as js
+from swarm.foxglove.jsonschema import Schema
 
 SCHEMA_NAME = "foxglove.SceneUpdate"
 SCHEMA_ENCODING = "jsonschema"
@@ -17,40 +19,10 @@ MESSAGE_ENCODING = "json"
 LINE_STRIP, LINE_LOOP, LINE_LIST = 0, 1, 2
 DELETE_MATCHING_ID, DELETE_ALL = 0, 1
 
-Schema = dict[str, Any]
-
 
 def _object(title: str, description: str, properties: dict[str, Schema]) -> Schema:
-    """An object with every listed property required and nothing else allowed."""
-    return {
-        "title": title,
-        "description": description,
-        "type": "object",
-        "properties": properties,
-        "required": list(properties),
-        "additionalProperties": False,
-    }
-
-
-def _number(description: str, minimum: float | None = None, maximum: float | None = None) -> Schema:
-    out: Schema = {"type": "number", "description": description}
-    if minimum is not None:
-        out["minimum"] = minimum
-    if maximum is not None:
-        out["maximum"] = maximum
-    return out
-
-
-def _array(items: Schema, description: str) -> Schema:
-    return {"type": "array", "items": items, "description": description}
-
-
-def _boolean(description: str) -> Schema:
-    return {"type": "boolean", "description": description}
-
-
-def _string(description: str) -> Schema:
-    return {"type": "string", "description": description}
+    """A Foxglove type: every listed property required and nothing else allowed."""
+    return js.object_(description, properties, title=title, additional=False)
 
 
 def _time(title: str, description: str) -> Schema:
@@ -58,25 +30,20 @@ def _time(title: str, description: str) -> Schema:
         title,
         description,
         {
-            "sec": {"type": "integer", "minimum": 0, "description": "whole seconds"},
-            "nsec": {
-                "type": "integer",
-                "minimum": 0,
-                "maximum": 999_999_999,
-                "description": "nanoseconds past sec",
-            },
+            "sec": js.integer("whole seconds", minimum=0),
+            "nsec": js.integer("nanoseconds past sec", minimum=0, maximum=999_999_999),
         },
     )
 
 
 def _xyz(title: str, description: str, unit: str) -> Schema:
-    return _object(title, description, {axis: _number(f"{axis} ({unit})") for axis in "xyz"})
+    return _object(title, description, {axis: js.number(f"{axis} ({unit})") for axis in "xyz"})
 
 
 _QUATERNION = _object(
     "foxglove.Quaternion",
     "orientation as a unit quaternion",
-    {c: _number(f"{c} component") for c in "xyzw"},
+    {c: js.number(f"{c} component") for c in "xyzw"},
 )
 _POSE = _object(
     "foxglove.Pose",
@@ -89,21 +56,21 @@ _POSE = _object(
 _COLOR = _object(
     "foxglove.Color",
     "RGBA colour, each component in [0, 1]",
-    {c: _number(c, 0.0, 1.0) for c in "rgba"},
+    {c: js.number(c, 0.0, 1.0) for c in "rgba"},
 )
 _SIZE = _xyz("foxglove.Vector3", "size along each axis", "m")
 _POINT = _xyz("foxglove.Point3", "a point", "m")
-_INDEX = {"type": "integer", "minimum": 0, "description": "index into points"}
+_INDEX = js.integer("index into points", minimum=0)
 
 _ARROW = _object(
     "foxglove.ArrowPrimitive",
     "an arrow along +x of its pose",
     {
         "pose": _POSE,
-        "shaft_length": _number("shaft length (m)", 0.0),
-        "shaft_diameter": _number("shaft diameter (m)", 0.0),
-        "head_length": _number("head length (m)", 0.0),
-        "head_diameter": _number("head diameter (m)", 0.0),
+        "shaft_length": js.number("shaft length (m)", 0.0),
+        "shaft_diameter": js.number("shaft diameter (m)", 0.0),
+        "head_length": js.number("head length (m)", 0.0),
+        "head_diameter": js.number("head diameter (m)", 0.0),
         "color": _COLOR,
     },
 )
@@ -123,8 +90,8 @@ _CYLINDER = _object(
     {
         "pose": _POSE,
         "size": _SIZE,
-        "bottom_scale": _number("radius scale at min z", 0.0),
-        "top_scale": _number("radius scale at max z", 0.0),
+        "bottom_scale": js.number("radius scale at min z", 0.0),
+        "top_scale": js.number("radius scale at max z", 0.0),
         "color": _COLOR,
     },
 )
@@ -132,18 +99,16 @@ _LINE = _object(
     "foxglove.LinePrimitive",
     "points joined by line segments",
     {
-        "type": {
-            "type": "integer",
-            "enum": [LINE_STRIP, LINE_LOOP, LINE_LIST],
-            "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST",
-        },
+        "type": js.integer(
+            "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST", enum=[LINE_STRIP, LINE_LOOP, LINE_LIST]
+        ),
         "pose": _POSE,
-        "thickness": _number("line thickness (m, or pixels if scale_invariant)", 0.0),
-        "scale_invariant": _boolean("thickness in screen pixels (true) or metres (false)"),
-        "points": _array(_POINT, "the points, in the pose's frame"),
+        "thickness": js.number("line thickness (m, or pixels if scale_invariant)", 0.0),
+        "scale_invariant": js.boolean("thickness in screen pixels (true) or metres (false)"),
+        "points": js.array("the points, in the pose's frame", _POINT),
         "color": _COLOR,
-        "colors": _array(_COLOR, "per-point colours (empty: use color)"),
-        "indices": _array(_INDEX, "indices into points (empty: all points in order)"),
+        "colors": js.array("per-point colours (empty: use color)", _COLOR),
+        "indices": js.array("indices into points (empty: all points in order)", _INDEX),
     },
 )
 _TRIANGLES = _object(
@@ -151,10 +116,10 @@ _TRIANGLES = _object(
     "a triangle list (not emitted)",
     {
         "pose": _POSE,
-        "points": _array(_POINT, "vertices, three per triangle"),
+        "points": js.array("vertices, three per triangle", _POINT),
         "color": _COLOR,
-        "colors": _array(_COLOR, "per-vertex colours"),
-        "indices": _array(_INDEX, "indices into points"),
+        "colors": js.array("per-vertex colours", _COLOR),
+        "indices": js.array("indices into points", _INDEX),
     },
 )
 _TEXT = _object(
@@ -162,11 +127,11 @@ _TEXT = _object(
     "a text label",
     {
         "pose": _POSE,
-        "billboard": _boolean("always face the camera"),
-        "font_size": _number("font size (m, or pixels if scale_invariant)", 0.0),
-        "scale_invariant": _boolean("font_size in screen pixels (true) or metres (false)"),
+        "billboard": js.boolean("always face the camera"),
+        "font_size": js.number("font size (m, or pixels if scale_invariant)", 0.0),
+        "scale_invariant": js.boolean("font_size in screen pixels (true) or metres (false)"),
         "color": _COLOR,
-        "text": _string("the text"),
+        "text": js.string("the text"),
     },
 )
 _MODEL = _object(
@@ -176,16 +141,16 @@ _MODEL = _object(
         "pose": _POSE,
         "scale": _SIZE,
         "color": _COLOR,
-        "override_color": _boolean("use color instead of the model's"),
-        "url": _string("model URL"),
-        "media_type": _string("model media type"),
-        "data": _string("embedded model, base64"),
+        "override_color": js.boolean("use color instead of the model's"),
+        "url": js.string("model URL"),
+        "media_type": js.string("model media type"),
+        "data": js.string("embedded model, base64"),
     },
 )
 _KEY_VALUE = _object(
     "foxglove.KeyValuePair",
     "one metadata entry",
-    {"key": _string("key"), "value": _string("value")},
+    {"key": js.string("key"), "value": js.string("value")},
 )
 
 _ENTITY = _object(
@@ -193,19 +158,19 @@ _ENTITY = _object(
     "one thing in the scene, replaced by id",
     {
         "timestamp": _time("time", "simulated time t_s of the world state"),
-        "frame_id": _string("frame of reference (always 'world', the static frame)"),
-        "id": _string("stable identifier: robot/<i>, chain, target, obstacle/<k>"),
+        "frame_id": js.string("frame of reference (always 'world', the static frame)"),
+        "id": js.string("stable identifier: robot/<i>, chain, target, obstacle/<k>"),
         "lifetime": _time("duration", "zero: visible until replaced"),
-        "frame_locked": _boolean("follow frame_id as it moves"),
-        "metadata": _array(_KEY_VALUE, "extra key/value pairs shown by Foxglove"),
-        "arrows": _array(_ARROW, "arrow primitives"),
-        "cubes": _array(_CUBE, "cube primitives"),
-        "spheres": _array(_SPHERE, "sphere primitives"),
-        "cylinders": _array(_CYLINDER, "cylinder primitives"),
-        "lines": _array(_LINE, "line primitives"),
-        "triangles": _array(_TRIANGLES, "triangle list primitives"),
-        "texts": _array(_TEXT, "text primitives"),
-        "models": _array(_MODEL, "model primitives"),
+        "frame_locked": js.boolean("follow frame_id as it moves"),
+        "metadata": js.array("extra key/value pairs shown by Foxglove", _KEY_VALUE),
+        "arrows": js.array("arrow primitives", _ARROW),
+        "cubes": js.array("cube primitives", _CUBE),
+        "spheres": js.array("sphere primitives", _SPHERE),
+        "cylinders": js.array("cylinder primitives", _CYLINDER),
+        "lines": js.array("line primitives", _LINE),
+        "triangles": js.array("triangle list primitives", _TRIANGLES),
+        "texts": js.array("text primitives", _TEXT),
+        "models": js.array("model primitives", _MODEL),
     },
 )
 _DELETION = _object(
@@ -213,26 +178,22 @@ _DELETION = _object(
     "removes entities (not emitted)",
     {
         "timestamp": _time("time", "entities older than this are deleted"),
-        "type": {
-            "type": "integer",
-            "enum": [DELETE_MATCHING_ID, DELETE_ALL],
-            "description": "0 MATCHING_ID, 1 ALL",
-        },
-        "id": _string("id to delete when type is MATCHING_ID"),
+        "type": js.integer("0 MATCHING_ID, 1 ALL", enum=[DELETE_MATCHING_ID, DELETE_ALL]),
+        "id": js.string("id to delete when type is MATCHING_ID"),
     },
 )
 
-SCENE_UPDATE_SCHEMA: Schema = {
-    "$schema": "http://json-schema.org/draft-07/schema#",
-    **_object(
+SCENE_UPDATE_SCHEMA: Schema = js.document(
+    js.DRAFT_07,
+    _object(
         SCHEMA_NAME,
         "the swarm's ground truth as a Foxglove 3D scene",
         {
-            "deletions": _array(_DELETION, "entities to delete"),
-            "entities": _array(_ENTITY, "entities to add or replace"),
+            "deletions": js.array("entities to delete", _DELETION),
+            "entities": js.array("entities to add or replace", _ENTITY),
         },
     ),
-}
+)
 
 
 def schema_bytes() -> bytes:

@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from enum import StrEnum
-from typing import ClassVar, Self
+from typing import ClassVar
 
 import msgpack
 
@@ -30,6 +29,7 @@ from swarm.protocol.wire import (
     Integer,
     ListOf,
     Message,
+    Named,
     Nullable,
     Number,
     Pair,
@@ -52,18 +52,6 @@ COUNTER = Integer(minimum=0)
 def wall_ns() -> int:
     """Wall-clock send time stamped into every message, for latency measurement only."""
     return time.time_ns()
-
-
-class Named(StrEnum):
-    """A name that goes on the wire, with what it means (for the JSON Schemas and the docs)."""
-
-    meaning: str
-
-    def __new__(cls, value: str, meaning: str) -> Self:
-        member = str.__new__(cls, value)
-        member._value_ = value
-        member.meaning = meaning
-        return member
 
 
 # -- observation: world -> robot i ---------------------------------------------------------

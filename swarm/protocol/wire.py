@@ -15,7 +15,8 @@ import math
 import operator
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple, Protocol, TypeVar
+from enum import StrEnum
+from typing import Any, ClassVar, NamedTuple, Protocol, Self, TypeVar
 
 import msgpack
 
@@ -25,6 +26,19 @@ FORMAT_VERSION = 2
 
 Header = Mapping[str, Any]
 """The header values of the message being decoded, for nested maps that share them."""
+
+
+class Named(StrEnum):
+    """A name that goes on the wire, with what it means (for the JSON Schemas and the docs);
+    an enumeration's members are the values a field may take."""
+
+    meaning: str
+
+    def __new__(cls, value: str, meaning: str) -> Self:
+        member = str.__new__(cls, value)
+        member._value_ = value
+        member.meaning = meaning
+        return member
 
 
 class WireType(Protocol):
@@ -118,7 +132,7 @@ class Text:
         if not isinstance(raw, str):
             raise MessageError(f"{where}: expected a string, got {_type_name(raw)}")
         if self.choices and raw not in self.choices:
-            raise MessageError(f"{where}: {raw!r} is not one of {self.choices}")
+            raise MessageError(f"{where}: {raw!r} is not one of {', '.join(self.choices)}")
         return raw
 
 
@@ -241,7 +255,7 @@ class Counts:
     """Named running totals, a map string → int; ``names`` are the ones defined today (a
     reader keeps names it does not know)."""
 
-    names: tuple[str, ...]
+    names: tuple[Named, ...]
     doc: str = "map string → int"
 
     encode = staticmethod(as_is)

@@ -15,7 +15,8 @@ from mcap.writer import CompressionType, Writer
 
 from swarm.errors import LogError
 from swarm.foxglove import scene_schema
-from swarm.foxglove.export import SCHEMAS, export_foxglove
+from swarm.foxglove.export import export_foxglove
+from swarm.foxglove.message_schemas import SCHEMAS
 from swarm.foxglove.scene import encode_scene, scene_update
 from swarm.logs.writer import close_chunk_and_flush
 from swarm.protocol import keys

@@ -1,0 +1,269 @@
+"""The bus messages as Foxglove reads them: a JSON Schema and a JSON form per kind of message,
+both derived from the declarations in swarm/protocol/messages.py (nothing here names a field).
+
+Foxglove's JSON Schema reader takes neither arrays of arrays nor ``"type": [..., "null"]``, so
+a :class:`~swarm.protocol.wire.Pair` (``[x, y]`` on the wire) becomes an object of its labels
+(``{"x", "y"}``, the encoders ``{"phi1", "phi2"}``) and a nil field is left out.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import json
+from collections.abc import Callable
+from typing import Any
+
+import msgpack
+
+from swarm.errors import MessageError
+from swarm.foxglove import jsonschema as js
+from swarm.foxglove.jsonschema import Schema
+from swarm.protocol import keys
+from swarm.protocol.messages import (
+    Command,
+    FaultReport,
+    Observation,
+    WorldEvent,
+    WorldState,
+)
+from swarm.protocol.wire import (
+    HEADER,
+    VERSION,
+    Boolean,
+    Counts,
+    Integer,
+    ListOf,
+    Message,
+    Nullable,
+    Number,
+    Pair,
+    PairInMap,
+    Record,
+    Text,
+    Wire,
+    WireType,
+    decode_message,
+    slots_of,
+)
+
+Json = dict[str, Any]
+
+EXPORTED: tuple[type[Message], ...] = (Observation, Command, WorldState, WorldEvent, FaultReport)
+"""The messages an export rewrites as JSON; each ``KIND`` is its key relative to the run
+(``robot/<i>/`` before it for a robot's)."""
+ROBOT_KINDS = ("obs", "cmd")
+
+
+def schema_name(cls: type[Any]) -> str:
+    return f"swarm.{cls.__name__}"
+
+
+# -- JSON Schemas --------------------------------------------------------------------------
+
+
+def _described(spec: Wire) -> str:
+    return f"{spec.meaning} ({spec.unit})" if spec.unit else spec.meaning
+
+
+def _pair(labels: tuple[str, str], unit: str) -> dict[str, Schema]:
+    suffix = f" ({unit})" if unit else ""
+    return {label: js.number(f"{label}{suffix}") for label in labels}
+
+
+def _choices(description: str, choices: tuple[str, ...]) -> str:
+    meanings = [f"{c}: {c.meaning}" for c in choices if hasattr(c, "meaning")]
+    return f"{description} ({'; '.join(meanings)})" if meanings else description
+
+
+def _schema_of(wire_type: WireType, description: str, unit: str) -> Schema:
+    """The JSON Schema of one field's JSON form."""
+    match wire_type:
+        case Integer(minimum=minimum):
+            return js.integer(description, minimum=minimum)
+        case Number(minimum=minimum):
+            return js.number(description, minimum=minimum)
+        case Boolean():
+            return js.boolean(description)
+        case Text(choices=choices):
+            return js.string(_choices(description, choices), choices)
+        case Pair(labels=labels):
+            return js.object_(description, _pair(labels, unit))
+        case Nullable(inner=inner):
+            return _schema_of(inner, description, unit)
+        case ListOf(item=item):
+            return js.array(description, _schema_of(item, f"one of {description}", unit))
+        case Record(cls=cls):
+            return _record_schema(cls, description)
+        case Counts(names=names):
+            known = {str(name): js.integer(name.meaning) for name in names}
+            return js.object_(description, known, required=[], additional={"type": "integer"})
+    raise TypeError(f"no JSON form for {wire_type!r}")
+
+
+def _is_required(spec: Wire) -> bool:
+    return not spec.optional and not isinstance(spec.type, Nullable)
+
+
+def _properties(cls: type[Any]) -> tuple[dict[str, Schema], list[str]]:
+    """The JSON Schemas of the declared fields of ``cls``, and which are required; the parts of
+    one map (``into``) become one object."""
+    properties: dict[str, Schema] = {}
+    for slot in slots_of(cls):
+        spec = slot.wire
+        if isinstance(spec.type, PairInMap):
+            group = properties.setdefault(slot.key, js.object_("", {}))
+            group["description"] = "; ".join(filter(None, (group["description"], _described(spec))))
+            group["properties"].update(_pair(spec.type.labels, spec.unit))
+            group["required"] = list(group["properties"])
+        else:
+            properties[slot.key] = _schema_of(spec.type, _described(spec), spec.unit)
+    required = [s.key for s in slots_of(cls) if _is_required(s.wire)]
+    return properties, list(dict.fromkeys(required))
+
+
+def _record_schema(cls: type[Any], description: str) -> Schema:
+    properties, required = _properties(cls)
+    return js.object_(description, properties, required=required)
+
+
+def _summary(cls: type[Any]) -> str:
+    """The first paragraph of the class's docstring, on one line."""
+    return " ".join(inspect.cleandoc(cls.__doc__ or cls.__name__).split("\n\n")[0].split())
+
+
+def message_schema(cls: type[Message]) -> Schema:
+    """A top-level message's schema: ``v``, the header, then its declared fields."""
+    envelope = {VERSION.key: VERSION, **HEADER}
+    header = {name: _schema_of(s.type, _described(s), s.unit) for name, s in envelope.items()}
+    properties, required = _properties(cls)
+    schema = js.object_(
+        _summary(cls),
+        {**header, **properties},
+        title=schema_name(cls),
+        required=[*header, *required],
+    )
+    return js.document(js.DRAFT_2020_12, schema)
+
+
+SCHEMAS: dict[str, Schema] = {
+    **{schema_name(cls): message_schema(cls) for cls in EXPORTED},
+    "swarm.Msgpack": js.document(
+        js.DRAFT_2020_12,
+        js.object_(
+            "A msgpack map on a topic that is not one of the protocol's, as it is.",
+            {},
+            title="swarm.Msgpack",
+        ),
+    ),
+    "swarm.Malformed": js.document(
+        js.DRAFT_2020_12,
+        js.object_(
+            "A payload on <topic> that is not a valid message of its kind, kept as hex.",
+            {
+                "hex": js.string("the payload's bytes as lowercase hex"),
+                "error": js.string("why it is not a valid message"),
+            },
+            title="swarm.Malformed",
+        ),
+    ),
+}
+
+
+@functools.cache
+def schema_bytes(name: str) -> bytes:
+    """The schema record's data for ``name`` (one of SCHEMAS)."""
+    return json.dumps(SCHEMAS[name], indent=1).encode()
+
+
+# -- JSON forms ----------------------------------------------------------------------------
+
+
+def _json_of(wire_type: WireType, raw: Any) -> Any:
+    """One field's JSON form from its (already validated) msgpack value."""
+    match wire_type:
+        case Pair(labels=labels):
+            return dict(zip(labels, raw, strict=True))
+        case Nullable(inner=inner):
+            return _json_of(inner, raw)
+        case ListOf(item=item):
+            return [_json_of(item, v) for v in raw]
+        case Record(cls=cls):
+            return record_json(cls, raw)
+    return raw
+
+
+def record_json(cls: type[Any], obj: Json) -> Json:
+    """A validated map of ``cls`` in JSON form: pairs as objects, nil fields left out, anything
+    undeclared kept as it is."""
+    out = dict(obj)
+    for slot in slots_of(cls):
+        raw = obj.get(slot.key)
+        if raw is None:
+            out.pop(slot.key, None)
+        else:
+            out[slot.key] = _json_of(slot.wire.type, raw)
+    return out
+
+
+Kind = tuple[str, Callable[[bytes], object], Callable[[Json], Json]]
+
+
+def _kind(cls: type[Message]) -> Kind:
+    return (
+        schema_name(cls),
+        functools.partial(decode_message, cls),
+        functools.partial(record_json, cls),
+    )
+
+
+_ROBOT_KINDS: dict[str, Kind] = {c.KIND: _kind(c) for c in EXPORTED if c.KIND in ROBOT_KINDS}
+_RUN_KINDS: dict[str, Kind] = {c.KIND: _kind(c) for c in EXPORTED if c.KIND not in ROBOT_KINDS}
+
+
+def _no_check(payload: bytes) -> object:
+    return None
+
+
+def _same(obj: Json) -> Json:
+    return obj
+
+
+_UNKNOWN: Kind = ("swarm.Msgpack", _no_check, _same)
+
+
+def message_kind(topic: str) -> Kind:
+    """The schema name, validating decoder and JSON transform for a msgpack topic."""
+    parts = topic.split("/")
+    if len(parts) < 3 or parts[0] != keys.ROOT:
+        return _UNKNOWN
+    relative = "/".join(parts[2:])
+    if relative in _RUN_KINDS:
+        return _RUN_KINDS[relative]
+    if len(parts) == 5 and parts[2] == "robot" and keys.robot_id_of_key(topic) is not None:
+        return _ROBOT_KINDS.get(parts[4], _UNKNOWN)
+    return _UNKNOWN
+
+
+def to_json(topic: str, payload: bytes) -> tuple[str, bytes]:
+    """(schema name, JSON bytes) for one msgpack payload on ``topic``.
+
+    Raises MessageError when the payload is not a valid message of the topic's kind.
+    """
+    schema, check, transform = message_kind(topic)
+    check(payload)  # raises MessageError
+    try:
+        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise MessageError(f"not msgpack ({type(exc).__name__})") from None
+    if not isinstance(obj, dict):
+        raise MessageError(f"expected a map, got {type(obj).__name__}")
+    try:
+        data = json.dumps(transform(obj), separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError, KeyError, IndexError) as exc:
+        raise MessageError(f"not representable as JSON: {exc}") from None
+    return schema, data.encode()
+
+
+def malformed_json(payload: bytes, error: str) -> bytes:
+    return json.dumps({"hex": payload.hex(), "error": error}, separators=(",", ":")).encode()
