@@ -14,8 +14,6 @@ import json
 from collections.abc import Callable
 from typing import Any
 
-import msgpack
-
 from swarm.errors import MessageError
 from swarm.foxglove import jsonschema as js
 from swarm.foxglove.jsonschema import Schema
@@ -28,10 +26,11 @@ from swarm.protocol.messages import (
     WorldState,
 )
 from swarm.protocol.wire import (
+    BOOLEAN,
     HEADER,
     VERSION,
-    Boolean,
     Counts,
+    Exactly,
     Integer,
     ListOf,
     Message,
@@ -43,8 +42,10 @@ from swarm.protocol.wire import (
     Text,
     Wire,
     WireType,
-    decode_message,
+    decode_map,
     slots_of,
+    unpack,
+    unpack_map,
 )
 
 Json = dict[str, Any]
@@ -83,7 +84,7 @@ def _schema_of(wire_type: WireType, description: str, unit: str) -> Schema:
             return js.integer(description, minimum=minimum)
         case Number(minimum=minimum):
             return js.number(description, minimum=minimum)
-        case Boolean():
+        case Exactly() if wire_type == BOOLEAN:
             return js.boolean(description)
         case Text(choices=choices):
             return js.string(_choices(description, choices), choices)
@@ -206,13 +207,21 @@ def record_json(cls: type[Any], obj: Json) -> Json:
     return out
 
 
-Kind = tuple[str, Callable[[bytes], object], Callable[[Json], Json]]
+Kind = tuple[str, Callable[[bytes], Json], Callable[[Json], Json]]
+"""A topic's schema name, how to read a payload's map (raising MessageError when it is not a
+valid message of the topic's kind) and how to turn that map into its JSON form."""
+
+
+def _checked_map(cls: type[Message], payload: bytes) -> Json:
+    obj = unpack(payload, cls.KIND)
+    decode_map(cls, obj)  # raises MessageError
+    return obj
 
 
 def _kind(cls: type[Message]) -> Kind:
     return (
         schema_name(cls),
-        functools.partial(decode_message, cls),
+        functools.partial(_checked_map, cls),
         functools.partial(record_json, cls),
     )
 
@@ -221,15 +230,11 @@ _ROBOT_KINDS: dict[str, Kind] = {c.KIND: _kind(c) for c in EXPORTED if c.KIND in
 _RUN_KINDS: dict[str, Kind] = {c.KIND: _kind(c) for c in EXPORTED if c.KIND not in ROBOT_KINDS}
 
 
-def _no_check(payload: bytes) -> object:
-    return None
-
-
 def _same(obj: Json) -> Json:
     return obj
 
 
-_UNKNOWN: Kind = ("swarm.Msgpack", _no_check, _same)
+_UNKNOWN: Kind = ("swarm.Msgpack", functools.partial(unpack_map, kind="msgpack"), _same)
 
 
 def message_kind(topic: str) -> Kind:
@@ -250,14 +255,8 @@ def to_json(topic: str, payload: bytes) -> tuple[str, bytes]:
 
     Raises MessageError when the payload is not a valid message of the topic's kind.
     """
-    schema, check, transform = message_kind(topic)
-    check(payload)  # raises MessageError
-    try:
-        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
-    except Exception as exc:  # msgpack raises several unrelated types
-        raise MessageError(f"not msgpack ({type(exc).__name__})") from None
-    if not isinstance(obj, dict):
-        raise MessageError(f"expected a map, got {type(obj).__name__}")
+    schema, read, transform = message_kind(topic)
+    obj = read(payload)
     try:
         data = json.dumps(transform(obj), separators=(",", ":"), allow_nan=False)
     except (TypeError, ValueError, KeyError, IndexError) as exc:

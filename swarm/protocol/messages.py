@@ -21,10 +21,10 @@ import msgpack
 
 from swarm.errors import MessageError
 from swarm.protocol.wire import (
+    BOOLEAN,
+    BYTES,
     FORMAT_VERSION,
     HEADER,
-    Blob,
-    Boolean,
     Counts,
     Integer,
     ListOf,
@@ -116,7 +116,7 @@ class Telemetry:
     v_desired: Vec2 = field(metadata=wire(XY, "desired velocity ṽ of eq. (1), Σ_i", "m/s"))
     formation: Vec2 = field(metadata=wire(XY, "formation vector d, Σ_i", "m"))
     role: str = field(metadata=wire(Text(ROLES), "the robot's place in the chain"))
-    target_seen: bool = field(metadata=wire(Boolean(), "TARGET was in sight"))
+    target_seen: bool = field(metadata=wire(BOOLEAN, "TARGET was in sight"))
     theta_odom_rad: float = field(
         metadata=wire(Number(), "the robot's heading from odometry (static frame origin)", "rad")
     )
@@ -185,7 +185,7 @@ class RobotPose:
     phi2_dot: float = field(
         metadata=wire(Number(), "wheel 2 speed applied over this step", "rad/s")
     )
-    live: bool = field(metadata=wire(Boolean(), "the robot's liveliness token is up"))
+    live: bool = field(metadata=wire(BOOLEAN, "the robot's liveliness token is up"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -237,7 +237,7 @@ class WorldStep(Message):
     seq: int
     step: int
     t_s: float
-    state: bytes = field(metadata=wire(Blob(), "the step's WorldState, encoded"))
+    state: bytes = field(metadata=wire(BYTES, "the step's WorldState, encoded"))
     observations: list[Carried] = field(
         metadata=wire(
             CARRIED,

@@ -108,15 +108,23 @@ class Number:
 
 
 @dataclass(frozen=True)
-class Boolean:
-    doc: str = "bool"
+class Exactly:
+    """A value of one msgpack type, as it is: :data:`BOOLEAN`, :data:`BYTES`."""
+
+    py_type: type
+    doc: str
+    noun: str
 
     encode = staticmethod(as_is)
 
-    def decode(self, raw: Any, where: str, header: Header) -> bool:
-        if not isinstance(raw, bool):
-            raise MessageError(f"{where}: expected a boolean, got {_type_name(raw)}")
+    def decode(self, raw: Any, where: str, header: Header) -> Any:
+        if not isinstance(raw, self.py_type):
+            raise MessageError(f"{where}: expected {self.noun}, got {_type_name(raw)}")
         return raw
+
+
+BOOLEAN = Exactly(bool, "bool", "a boolean")
+BYTES = Exactly(bytes, "bytes", "bytes")
 
 
 @dataclass(frozen=True)
@@ -133,18 +141,6 @@ class Text:
             raise MessageError(f"{where}: expected a string, got {_type_name(raw)}")
         if self.choices and raw not in self.choices:
             raise MessageError(f"{where}: {raw!r} is not one of {', '.join(self.choices)}")
-        return raw
-
-
-@dataclass(frozen=True)
-class Blob:
-    doc: str = "bytes"
-
-    encode = staticmethod(as_is)
-
-    def decode(self, raw: Any, where: str, header: Header) -> bytes:
-        if not isinstance(raw, bytes):
-            raise MessageError(f"{where}: expected bytes, got {_type_name(raw)}")
         return raw
 
 
@@ -429,25 +425,36 @@ class Message:
 M = TypeVar("M", bound=Message)
 
 
-def unpack(payload: bytes, kind: str) -> dict[str, Any]:
-    """A payload's map, once its format version is checked: the one place ``v`` is read."""
+def unpack_map(payload: bytes, kind: str) -> dict[str, Any]:
+    """A payload's msgpack map, whatever it holds."""
     try:
         obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several unrelated types
         raise MessageError(f"{kind}: not msgpack ({type(exc).__name__})") from None
     if not isinstance(obj, dict):
         raise MessageError(f"{kind}: expected a map, got {_type_name(obj)}")
+    return obj
+
+
+def unpack(payload: bytes, kind: str) -> dict[str, Any]:
+    """A payload's map, once its format version is checked: the one place ``v`` is read."""
+    obj = unpack_map(payload, kind)
     version = obj.get(VERSION.key)
     if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
         raise MessageError(f"{kind}: format version {version!r}, expected {FORMAT_VERSION}")
     return obj
 
 
-def decode_message(cls: type[M], payload: bytes) -> M:
-    """A message of class ``cls`` from its payload, every field checked."""
+def decode_map(cls: type[M], obj: dict[str, Any]) -> M:
+    """A message of class ``cls`` from its unpacked map (see :func:`unpack`), every field
+    checked."""
     kind = cls.KIND
-    obj = unpack(payload, kind)
     header = {
         name: spec.type.decode(obj.get(name), f"{kind}.{name}", {}) for name, spec in HEADER.items()
     }
     return cls(**header, **decode_fields(cls, obj, kind, header))
+
+
+def decode_message(cls: type[M], payload: bytes) -> M:
+    """A message of class ``cls`` from its payload, every field checked."""
+    return decode_map(cls, unpack(payload, cls.KIND))
