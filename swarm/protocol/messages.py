@@ -308,8 +308,8 @@ class Count(Named):
         "commands whose seq was not newer than the last applied",
     )
     MISSED_PERIODS = "missed_periods", "real time: steps that started late"
-    STEPS = "steps", "steps run (finished, when the run completed)"
-    STEPPING_US = "stepping_us", "wall time from the first step to the last (µs; finished)"
+    STEPS = "steps", "the scenario's steps; only in the finished event of a completed run"
+    STEPPING_US = "stepping_us", "wall time of the stepping, µs; as steps, only when completed"
 
 
 @dataclass(frozen=True, slots=True)
@@ -353,14 +353,14 @@ def peek_wall_ns(payload: bytes) -> int | None:
 
 class FaultAction(Named):
     DROP = "drop", "a message dropped"
-    BURST = "burst", "a message dropped in a burst of losses"
+    BURST = "burst", "a message lost in a Gilbert-Elliott burst"
     PARTITION = "partition", "a message dropped by a partition"
     DELAY = "delay", "a message delayed by delay_s"
     DUPLICATE = "duplicate", "a message sent twice"
-    REORDER = "reorder", "a message held back behind the next"
+    REORDER = "reorder", "a message held back one slot, so the next overtakes it"
     KILL = "kill", "a process killed"
     RESTART = "restart", "a process started again"
-    DOWN = "down", "a process found exited"
+    DOWN = "down", "a process found exited (by the supervisor)"
 
 
 FAULT_ACTIONS = tuple(FaultAction)
