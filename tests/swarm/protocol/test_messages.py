@@ -10,6 +10,8 @@ import pytest
 from swarm.errors import MessageError
 from swarm.protocol.messages import (
     Command,
+    FaultItem,
+    FaultReport,
     Observation,
     RobotPose,
     Telemetry,
@@ -17,6 +19,7 @@ from swarm.protocol.messages import (
     WorldState,
     WorldStep,
     decode_command,
+    decode_fault_report,
     decode_observation,
     decode_world_event,
     decode_world_state,
@@ -99,6 +102,15 @@ STEP = WorldStep(
     wall_ns=333,
 )
 
+FAULTS = FaultReport(
+    seq=4,
+    step=7,
+    t_s=0.035,
+    source="world",
+    items=[FaultItem("robot/1/obs", "delay", 0.05, "50 ms"), FaultItem("robot/4", "kill")],
+    wall_ns=777,
+)
+
 CASES = [
     (OBS, decode_observation),
     (OBS_NO_TARGET, decode_observation),
@@ -107,6 +119,7 @@ CASES = [
     (STATE, decode_world_state),
     (STEP, decode_world_step),
     (EVENT, decode_world_event),
+    (FAULTS, decode_fault_report),
 ]
 DECODERS = [
     decode_observation,
@@ -114,6 +127,7 @@ DECODERS = [
     decode_world_state,
     decode_world_step,
     decode_world_event,
+    decode_fault_report,
 ]
 
 
@@ -246,6 +260,10 @@ def test_missing_field_is_named(message, decode, field):
         (STATE, decode_world_state, "robots", "none"),
         (EVENT, decode_world_event, "kind", "exploded"),
         (EVENT, decode_world_event, "counts", {"held_commands": "1"}),
+        (EVENT, decode_world_event, "counts", {"held_commands": True}),
+        (EVENT, decode_world_event, "counts", None),
+        (FAULTS, decode_fault_report, "items", [{"key": "robot/1/obs"}]),
+        (FAULTS, decode_fault_report, "source", 3),
     ],
 )
 def test_wrong_type_is_named(message, decode, field, value):
@@ -328,3 +346,44 @@ def test_readable_unpacks_what_a_world_step_carries():
     assert shown["obs"][0] == [1, msgpack.unpackb(OBS.encode())]
     assert shown["cmd"][1] == [1, {"undecodable_hex": b"\xc1 malformed, carried as heard".hex()}]
     assert readable(CMD.encode()) == msgpack.unpackb(CMD.encode())
+
+
+@pytest.mark.parametrize(
+    "message, decode, field, value",
+    [
+        (EVENT, decode_world_event, "robot", -1),
+        (STATE, decode_world_state, "held_commands", -1),
+        (CMD_TEL, decode_command, "telemetry__rx_stale", -2),
+        (
+            FAULTS,
+            decode_fault_report,
+            "items",
+            [{"key": "k", "action": "delay", "delay_s": -0.1, "detail": ""}],
+        ),
+        (
+            FAULTS,
+            decode_fault_report,
+            "items",
+            [{"key": "k", "action": "melt", "delay_s": 0.0, "detail": ""}],
+        ),
+    ],
+)
+def test_out_of_a_declared_range_is_named(message, decode, field, value):
+    with pytest.raises(MessageError, match=field.split("__")[-1]):
+        decode(tamper(message, **{field: value}))
+
+
+def test_robot_ids_in_the_state_start_at_1():
+    obj = msgpack.unpackb(STATE.encode(), raw=False)
+    obj["robots"][0]["id"] = 0
+    with pytest.raises(MessageError, match=r"robots\[0\]\.id"):
+        decode_world_state(msgpack.packb(obj))
+
+
+def test_an_event_without_counts_reads_as_none_counted():
+    assert decode_world_event(tamper(EVENT, counts=DELETE)).counts == {}
+
+
+def test_a_watchdog_stop_before_any_observation_says_step_minus_1():
+    stop = Command(seq=1, step=-1, t_s=0.0, phi1_dot=0.0, phi2_dot=0.0)
+    assert decode_command(stop.encode()) == stop
