@@ -23,7 +23,6 @@ from swarm.errors import MessageError
 from swarm.protocol.wire import (
     BOOLEAN,
     BYTES,
-    FORMAT_VERSION,
     HEADER,
     Counts,
     Integer,
@@ -38,10 +37,10 @@ from swarm.protocol.wire import (
     RobotPayload,
     Text,
     decode_message,
+    unpack_map,
     wire,
 )
-
-__all__ = ["FORMAT_VERSION", "HEADER"]  # re-exported: the envelope every message shares
+from swarm.protocol.wire import FORMAT_VERSION as FORMAT_VERSION  # every message's version
 
 Vec2 = tuple[float, float]
 XY = Pair(("x", "y"))
@@ -338,14 +337,9 @@ def decode_world_event(payload: bytes) -> WorldEvent:
 def peek_wall_ns(payload: bytes) -> int | None:
     """The sender's ``wall_ns`` of any message, or None when the payload is not one of ours."""
     try:
-        obj = msgpack.unpackb(payload, raw=False)
-    except Exception:
+        return int(HEADER["wall_ns"].type.decode(unpack_map(payload, "?").get("wall_ns"), "", {}))
+    except MessageError:
         return None
-    if isinstance(obj, dict):
-        value = obj.get("wall_ns")
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    return None
 
 
 # -- injected faults: what the fault plan did, where and when --------------------------------
