@@ -24,6 +24,7 @@ from swarm.protocol.wire import (
     BOOLEAN,
     BYTES,
     HEADER,
+    WALL_NS,
     Counts,
     Integer,
     ListOf,
@@ -37,6 +38,7 @@ from swarm.protocol.wire import (
     RobotPayload,
     Text,
     decode_message,
+    slots_of,
     unpack_map,
     wire,
 )
@@ -272,9 +274,10 @@ def readable(payload: bytes) -> object:
         frame = decode_world_step(payload)
     except MessageError:
         return obj
-    obj["state"] = readable(frame.state)
-    obj["obs"] = [[i, readable(p)] for i, p in frame.observations]
-    obj["cmd"] = [[i, readable(p)] for i, p in frame.commands]
+    for slot in slots_of(WorldStep):
+        value = getattr(frame, slot.attr)
+        carried = slot.wire.type == CARRIED
+        obj[slot.key] = [[i, readable(p)] for i, p in value] if carried else readable(value)
     return obj
 
 
@@ -337,7 +340,7 @@ def decode_world_event(payload: bytes) -> WorldEvent:
 def peek_wall_ns(payload: bytes) -> int | None:
     """The sender's ``wall_ns`` of any message, or None when the payload is not one of ours."""
     try:
-        return int(HEADER["wall_ns"].type.decode(unpack_map(payload, "?").get("wall_ns"), "", {}))
+        return int(HEADER[WALL_NS].type.decode(unpack_map(payload, "?").get(WALL_NS), "", {}))
     except MessageError:
         return None
 

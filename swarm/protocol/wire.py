@@ -315,11 +315,14 @@ def wire(
     return {"wire": Wire(type, meaning, unit, key, into, optional)}
 
 
+WALL_NS = "wall_ns"
+"""The header field that stamps the send time; readers peek at it in any payload."""
+
 HEADER: dict[str, Wire] = {
     "seq": Wire(Integer(), "per-publisher sequence number, from 1"),
     "step": Wire(Integer(), "lockstep step the message belongs to"),
     "t_s": Wire(Number(), "simulated time of that step", "s"),
-    "wall_ns": Wire(
+    WALL_NS: Wire(
         Integer(), "sender's wall clock at send (ns since the Unix epoch); latency only", "ns"
     ),
 }
