@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -444,3 +445,74 @@ def scenario_from_toml(text: str, source: str) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
     return scenario_from_dict(data, source)
+
+
+# -- overrides: one field of a scenario set by its dotted path ---------------------------------
+
+ROBOT_COUNT_PATHS = ("n", "robots.n")
+"""Paths that set the number of robots: n on the scenario's start line, 0.5 m apart."""
+
+
+def with_overrides(
+    scenario: Scenario, overrides: Mapping[str, Any], source: str = "override"
+) -> Scenario:
+    """``scenario`` with each field named by its dotted path in its TOML form set to the value
+    (``control.tau_chain``, ``body.sensing_range_m``, ``duration_s``, ``obstacles.0.radius_m``,
+    ``n`` or ``robots.n``), every value checked as in a scenario file: a bad path or value raises
+    ScenarioError naming ``source`` and the field."""
+    if not overrides:
+        return scenario
+    data = scenario.to_dict()
+    for path, value in overrides.items():
+        if path in ROBOT_COUNT_PATHS:
+            first = scenario.robots[0]
+            data["robots"] = {"n": value, "line_y": first.y, "theta": first.theta}
+        else:
+            set_dotted(data, path, value, source)
+    return scenario_from_dict(data, source)
+
+
+def set_dotted(data: dict[str, Any], path: str, value: Any, source: str) -> None:
+    """Set ``data[a][b][c] = value`` for path ``a.b.c`` (a number indexes an array), making
+    missing tables on the way; whether the field exists is left to the schema's check."""
+    parts = path.split(".")
+    if not all(parts):
+        raise ScenarioError(f"{source}: {path!r}: not a dotted field path like control.tau_chain")
+    node: Any = data
+    for depth, part in enumerate(parts):
+        where = ".".join(parts[: depth + 1])
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(
+                    f"{source}: {where}: no such element (the array has {len(node)})"
+                )
+            key: Any = int(part)
+        elif isinstance(node, dict):
+            key = part
+            if not last:
+                node.setdefault(key, {})
+        else:
+            raise ScenarioError(f"{source}: {'.'.join(parts[:depth])}: is a value, not a table")
+        if last:
+            node[key] = value
+        else:
+            node = node[key]
+
+
+def parse_value(text: str) -> Any:
+    """A value written on the command line: a TOML literal (``1.5``, ``9``, ``true``,
+    ``[1, 2]``), else the text itself (``ccw``)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+
+
+def parse_values(text: str) -> list[Any]:
+    """Comma-separated values (``1.5,2,4`` or ``ccw,cw``), each as :func:`parse_value`."""
+    try:
+        values: list[Any] = tomllib.loads(f"v = [{text}]")["v"]
+    except tomllib.TOMLDecodeError:
+        values = [parse_value(v) for v in text.split(",") if v.strip()]
+    return values

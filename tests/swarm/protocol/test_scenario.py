@@ -13,7 +13,10 @@ from swarm.protocol.scenario import (
     Obstacle,
     Target,
     load_scenario,
+    parse_value,
+    parse_values,
     scenario_from_dict,
+    with_overrides,
 )
 
 NAMES = ["fig7", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14"]
@@ -215,3 +218,76 @@ def test_with_n_same_n_and_too_few():
 def test_with_n_on_fixed_formation_raises():
     with pytest.raises(ScenarioError, match="fixed"):
         BUILTIN["fig14"].with_n(5)
+
+
+# -- dotted overrides -------------------------------------------------------------------------
+
+
+def test_override_nothing_is_the_same_scenario():
+    fig7 = BUILTIN["fig7"]
+    assert with_overrides(fig7, {}) is fig7
+    assert with_overrides(fig7, {"duration_s": 30.0}) == fig7
+
+
+def test_override_a_gain_a_body_field_and_the_duration():
+    s = with_overrides(
+        BUILTIN["fig7"],
+        {"control.tau_chain": 1.5, "body.sensing_range_m": 2, "duration_s": 4},
+    )
+    assert s.control.tau_chain == 1.5
+    assert s.body.sensing_range_m == 2.0
+    assert s.duration_s == 4.0
+    assert s.control.tau_target == BUILTIN["fig7"].control.tau_target
+
+
+@pytest.mark.parametrize("path", ["n", "robots.n"])
+def test_override_n_puts_robots_on_the_start_line(path):
+    s = with_overrides(BUILTIN["fig7"], {path: 5})
+    assert s == BUILTIN["fig7"].with_n(5)
+
+
+def test_override_an_array_element_and_a_fault_seed():
+    s = with_overrides(BUILTIN["fig13"], {"obstacles.1.radius_m": 0.25, "faults.seed": 3})
+    assert s.obstacles[1] == Obstacle(4.5, 4.0, 0.25)
+    assert s.faults.seed == 3
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"control.tau_chian": 1.0}, r"^cell: control\.tau_chian: unknown field$"),
+        ({"control.tau_chain": -1.0}, r"^cell: control\.tau_chain: must be > 0, got -1$"),
+        ({"control.tau_chain": "fast"}, r"control\.tau_chain: expected a number, got 'fast'"),
+        ({"duration_s.x": 1.0}, r"^cell: duration_s: is a value, not a table$"),
+        ({"obstacles.0.radius_m": 1.0}, r"^cell: obstacles\.0: no such element"),
+        ({"control..tau_chain": 1.0}, r"not a dotted field path"),
+        ({"n": 1}, r"robots\.n: must be an integer >= 2, got 1"),
+        ({"warp.speed": 9}, r"^cell: warp: unknown field$"),
+    ],
+)
+def test_bad_override_is_one_line_naming_the_field(overrides, message):
+    with pytest.raises(ScenarioError, match=message):
+        with_overrides(BUILTIN["fig7"], overrides, "cell")
+
+
+def test_override_n_on_fixed_formation_is_refused():
+    with pytest.raises(ScenarioError, match="fixed_formation_vectors"):
+        with_overrides(BUILTIN["fig14"], {"n": 6})
+
+
+@pytest.mark.parametrize(
+    ("text", "values"),
+    [
+        ("1.5,2,4", [1.5, 2, 4]),
+        ("ccw,cw", ["ccw", "cw"]),
+        ("true", [True]),
+        ("[1, 2], [3, 4]", [[1, 2], [3, 4]]),
+    ],
+)
+def test_parse_values_from_the_command_line(text, values):
+    assert parse_values(text) == values
+
+
+def test_parse_value_keeps_text_that_is_no_toml():
+    assert parse_value("osc_decay") == "osc_decay"
+    assert parse_value("0.25") == 0.25
