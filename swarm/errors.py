@@ -23,3 +23,11 @@ class LaunchError(SwarmError):
 
 class InventoryError(SwarmError):
     """A host inventory file is unreadable or describes an impossible layout."""
+
+
+class ExperimentError(SwarmError):
+    """An experiment (a sweep's grid or an experiment file) is invalid."""
+
+
+class MissingExtra(SwarmError):
+    """An optional dependency (e.g. pandas for the ``data`` extra) is not installed."""
