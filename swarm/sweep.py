@@ -1,10 +1,43 @@
-"""A grid of fault settings across seeds: how the law's outcome degrades with loss and delay."""
+"""Experiments: a grid or a list of cells over any scenario field, fault setting, n and seed,
+run in parallel as real processes, resumable, with one results table of a row per run.
+
+An experiment file (``swarm experiment FILE.toml``):
+
+    name = "gains"                 # its folder: runs/gains/ (default: the file's name)
+    scenario = "fig7"              # built-in, or a file (relative to this one)
+    seeds = [1, 2]                 # every cell runs once per seed
+    on = "robot/**"                # keys the fault fields (drop, delay_ms...) act on
+
+    [set]                          # every cell
+    duration_s = 4.0
+
+    [grid]                         # every combination, in this order
+    control.tau_chain = [2.0, 4.0]
+    n = [6, 8]
+
+or, instead of ``[grid]``, a list of cells: ``[[cells]]`` tables of field = value.
+
+A field is a dotted path into the scenario's TOML form (``control.tau_chain``,
+``body.sensing_range_m``, ``duration_s``, ``n``), or a fault setting of one rule on ``on``
+(``drop``, ``delay_ms``, ``jitter_ms``, ``duplicate``, ``reorder``), or ``seed``.
+Each cell runs in ``<folder>/<field=value,...>/``; a cell whose result is on disk (its
+``result.json``, for the same scenario and plan) is not run again.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import csv
+import hashlib
+import importlib
 import itertools
-import math
-from collections.abc import Callable, Sequence
+import json
+import os
+import shutil
+import signal
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,114 +45,288 @@ from typing import Any
 import numpy as np
 from rich.table import Table
 
-from swarm.errors import SwarmError
-from swarm.protocol.faults import plan_from_dict
-from swarm.protocol.scenario import load_scenario
+from swarm.errors import ExperimentError, SwarmError
+from swarm.logs.frames import RESULTS_CSV, RESULTS_PARQUET
+from swarm.protocol.faults import FaultPlan, plan_from_dict
+from swarm.protocol.fields import Fields, read_toml
+from swarm.protocol.scenario import Scenario, load_scenario, with_overrides
 from swarm.testing import RunFailed, run_scenario
 
 DIVERGED_M = 1.0
 """A run whose final arc is this far (m) from the paper's has not captured TARGET at all."""
 
+FAULT_FIELDS = ("drop", "delay_ms", "jitter_ms", "duplicate", "reorder")
+"""Cell fields that set one fault rule on the experiment's ``on`` keys."""
+
+SEED = "seed"
+RESULT_FILE = "result.json"
+
+RESULT_COLUMNS = (
+    "cell",
+    "converged",
+    "convergence_time_s",
+    "paper_error_m",
+    "eq20_error_m",
+    "min_pair_distance_m",
+    "held_commands",
+    "faults_injected",
+    "wall_s",
+    "mcap",
+    "run",
+    "failed",
+)
+"""Columns of results.csv: ``cell`` (its folder) first, then the cell's own values (its
+fields, then seed) and these; ``mcap`` is relative to the experiment's folder."""
+
+Row = dict[str, Any]
+
+
+def default_jobs() -> int:
+    """Cells at once: each is ~10 processes, so half the cores, at least one."""
+    return max(1, (os.cpu_count() or 1) // 2)
+
 
 @dataclass(frozen=True)
-class Cell:
-    drop: float
-    delay_ms: float
-    seed: int
-    converged: bool
-    error_m: float | None
-    min_pair_m: float | None
-    wall_s: float
-    failed: str = ""
+class Experiment:
+    name: str
+    scenario: str
+    """A built-in name or a scenario file."""
+    cells: tuple[Mapping[str, Any], ...]
+    """Each cell's own values, field path -> value, seed included."""
+    fixed: Mapping[str, Any]
+    """Values every cell shares (``[set]``)."""
+    on: str = "robot/**"
+
+    @property
+    def fields(self) -> list[str]:
+        """Every field a cell sets, in first-seen order, seed last."""
+        seen = dict.fromkeys(k for cell in self.cells for k in cell if k != SEED)
+        return [*seen, SEED]
 
 
-def sweep_plan(drop: float, delay_ms: float, on: str) -> dict[str, Any]:
-    rule: dict[str, Any] = {"on": on}
-    if drop:
-        rule["drop"] = drop
-    if delay_ms:
-        rule["delay_ms"] = delay_ms
-    return {"rules": [rule]} if len(rule) > 1 else {}
+@dataclass(frozen=True)
+class PlannedCell:
+    name: str
+    values: Mapping[str, Any]
+    scenario: Scenario
+    fingerprint: str
+    """Of the scenario and fault plan it runs: a stored result counts only for the same."""
 
 
-def run_sweep(
-    scenario: str,
-    drops: Sequence[float],
-    delays_ms: Sequence[float],
-    seeds: Sequence[int],
-    *,
-    on: str = "robot/**",
-    duration_s: float | None = None,
-    workdir: Path,
-    on_cell: Callable[[Cell], None] | None = None,
-) -> list[Cell]:
-    load_scenario(scenario)  # a bad name fails before the first run
-    for drop, delay in itertools.product(drops, delays_ms):
-        plan_from_dict(sweep_plan(drop, delay, on), "sweep")
-    cells = []
-    for drop, delay, seed in itertools.product(drops, delays_ms, seeds):
-        try:
-            report = run_scenario(
-                scenario,
-                faults=sweep_plan(drop, delay, on),
-                seed=seed,
-                duration_s=duration_s,
-                workdir=workdir,
-            )
-            paper = report.get("paper", {})
-            cell = Cell(
-                drop,
-                delay,
-                seed,
-                bool(report["converged"]),
-                paper.get("max_error_rotated_m", report["predicted"]["max_error_m"]),
-                report["min_pair_distance_m"],
-                report["wall_s"],
-            )
-        except (RunFailed, SwarmError) as exc:
-            cell = Cell(drop, delay, seed, False, None, None, math.nan, failed=str(exc))
-        cells.append(cell)
-        if on_cell:
-            on_cell(cell)
-    return cells
+# -- the experiment's definition (pure) -------------------------------------------------------
 
 
-def summarize(cells: list[Cell]) -> list[dict[str, Any]]:
-    """One row per (drop, delay): how many seeds converged, mean and worst error, closest pair."""
-    rows = []
-    keyed = sorted({(c.drop, c.delay_ms) for c in cells})
-    for drop, delay in keyed:
-        group = [c for c in cells if (c.drop, c.delay_ms) == (drop, delay)]
-        errors = [c.error_m for c in group if c.error_m is not None]
-        pairs = [c.min_pair_m for c in group if c.min_pair_m is not None]
-        rows.append(
+def grid_cells(grid: Mapping[str, Sequence[Any]], seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """Every combination of the grid's values, each with every seed (seed varying fastest)."""
+    fields = [*grid, SEED]
+    return [
+        dict(zip(fields, combo, strict=True)) for combo in itertools.product(*grid.values(), seeds)
+    ]
+
+
+def flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{control: {tau_chain: 2}}`` (TOML's dotted keys) -> ``{"control.tau_chain": 2}``."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(flatten(value, f"{path}."))
+        else:
+            out[path] = value
+    return out
+
+
+def _seeds(top: Fields) -> list[int]:
+    if not top.has("seeds"):
+        return [1]
+    seeds = top.raw("seeds")
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+    ):
+        raise top.fail("seeds", f"expected a non-empty list of integers >= 0, got {seeds!r}")
+    return seeds
+
+
+def _grid(top: Fields) -> dict[str, list[Any]]:
+    grid = flatten(top.raw("grid"))
+    for path, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise top.fail(f"grid.{path}", f"expected a non-empty list of values, got {values!r}")
+    return grid
+
+
+def experiment_from_dict(data: dict[str, Any], source: str, default_name: str) -> Experiment:
+    """An experiment from its TOML form, or ExperimentError naming the bad field."""
+    top = Fields(data, "", source, ExperimentError)
+    name = top.text("name", default_name)
+    scenario = top.text("scenario", "fig7")
+    on = top.text("on", "robot/**")
+    seeds = _seeds(top)
+    fixed = flatten(top.raw("set")) if top.has("set") else {}
+    if top.has("grid") == top.has("cells"):
+        raise ExperimentError(f"{source}: give either [grid] or [[cells]] (one of them)")
+    if top.has("grid"):
+        cells = grid_cells(_grid(top), seeds)
+    else:
+        listed = [flatten(t.table) for t in top.tables("cells")]
+        if not listed:
+            raise top.fail("cells", "no cells")
+        cells = [{**cell, SEED: seed} for cell in listed for seed in seeds]
+    top.finish()
+    return Experiment(name, scenario, tuple(cells), fixed, on)
+
+
+def load_experiment(path: Path) -> Experiment:
+    """An experiment file; a scenario file it names is found relative to it."""
+    experiment = experiment_from_dict(read_toml(path, ExperimentError), str(path), path.stem)
+    beside = path.parent / experiment.scenario
+    if not Path(experiment.scenario).exists() and beside.is_file():
+        experiment = Experiment(
+            experiment.name, str(beside), experiment.cells, experiment.fixed, experiment.on
+        )
+    return experiment
+
+
+def format_value(value: Any) -> str:
+    """A value as it appears in a cell's folder name: 1.5, 9, true, ccw, [1,2]."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (int, str)):
+        return str(value)
+    return json.dumps(value, separators=(",", ":"))
+
+
+def short_names(fields: Sequence[str]) -> dict[str, str]:
+    """Each field by its last part (``control.tau_chain`` -> ``tau_chain``) where that is
+    unique among ``fields``, else by its whole path."""
+    last = [f.rsplit(".", 1)[-1] for f in fields]
+    return {f: (s if last.count(s) == 1 else f) for f, s in zip(fields, last, strict=True)}
+
+
+def cell_name(values: Mapping[str, Any], names: Mapping[str, str]) -> str:
+    """``tau_chain=1.5,n=9,seed=1``: a folder name (no path separators) for a cell."""
+    parts = [f"{names[f]}={format_value(values[f])}" for f in names if f in values]
+    return ",".join(parts).replace("/", "_").replace(" ", "")
+
+
+def fault_rule(values: Mapping[str, Any], on: str) -> dict[str, Any]:
+    """The fault plan (TOML form) of the fault fields among ``values``: one rule on ``on``."""
+    rule = {k: v for k, v in values.items() if k in FAULT_FIELDS and v}
+    return {"rules": [{"on": on, **rule}]} if rule else {}
+
+
+def cell_scenario(base: Scenario, experiment: Experiment, values: Mapping[str, Any]) -> Scenario:
+    """The scenario one cell runs: ``base`` with the fixed values and the cell's own set."""
+    merged = {**experiment.fixed, **values}
+    source = f"cell {cell_name(values, {k: k for k in values})}"
+    fields = {k: v for k, v in merged.items() if k not in FAULT_FIELDS and k != SEED}
+    scenario = with_overrides(base, fields, source)
+    plan = plan_from_dict(fault_rule(merged, experiment.on), source)
+    seed = merged.get(SEED)
+    if seed is not None:
+        plan = plan.merged(FaultPlan(seed=seed))
+    return scenario.with_faults(plan, source)
+
+
+def plan_cells(experiment: Experiment) -> list[PlannedCell]:
+    """Every cell's scenario, checked before anything starts; a bad value names its cell."""
+    base = load_scenario(experiment.scenario)
+    names = short_names(experiment.fields)
+    planned: dict[str, PlannedCell] = {}
+    for values in experiment.cells:
+        name = cell_name(values, names)
+        if name in planned:
+            raise ExperimentError(f"experiment {experiment.name}: cell {name} is listed twice")
+        scenario = cell_scenario(base, experiment, values)
+        digest = hashlib.sha256(scenario.to_json().encode()).hexdigest()
+        planned[name] = PlannedCell(name, values, scenario, digest)
+    return list(planned.values())
+
+
+# -- one row per run (pure) -------------------------------------------------------------------
+
+
+def result_row(
+    cell: PlannedCell, names: Mapping[str, str], report: Mapping[str, Any], mcap: str
+) -> Row:
+    """A run's row of results.csv from its ``swarm analyze --json`` report (plus wall_s)."""
+    return {
+        "cell": cell.name,
+        **cell_values(cell, names),
+        "converged": bool(report["converged"]),
+        "convergence_time_s": report["convergence_time_s"],
+        "paper_error_m": report.get("paper", {}).get("max_error_rotated_m"),
+        "eq20_error_m": report["predicted"]["max_error_m"],
+        "min_pair_distance_m": report["min_pair_distance_m"],
+        "held_commands": report["missed_commands"],
+        "faults_injected": sum(sum(per.values()) for per in report["faults_injected"].values()),
+        "wall_s": report.get("wall_s"),
+        "mcap": mcap,
+        "run": report.get("run", ""),
+        "failed": "",
+    }
+
+
+def failed_row(cell: PlannedCell, names: Mapping[str, str], why: str) -> Row:
+    empty: Row = dict.fromkeys(RESULT_COLUMNS[1:])
+    empty["converged"] = False
+    return {"cell": cell.name, **cell_values(cell, names), **empty, "failed": why}
+
+
+def setting_columns(experiment: Experiment) -> list[str]:
+    """The columns that name a setting: every field's column but the seed's."""
+    names = short_names(experiment.fields)
+    return [names[f] for f in experiment.fields if f != SEED]
+
+
+def cell_values(cell: PlannedCell, names: Mapping[str, str]) -> Row:
+    return {names[f]: cell.values.get(f) for f in names}
+
+
+def summarize(rows: Sequence[Row], group_by: Sequence[str]) -> list[Row]:
+    """One row per setting of ``group_by`` (every field but the seed): how many runs
+    converged, mean and worst error to the paper's arc (eq. 20's where the paper's does not
+    apply), the closest pair."""
+    out = []
+    keyed = sorted({tuple(r[k] for k in group_by) for r in rows}, key=lambda k: tuple(map(str, k)))
+    for key in keyed:
+        group = [r for r in rows if tuple(r[k] for k in group_by) == key]
+        errors = [e for e in map(_error_m, group) if e is not None]
+        pairs = [r["min_pair_distance_m"] for r in group if r["min_pair_distance_m"] is not None]
+        out.append(
             {
-                "drop": drop,
-                "delay_ms": delay,
+                **dict(zip(group_by, key, strict=True)),
                 "runs": len(group),
-                "converged": sum(c.converged for c in group),
+                "converged": sum(bool(r["converged"]) for r in group),
                 "mean_error_m": round(float(np.mean(errors)), 4) if errors else None,
                 "max_error_m": round(float(np.max(errors)), 4) if errors else None,
                 "min_pair_m": round(float(np.min(pairs)), 4) if pairs else None,
-                "diverged": sum(c.error_m is not None and c.error_m > DIVERGED_M for c in group),
-                "failed": sum(bool(c.failed) for c in group),
+                "diverged": sum(e > DIVERGED_M for e in errors),
+                "failed": sum(bool(r["failed"]) for r in group),
             }
         )
-    return rows
+    return out
 
 
-def sweep_table(rows: list[dict[str, Any]], scenario: str, on: str) -> Table:
-    """The summary rows as a terminal table (errors after the best rotation about TARGET)."""
+def _error_m(row: Row) -> float | None:
+    value = row["paper_error_m"] if row["paper_error_m"] is not None else row["eq20_error_m"]
+    return None if value is None else float(value)
+
+
+def summary_table(rows: Sequence[Row], group_by: Sequence[str], title: str) -> Table:
+    """The summary rows as a terminal table."""
     table = Table(
-        "drop",
-        "delay each way (ms)",
+        *group_by,
         "converged",
         "diverged",
         "mean error (m)",
         "worst error (m)",
         "closest pair (m)",
-        title=f"{scenario}: outcome against loss and delay on {on} "
-        "(error after the best rotation about TARGET)",
+        title=title,
     )
 
     def error(value: float | None) -> str:
@@ -127,12 +334,209 @@ def sweep_table(rows: list[dict[str, Any]], scenario: str, on: str) -> Table:
 
     for row in rows:
         table.add_row(
-            f"{row['drop']:g}",
-            f"{row['delay_ms']:g}",
+            *(format_value(row[k]) for k in group_by),
             f"{row['converged']}/{row['runs']}",
             f"{row['diverged']}/{row['runs']}",
             error(row["mean_error_m"]),
             error(row["max_error_m"]),
-            str(row["min_pair_m"]),
+            "-" if row["min_pair_m"] is None else f"{row['min_pair_m']:.4f}",
         )
     return table
+
+
+# -- on disk ----------------------------------------------------------------------------------
+
+
+def stored_row(folder: Path, cell: PlannedCell) -> Row | None:
+    """The cell's result from an earlier run of the experiment, if it is there, completed and
+    for the same scenario and plan."""
+    try:
+        stored = json.loads((folder / cell.name / RESULT_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(stored, dict) or stored.get("fingerprint") != cell.fingerprint:
+        return None
+    row = stored.get("row")
+    return row if isinstance(row, dict) and not row.get("failed") else None
+
+
+def store_row(folder: Path, cell: PlannedCell, row: Row) -> None:
+    """Written last and atomically: a cell with this file is done."""
+    path = folder / cell.name / RESULT_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scratch = path.with_suffix(".tmp")
+    scratch.write_text(
+        json.dumps({"fingerprint": cell.fingerprint, "row": row}, indent=2), encoding="utf-8"
+    )
+    scratch.replace(path)
+
+
+def write_results(folder: Path, rows: Sequence[Row]) -> list[Path]:
+    """results.csv (and results.parquet where pyarrow is installed): one row per run."""
+    folder.mkdir(parents=True, exist_ok=True)
+    columns = list(dict.fromkeys(k for row in rows for k in row))
+    path = folder / RESULTS_CSV
+    scratch = path.with_suffix(".tmp")
+    with scratch.open("w", newline="", encoding="utf-8") as out:
+        writer = csv.DictWriter(out, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    scratch.replace(path)
+    written = [path]
+    try:
+        pa = importlib.import_module("pyarrow")
+        parquet = importlib.import_module("pyarrow.parquet")
+    except ImportError:
+        return written
+    try:
+        table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows])
+    except (ValueError, TypeError):  # a column mixing kinds (ccw, 2.0): the CSV has it
+        (folder / RESULTS_PARQUET).unlink(missing_ok=True)
+        return written
+    parquet.write_table(table, folder / RESULTS_PARQUET)
+    return [*written, folder / RESULTS_PARQUET]
+
+
+# -- running ----------------------------------------------------------------------------------
+
+
+@dataclass
+class Outcome:
+    rows: list[Row]
+    """Every cell done so far (also those of an earlier, interrupted run), in cell order."""
+    ran: int
+    """Cells run this time (not found on disk)."""
+    total: int
+    interrupted: bool
+    results: list[Path]
+
+
+ProgressFn = Callable[[int, int], None]
+"""Called with (cells done, total) at the start and after every cell."""
+
+
+def run_cell(
+    folder: Path, cell: PlannedCell, names: Mapping[str, str], cancel: threading.Event
+) -> Row | None:
+    """Run one cell in its own folder (cleared of an unfinished attempt); None if cancelled."""
+    where = folder / cell.name
+    shutil.rmtree(where, ignore_errors=True)
+    where.mkdir(parents=True)
+    mcap = Path(cell.name) / f"{cell.scenario.name}.mcap"
+    try:
+        report = run_scenario(cell.scenario, workdir=where, record=folder / mcap, cancel=cancel)
+    except KeyboardInterrupt:
+        return None
+    except (RunFailed, SwarmError) as exc:
+        row = failed_row(cell, names, str(exc).splitlines()[0])
+    else:
+        row = result_row(cell, names, report, str(mcap))
+    store_row(folder, cell, row)
+    return row
+
+
+def run_experiment(
+    experiment: Experiment,
+    folder: Path,
+    *,
+    jobs: int = 1,
+    on_progress: ProgressFn | None = None,
+    on_row: Callable[[Row], None] | None = None,
+) -> Outcome:
+    """Run every cell not already done, ``jobs`` at a time, each as real processes; Ctrl-C or
+    SIGTERM stops the running cells (their folders are cleared on the next run) and returns
+    what is done. results.csv is rewritten after every cell."""
+    if jobs < 1:
+        raise ExperimentError(f"--jobs {jobs}: must be at least 1")
+    cells = plan_cells(experiment)
+    names = short_names(experiment.fields)
+    done = {c.name: row for c in cells if (row := stored_row(folder, c)) is not None}
+    already = len(done)
+
+    def record(cell: PlannedCell, row: Row) -> None:
+        done[cell.name] = row
+        write_results(folder, [done[c.name] for c in cells if c.name in done])
+        if on_row:
+            on_row(row)
+        if on_progress:
+            on_progress(len(done), len(cells))
+
+    if on_progress:
+        on_progress(len(done), len(cells))
+    interrupted = _run_in_pool(
+        [c for c in cells if c.name not in done], folder, names, jobs, record
+    )
+    rows = [done[c.name] for c in cells if c.name in done]
+    results = write_results(folder, rows) if rows else []
+    return Outcome(rows, len(done) - already, len(cells), interrupted, results)
+
+
+def _run_in_pool(
+    todo: Sequence[PlannedCell],
+    folder: Path,
+    names: Mapping[str, str],
+    jobs: int,
+    record: Callable[[PlannedCell, Row], None],
+) -> bool:
+    """Run ``todo``, ``jobs`` at a time, calling ``record`` (in this thread) for each cell
+    done; True if interrupted (the running cells are stopped before this returns)."""
+    cancel = threading.Event()
+    interrupted = False
+    with _sigterm_as_interrupt(), ThreadPoolExecutor(max_workers=jobs) as pool:
+        pending: dict[Future[Row | None], PlannedCell] = {
+            pool.submit(run_cell, folder, c, names, cancel): c for c in todo
+        }
+        try:
+            while pending:
+                finished, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    row = future.result()
+                    cell = pending.pop(future)
+                    if row is not None:
+                        record(cell, row)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            cancel.set()  # also when a cell raised: no run outlives the experiment
+            for future in pending:
+                future.cancel()
+    # a cell may have finished while the others were being stopped
+    for future, cell in pending.items():
+        if future.done() and not future.cancelled() and future.exception() is None:
+            row = future.result()
+            if row is not None:
+                record(cell, row)
+    return interrupted
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM stops the experiment as Ctrl-C does (main thread only, where signals land)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handle(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handle)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def sweep_experiment(
+    scenario: str,
+    grid: Mapping[str, Sequence[Any]],
+    seeds: Sequence[int],
+    *,
+    fixed: Mapping[str, Any] | None = None,
+    on: str = "robot/**",
+    name: str = "sweep",
+) -> Experiment:
+    """The experiment behind ``swarm sweep``: a grid over the given fields, every seed."""
+    for path, values in grid.items():
+        if not values:
+            raise ExperimentError(f"sweep: {path}: no values")
+    return Experiment(name, scenario, tuple(grid_cells(grid, seeds)), dict(fixed or {}), on)

@@ -15,12 +15,14 @@ test fails or is interrupted.
 from __future__ import annotations
 
 import tempfile
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from swarm.analysis.check import analyze
 from swarm.errors import LaunchError
-from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.launch.supervisor import RunResult, Supervisor, make_spec, run_swarm
 from swarm.logs.runlog import read_run
 from swarm.protocol.faults import FaultPlan, load_plan, plan_from_dict
 from swarm.protocol.scenario import Scenario, load_scenario
@@ -54,11 +56,15 @@ def run_scenario(
     realtime: bool = False,
     restart: str = "never",
     workdir: str | Path | None = None,
+    record: str | Path | None = None,
+    cancel: threading.Event | None = None,
 ) -> dict[str, Any]:
     """Run to the end as separate processes over Zenoh and return the analysis report.
 
+    ``record`` is where the MCAP goes (default: ``workdir/runs/<run>/<scenario>.mcap``);
+    setting ``cancel`` (from another thread) stops the run as Ctrl-C does.
     Raises RunFailed if a child died (and no restart was planned), SwarmError subclasses for
-    a bad scenario or plan (before anything starts).
+    a bad scenario or plan (before anything starts), KeyboardInterrupt when interrupted.
     """
     chosen = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if n is not None:
@@ -71,13 +77,23 @@ def run_scenario(
     chosen = chosen.with_faults(plan)
     with tempfile.TemporaryDirectory(prefix="swarm-run-") as scratch:
         base = Path(workdir) if workdir is not None else Path(scratch)
-        spec = make_spec(chosen, None, base / "runs", realtime=realtime, restart=restart)
-        result = run_swarm(spec)
+        record_path = Path(record) if record is not None else None
+        spec = make_spec(chosen, record_path, base / "runs", realtime=realtime, restart=restart)
+        result = run_swarm(spec, monitor=_stop_when_set(cancel) if cancel else None)
         if result.interrupted:
             raise KeyboardInterrupt  # Ctrl-C or SIGTERM stops the caller too, not just this run
         if not result.completed:
             raise RunFailed(result)
         report = analyze(read_run(result.record_paths))
-    report["record_paths"] = [str(p) for p in result.record_paths] if workdir else []
+    kept = workdir is not None or record is not None
+    report["record_paths"] = [str(p) for p in result.record_paths] if kept else []
     report["wall_s"] = round(result.wall_s, 3)
     return report
+
+
+def _stop_when_set(cancel: threading.Event) -> Callable[[Supervisor], None]:
+    def check(_: Supervisor) -> None:
+        if cancel.is_set():
+            raise KeyboardInterrupt  # run_swarm stops its children and finishes the log
+
+    return check

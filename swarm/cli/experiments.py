@@ -1,70 +1,202 @@
-"""Batches of runs: ``sweep`` (outcome against faults) and ``bench`` (the runtime's speed)."""
+"""Batches of runs: ``sweep`` and ``experiment`` (outcome against any parameter) and ``bench``
+(the runtime's speed)."""
 
 from __future__ import annotations
 
 import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from swarm.cli.common import console, err, fail, floats
 
 if TYPE_CHECKING:
-    from swarm.sweep import Cell
+    from swarm.sweep import Experiment, Row
 
 app = typer.Typer()
+
+Jobs = Annotated[
+    int | None,
+    typer.Option(
+        "--jobs", "-j", metavar="N", help="Cells run at once [default: half the cores, at least 1]."
+    ),
+]
+Json = Annotated[bool, typer.Option("--json", help="Print JSON on stdout, no progress bar.")]
+
+
+def _split(option: str, text: str) -> tuple[str, str]:
+    field, sep, value = text.partition("=")
+    if not sep or not field.strip() or not value.strip():
+        raise fail(f"{option} {text!r}: expected FIELD=VALUE, e.g. control.tau_chain=2")
+    return field.strip(), value
 
 
 @app.command()
 def sweep(
     scenario: Annotated[str, typer.Option("--scenario", "-s")] = "fig7",
     drops: Annotated[
-        str, typer.Option("--drop", help="Drop probabilities, comma-separated.")
-    ] = "0,0.2,0.4,0.6",
+        str | None,
+        typer.Option(
+            "--drop",
+            metavar="P,...",
+            help="Drop probabilities, comma-separated [default: 0,0.2,0.4,0.6 without --grid].",
+        ),
+    ] = None,
     delays: Annotated[
-        str, typer.Option("--delay", help="Delays in ms, comma-separated.")
-    ] = "0,50,100,150",
-    seeds: Annotated[str, typer.Option(help="Seeds, comma-separated.")] = "1,2",
+        str | None,
+        typer.Option(
+            "--delay",
+            metavar="MS,...",
+            help="Delays in ms, comma-separated [default: 0,50,100,150 without --grid].",
+        ),
+    ] = None,
+    grid: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--grid",
+            metavar="FIELD=V1,V2",
+            help="Vary any scenario field (control.tau_chain, n, body.sensing_range_m...) or "
+            "fault setting; repeat for more.",
+        ),
+    ] = None,
+    fixed: Annotated[
+        list[str] | None,
+        typer.Option("--set", metavar="FIELD=VALUE", help="Set a field in every cell; repeat."),
+    ] = None,
+    seeds: Annotated[str, typer.Option(metavar="N,...", help="Seeds, comma-separated.")] = "1,2",
     on: Annotated[str, typer.Option(help="Keys the faults act on.")] = "robot/**",
     duration: Annotated[float | None, typer.Option(help="Simulated seconds per run.")] = None,
-    runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs/sweep"),
-    as_json: Annotated[bool, typer.Option("--json")] = False,
+    runs_dir: Annotated[
+        Path, typer.Option(help="The sweep's folder: a folder per cell, results.csv.")
+    ] = Path("runs/sweep"),
+    jobs: Jobs = None,
+    as_json: Json = False,
 ) -> None:
-    """Run a grid of drop rate x delay across seeds; print the outcome of each setting."""
-    from swarm.errors import SwarmError
-    from swarm.sweep import run_sweep, summarize, sweep_table
+    """Run a grid (drop rate x delay by default, or any fields with --grid) across seeds;
+    print the outcome of each setting. Run it again to resume: done cells are kept."""
+    from swarm.protocol.scenario import parse_value, parse_values
+    from swarm.sweep import sweep_experiment
 
+    axes: dict[str, list[Any]] = {}
+    if drops is not None or not grid:
+        axes["drop"] = floats(drops or "0,0.2,0.4,0.6", "--drop")
+    if delays is not None or not grid:
+        axes["delay_ms"] = floats(delays or "0,50,100,150", "--delay")
+    for text in grid or []:
+        field, values = _split("--grid", text)
+        axes[field] = parse_values(values)
+    settings = dict(_split("--set", text) for text in fixed or [])
+    set_values = {k: parse_value(v) for k, v in settings.items()}
+    if duration is not None:
+        set_values["duration_s"] = duration
     seed_list = [int(v) for v in floats(seeds, "--seeds")]
+    experiment = _or_fail(
+        lambda: sweep_experiment(scenario, axes, seed_list, fixed=set_values, on=on)
+    )
+    _run(experiment, runs_dir, jobs, as_json, summary_json=True)
 
-    def progress(cell: Cell) -> None:
-        if not as_json:
-            state = "failed" if cell.failed else ("converged" if cell.converged else "no")
-            err.print(
-                f"drop {cell.drop:g} delay {cell.delay_ms:g} ms seed {cell.seed}: {state}, "
-                f"error {cell.error_m} m, closest pair {cell.min_pair_m} m",
-                highlight=False,
-            )
+
+@app.command()
+def experiment(
+    file: Annotated[Path, typer.Argument(metavar="FILE.toml", help="The experiment file.")],
+    runs_dir: Annotated[
+        Path, typer.Option(help="Where the experiment's folder (named after it) goes.")
+    ] = Path("runs"),
+    jobs: Jobs = None,
+    as_json: Json = False,
+) -> None:
+    """Run an experiment file: a grid or a list of cells over any scenario field, fault
+    setting, n and seed (see docs in swarm/sweep.py). Run it again to resume."""
+    from swarm.sweep import load_experiment
+
+    chosen = _or_fail(lambda: load_experiment(file))
+    _run(chosen, runs_dir / chosen.name, jobs, as_json, summary_json=False)
+
+
+def _or_fail(build: Any) -> Any:
+    from swarm.errors import SwarmError
 
     try:
-        cells = run_sweep(
-            scenario,
-            floats(drops, "--drop"),
-            floats(delays, "--delay"),
-            seed_list,
-            on=on,
-            duration_s=duration,
-            workdir=runs_dir,
-            on_cell=progress,
-        )
+        return build()
     except SwarmError as exc:
         raise fail(str(exc)) from None
-    rows = summarize(cells)
+
+
+def _run(
+    experiment: Experiment, folder: Path, jobs: int | None, as_json: bool, summary_json: bool
+) -> None:
+    """Run with a progress bar on stderr; print the summary (or JSON), exit 130 if interrupted."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TaskID,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from swarm.sweep import default_jobs, run_experiment, setting_columns, summarize, summary_table
+
+    progress = Progress(
+        TextColumn("cells"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("left"),
+        TimeRemainingColumn(),
+        console=err,
+        disable=as_json,
+    )
+    task: list[TaskID] = []
+
+    def on_progress(done: int, total: int) -> None:
+        if not task:  # cells already on disk are not counted in the speed estimate
+            task.append(progress.add_task("cells", total=total, completed=done))
+        progress.update(task[0], completed=done)
+
+    def on_row(row: Row) -> None:
+        state = (
+            f"failed: {row['failed']}"
+            if row["failed"]
+            else ("converged" if row["converged"] else "not converged")
+        )
+        progress.console.print(f"{row['cell']}: {state}", highlight=False)
+
+    with progress:
+        outcome = _or_fail(
+            lambda: run_experiment(
+                experiment,
+                folder,
+                jobs=jobs if jobs is not None else default_jobs(),
+                on_progress=on_progress,
+                on_row=on_row,
+            )
+        )
+    if outcome.interrupted:
+        raise fail(
+            f"interrupted: {len(outcome.rows)} of {outcome.total} cells done "
+            f"(in {folder / 'results.csv'}); run the same command again to resume",
+            130,
+        )
+    group_by = setting_columns(experiment)
+    summary = summarize(outcome.rows, group_by)
     if as_json:
-        sys.stdout.write(json.dumps(rows, indent=2) + "\n")
+        data = summary if summary_json else outcome.rows
+        sys.stdout.write(json.dumps(data, indent=2) + "\n")
         return
-    console.print(sweep_table(rows, scenario, on))
+    title = (
+        f"{experiment.scenario}: outcome of each setting across seeds on {experiment.on} "
+        "(error to the paper's arc after the best rotation, else to eq. (20)'s)"
+    )
+    console.print(summary_table(summary, group_by, title))
+    err.print(
+        f"{outcome.ran} run now, {outcome.total - outcome.ran} found done; results: "
+        + ", ".join(map(str, outcome.results)),
+        highlight=False,
+    )
 
 
 @app.command()
