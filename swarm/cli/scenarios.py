@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich import box
 from rich.table import Table
 
 from swarm.cli.common import console, fail
@@ -19,19 +20,22 @@ def scenarios(
 ) -> None:
     """List the built-in scenarios (or print one as a TOML file to start from)."""
     from swarm.errors import SwarmError
-    from swarm.protocol.scenario import BUILTIN, load_scenario
+    from swarm.protocol.scenario import BUILTIN, commented_toml, load_scenario
 
     if show is not None:
         try:
-            console.print(load_scenario(show).to_toml(), markup=False, highlight=False)
+            text = commented_toml(load_scenario(show))
+            console.print(text, markup=False, highlight=False, soft_wrap=True, end="")
         except SwarmError as exc:
             raise fail(str(exc)) from None
         return
-    table = Table("name", "n", "heading", "formation", "TARGET", "obstacles", "description")
+    # No borders and the description last, taking what width is left: fits 80 columns.
+    table = Table(box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False, collapse_padding=True)
+    for column in ("name", "n", "heading", "formation", "TARGET (m)", "obst."):
+        table.add_column(column, no_wrap=True)
+    table.add_column("description")
     for s in BUILTIN.values():
-        target = f"({s.target.x:g}, {s.target.y:g})"
-        if s.target.vx_mps or s.target.vy_mps:
-            target += f" v=({s.target.vx_mps:g}, {s.target.vy_mps:g})"
+        target = f"({s.target.x:g}, {s.target.y:g})"  # its velocity is in the description
         table.add_row(
             s.name,
             str(s.n),

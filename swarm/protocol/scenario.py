@@ -516,3 +516,114 @@ def parse_values(text: str) -> list[Any]:
     except tomllib.TOMLDecodeError:
         values = [parse_value(v) for v in text.split(",") if v.strip()]
     return values
+
+
+# -- a scenario as a file to read and edit -----------------------------------------------------
+
+FIELD_NOTES = {
+    "dt_s": "simulation step, s",
+    "duration_s": "simulated time of the run, s",
+    "command_timeout_s": "lockstep: wait (wall s), then hold the last command",
+    "command_hold_s": "stop a robot on a command older than this, sim s",
+    "observation_timeout_s": "real time: stop after no observation this long, s",
+    "obstacles": "none; add [[obstacles]] tables: x, y, radius_m (m)",
+    "target.x": "m",
+    "target.y": "m",
+    "target.vx_mps": "velocity, m/s",
+    "target.vy_mps": "m/s",
+    "obstacles.x": "centre, m",
+    "obstacles.y": "m",
+    "obstacles.radius_m": "m",
+    "control.tau_chain": "chain attraction tau_ij, 1/s",
+    "control.tau_target": "TARGET attraction tau, 1/s",
+    "control.delta": "repulsion coefficient delta, 1/s",
+    "control.repulsion_distance_m": "repulsion distance D, m",
+    "control.formation_norm": "|d| of reactive formation vectors, m/s",
+    "control.formation": f"{' or '.join(FORMATION_RULES)}",
+    "control.heading": f"{', '.join(HEADING_POLICIES)}",
+    "control.omega_rad_s": "omega of ccw, cw and osc, rad/s",
+    "control.osc_gain": "k of osc, 1/s",
+    "control.osc_center_rad": "theta_0 of osc, rad",
+    "control.osc_amplitude_rad": "A_0 of osc, rad",
+    "control.osc_decay_gain": "g of osc_decay, A = min(pi, g |v~|), rad s/m",
+    "body.wheel_radius_m": "R, m",
+    "body.half_wheelbase_m": "W, half the wheel distance, m",
+    "body.radius_m": "drawn only, m",
+    "body.sensing_range_m": "robots this close sense each other, m",
+}
+"""What each field of the TOML form means, with its unit (docs/MODEL.md has the equations)."""
+
+TABLE_NOTES = {
+    "target": "TARGET, static frame",
+    "robots": "starts, static frame; or n, line_y, theta: a line 0.5 m apart",
+    "obstacles": "a disc obstacle, static frame",
+    "control": "the law: eq. (1)'s gains, formation and heading (docs/MODEL.md §2)",
+    "body": "geometry and sensing; R and W cancel out of the motion",
+    "faults": "the fault plan (README: Fault injection)",
+}
+ROW_NOTES = {
+    "robots.start": "per robot: [x (m), y (m), theta (rad)]",
+    "control.fixed_formation_vectors": "per robot: [x, y] (m/s), static frame",
+}
+NOTE_COLUMN = 34
+
+
+def commented_toml(scenario: Scenario) -> str:
+    """The scenario as a TOML file for a person: every field with its meaning and unit, one
+    robot per line. Loads back to the same scenario."""
+    data = scenario.to_dict()
+    lines = [f"# {scenario.name}: {scenario.description}", "# swarm up --scenario THIS_FILE.toml"]
+    lines += ["", *_commented_fields(_scalars(data), "")]
+    for key, value in data.items():
+        if key == "faults":
+            lines += ["", f"# {TABLE_NOTES['faults']}", tomli_w.dumps({"faults": value}).strip()]
+        elif isinstance(value, dict):
+            lines += ["", *_note_line(TABLE_NOTES.get(key)), f"[{key}]"]
+            lines += _commented_fields(value, key)
+        elif isinstance(value, list) and all(isinstance(item, dict) for item in value):
+            for item in value:
+                lines += ["", *_note_line(TABLE_NOTES.get(key)), f"[[{key}]]"]
+                lines += _commented_fields(item, key)
+    return "\n".join(lines) + "\n"
+
+
+def _scalars(table: Mapping[str, Any]) -> dict[str, Any]:
+    return {
+        k: v
+        for k, v in table.items()
+        if not isinstance(v, dict)
+        and not (isinstance(v, list) and v and all(isinstance(i, dict) for i in v))
+    }
+
+
+def _commented_fields(table: Mapping[str, Any], where: str) -> list[str]:
+    lines = []
+    for key, value in _scalars(table).items():
+        path = f"{where}.{key}" if where else key
+        rows = isinstance(value, list) and value and all(isinstance(v, list) for v in value)
+        if rows:  # one robot per line
+            lines += [*_note_line(ROW_NOTES.get(path)), f"{key} = ["]
+            lines += [
+                _noted(f"    {toml_inline(row)},", f"R{k}") for k, row in enumerate(value, start=1)
+            ]
+            lines.append("]")
+        else:
+            lines.append(_noted(f"{key} = {toml_inline(value)}", FIELD_NOTES.get(path)))
+    return lines
+
+
+def _note_line(note: str | None) -> list[str]:
+    return [f"# {note}"] if note else []
+
+
+def _noted(text: str, note: str | None) -> str:
+    return f"{text.ljust(NOTE_COLUMN - 1)} # {note}" if note else text
+
+
+def toml_inline(value: Any) -> str:
+    """One TOML value on one line (arrays and tables inline)."""
+    if isinstance(value, list):
+        return "[" + ", ".join(toml_inline(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {toml_inline(v)}" for k, v in value.items()) + " }"
+    return tomli_w.dumps({"v": value})[4:].strip()

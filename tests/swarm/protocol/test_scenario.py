@@ -8,14 +8,17 @@ import tomllib
 import pytest
 
 from swarm.errors import ScenarioError
+from swarm.protocol.faults import plan_from_dict
 from swarm.protocol.scenario import (
     BUILTIN,
     Obstacle,
     Target,
+    commented_toml,
     load_scenario,
     parse_value,
     parse_values,
     scenario_from_dict,
+    scenario_from_toml,
     with_overrides,
 )
 
@@ -291,3 +294,21 @@ def test_parse_values_from_the_command_line(text, values):
 def test_parse_value_keeps_text_that_is_no_toml():
     assert parse_value("osc_decay") == "osc_decay"
     assert parse_value("0.25") == 0.25
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_commented_toml_loads_back_and_has_one_robot_per_line(name):
+    scenario = BUILTIN[name]
+    text = commented_toml(scenario)
+    assert scenario_from_toml(text, "commented") == scenario
+    lines = text.splitlines()
+    robot_lines = [line for line in lines if line.rstrip().endswith(("# R1", "# R8"))]
+    assert len(robot_lines) >= 2
+    assert "tau_chain = 4.0                   # chain attraction tau_ij, 1/s" in lines
+    assert "sensing_range_m = 1.0             # robots this close sense each other, m" in lines
+
+
+def test_commented_toml_keeps_a_fault_plan():
+    plan = {"seed": 3, "rules": [{"on": "robot/*/cmd", "drop": 0.1, "delay_ms": 20.0}]}
+    scenario = BUILTIN["fig7"].with_faults(plan_from_dict(plan, "plan"))
+    assert scenario_from_toml(commented_toml(scenario), "commented") == scenario
