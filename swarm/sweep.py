@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rich import box
 from rich.table import Table
 
 from swarm.errors import ExperimentError, SwarmError
@@ -323,10 +324,15 @@ def summary_table(rows: Sequence[Row], group_by: Sequence[str], title: str) -> T
         *group_by,
         "converged",
         "diverged",
-        "mean error (m)",
-        "worst error (m)",
-        "closest pair (m)",
+        "mean err (m)",
+        "worst err (m)",
+        "closest (m)",
         title=title,
+        caption="error: to the paper's arc (best rotation), else eq. (20)'s",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        pad_edge=False,
+        collapse_padding=True,
     )
 
     def error(value: float | None) -> str:

@@ -163,7 +163,8 @@ def _run(
             if row["failed"]
             else ("converged" if row["converged"] else "not converged")
         )
-        progress.console.print(f"{row['cell']}: {state}", highlight=False)
+        if not as_json:
+            progress.console.print(f"{row['cell']}: {state}", highlight=False)
 
     with progress:
         outcome = _or_fail(
@@ -176,9 +177,10 @@ def _run(
             )
         )
     if outcome.interrupted:
+        where = f" (in {outcome.results[0]})" if outcome.results else ""
         raise fail(
-            f"interrupted: {len(outcome.rows)} of {outcome.total} cells done "
-            f"(in {folder / 'results.csv'}); run the same command again to resume",
+            f"interrupted: {len(outcome.rows)} of {outcome.total} cells done{where}; "
+            "run the same command again to resume",
             130,
         )
     group_by = setting_columns(experiment)
@@ -187,10 +189,7 @@ def _run(
         data = summary if summary_json else outcome.rows
         sys.stdout.write(json.dumps(data, indent=2) + "\n")
         return
-    title = (
-        f"{experiment.scenario}: outcome of each setting across seeds on {experiment.on} "
-        "(error to the paper's arc after the best rotation, else to eq. (20)'s)"
-    )
+    title = f"{experiment.scenario}, faults on {experiment.on}: {outcome.total} runs"
     console.print(summary_table(summary, group_by, title))
     err.print(
         f"{outcome.ran} run now, {outcome.total - outcome.ran} found done; results: "

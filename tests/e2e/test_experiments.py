@@ -123,3 +123,31 @@ def test_sweep_interrupted_and_resumed_matches_analyze(folder: Path) -> None:
         assert row.held_commands == report["missed_commands"]
         assert row.faults_injected == 0 == len(report["faults_injected"])
         assert row.wall_s > 0
+
+
+def test_experiment_file_with_a_fault_cell(tmp_path: Path) -> None:
+    """``swarm experiment FILE.toml --json``: a list of cells, one with loss on the commands."""
+    path = tmp_path / "loss.toml"
+    path.write_text(
+        'scenario = "fig7"\non = "robot/*/cmd"\nseeds = [3]\n[set]\nduration_s = 2.0\n'
+        "[[cells]]\ndrop = 0.0\n[[cells]]\ndrop = 0.3\n"
+    )
+    folder = tmp_path / "runs" / "loss"
+    process = swarm_process("experiment", str(path), "--runs-dir", str(tmp_path / "runs"), "--json")
+    try:
+        out, errors = stop(process)
+        assert process.returncode == 0, errors
+        assert errors == ""  # --json: no progress bar, no lines
+        clean, lossy = json.loads(out)
+        assert (clean["cell"], lossy["cell"]) == ("drop=0,seed=3", "drop=0.3,seed=3")
+        assert clean["faults_injected"] == 0
+        report = analyze_json(folder / lossy["mcap"])
+        dropped = report["faults_injected"]["drop"]["cmd"]
+        assert lossy["faults_injected"] == dropped > 0
+        assert results_frame(folder / "results.parquet").cell.tolist() == [
+            clean["cell"],
+            lossy["cell"],
+        ]
+    finally:
+        for run in runs_of(folder):
+            kill_run(run)

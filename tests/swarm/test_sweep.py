@@ -203,3 +203,10 @@ def test_the_docstring_example_is_a_valid_experiment() -> None:
     text = "\n".join(line[4:] for line in example.splitlines())
     experiment = experiment_from_dict(tomllib.loads(text), "doc", "doc")
     assert isinstance(experiment, Experiment) and len(plan_cells(experiment)) == 8
+
+
+def test_the_readme_example_is_a_valid_experiment() -> None:
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
+    text = readme.split("# gains.toml\n", 1)[1].split("```", 1)[0]
+    experiment = experiment_from_dict(tomllib.loads(text), "README", "x")
+    assert experiment.name == "gains" and len(plan_cells(experiment)) == 8
