@@ -341,7 +341,8 @@ def summary_table(rows: Sequence[Row], group_by: Sequence[str], title: str) -> T
     for row in rows:
         table.add_row(
             *(format_value(row[k]) for k in group_by),
-            f"{row['converged']}/{row['runs']}",
+            f"{row['converged']}/{row['runs']}"
+            + (f" ({row['failed']} failed)" if row["failed"] else ""),
             f"{row['diverged']}/{row['runs']}",
             error(row["mean_error_m"]),
             error(row["max_error_m"]),

@@ -3,6 +3,7 @@ checked against each cell's own ``swarm analyze --json``."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import signal
@@ -144,10 +145,12 @@ def test_experiment_file_with_a_fault_cell(tmp_path: Path) -> None:
         report = analyze_json(folder / lossy["mcap"])
         dropped = report["faults_injected"]["drop"]["cmd"]
         assert lossy["faults_injected"] == dropped > 0
-        assert results_frame(folder / "results.parquet").cell.tolist() == [
-            clean["cell"],
-            lossy["cell"],
-        ]
+        table = results_frame(folder).cell.tolist()
+        assert table == [clean["cell"], lossy["cell"]]
+        if importlib.util.find_spec("pyarrow") is not None:
+            assert results_frame(folder / "results.parquet").cell.tolist() == table
+        else:
+            assert not (folder / "results.parquet").exists()
     finally:
         for run in runs_of(folder):
             kill_run(run)
