@@ -418,20 +418,32 @@ class Outcome:
     results: list[Path]
 
 
-ProgressFn = Callable[[int, int], None]
-"""Called with (cells done, total) at the start and after every cell."""
+ProgressFn = Callable[[float, int], None]
+"""Called with (cells done, total) at the start and while cells run; a running cell counts
+by the share of its simulated time done."""
 
 
 def run_cell(
-    folder: Path, cell: PlannedCell, names: Mapping[str, str], cancel: threading.Event
+    folder: Path,
+    cell: PlannedCell,
+    names: Mapping[str, str],
+    cancel: threading.Event,
+    shares: dict[str, float],
 ) -> Row | None:
-    """Run one cell in its own folder (cleared of an unfinished attempt); None if cancelled."""
+    """Run one cell in its own folder (cleared of an unfinished attempt), keeping
+    ``shares[cell.name]`` at the share of its simulated time done; None if cancelled."""
     where = folder / cell.name
     shutil.rmtree(where, ignore_errors=True)
     where.mkdir(parents=True)
     mcap = Path(cell.name) / f"{cell.scenario.name}.mcap"
+
+    def on_sim(t_s: float) -> None:
+        shares[cell.name] = min(1.0, t_s / cell.scenario.duration_s)
+
     try:
-        report = run_scenario(cell.scenario, workdir=where, record=folder / mcap, cancel=cancel)
+        report = run_scenario(
+            cell.scenario, workdir=where, record=folder / mcap, cancel=cancel, on_progress=on_sim
+        )
     except KeyboardInterrupt:
         return None
     except (RunFailed, SwarmError) as exc:
@@ -470,9 +482,13 @@ def run_experiment(
 
     if on_progress:
         on_progress(len(done), len(cells))
-    interrupted = _run_in_pool(
-        [c for c in cells if c.name not in done], folder, names, jobs, record
-    )
+
+    def running(share: float) -> None:
+        if on_progress:
+            on_progress(len(done) + share, len(cells))
+
+    todo = [c for c in cells if c.name not in done]
+    interrupted = _run_in_pool(todo, folder, names, jobs, record, running)
     rows = [done[c.name] for c in cells if c.name in done]
     results = write_results(folder, rows) if rows else []
     return Outcome(rows, len(done) - already, len(cells), interrupted, results)
@@ -484,14 +500,17 @@ def _run_in_pool(
     names: Mapping[str, str],
     jobs: int,
     record: Callable[[PlannedCell, Row], None],
+    running: Callable[[float], None],
 ) -> bool:
-    """Run ``todo``, ``jobs`` at a time, calling ``record`` (in this thread) for each cell
-    done; True if interrupted (the running cells are stopped before this returns)."""
+    """Run ``todo``, ``jobs`` at a time, calling (in this thread) ``record`` for each cell
+    done and ``running`` with the running cells' summed share done; True if interrupted (the
+    running cells are stopped before this returns)."""
     cancel = threading.Event()
+    shares: dict[str, float] = {}
     interrupted = False
     with _sigterm_as_interrupt(), ThreadPoolExecutor(max_workers=jobs) as pool:
         pending: dict[Future[Row | None], PlannedCell] = {
-            pool.submit(run_cell, folder, c, names, cancel): c for c in todo
+            pool.submit(run_cell, folder, c, names, cancel, shares): c for c in todo
         }
         try:
             while pending:
@@ -501,6 +520,8 @@ def _run_in_pool(
                     cell = pending.pop(future)
                     if row is not None:
                         record(cell, row)
+                    shares.pop(cell.name, None)  # here, so the count never goes back
+                running(sum(list(shares.values())))  # a copy: workers write while we read
         except KeyboardInterrupt:
             interrupted = True
         finally:

@@ -58,11 +58,13 @@ def run_scenario(
     workdir: str | Path | None = None,
     record: str | Path | None = None,
     cancel: threading.Event | None = None,
+    on_progress: Callable[[float], None] | None = None,
 ) -> dict[str, Any]:
     """Run to the end as separate processes over Zenoh and return the analysis report.
 
     ``record`` is where the MCAP goes (default: ``workdir/runs/<run>/<scenario>.mcap``);
-    setting ``cancel`` (from another thread) stops the run as Ctrl-C does.
+    setting ``cancel`` (from another thread) stops the run as Ctrl-C does; ``on_progress`` is
+    called with the simulated time (s) as the run goes.
     Raises RunFailed if a child died (and no restart was planned), SwarmError subclasses for
     a bad scenario or plan (before anything starts), KeyboardInterrupt when interrupted.
     """
@@ -79,7 +81,9 @@ def run_scenario(
         base = Path(workdir) if workdir is not None else Path(scratch)
         record_path = Path(record) if record is not None else None
         spec = make_spec(chosen, record_path, base / "runs", realtime=realtime, restart=restart)
-        result = run_swarm(spec, monitor=_stop_when_set(cancel) if cancel else None)
+        result = run_swarm(
+            spec, on_progress=on_progress, monitor=_stop_when_set(cancel) if cancel else None
+        )
         if result.interrupted:
             raise KeyboardInterrupt  # Ctrl-C or SIGTERM stops the caller too, not just this run
         if not result.completed:

@@ -152,9 +152,9 @@ def _run(
     )
     task: list[TaskID] = []
 
-    def on_progress(done: int, total: int) -> None:
+    def on_progress(done: float, total: int) -> None:
         if not task:  # cells already on disk are not counted in the speed estimate
-            task.append(progress.add_task("cells", total=total, completed=done))
+            task.append(progress.add_task("cells", total=total, completed=int(done)))
         progress.update(task[0], completed=done)
 
     def on_row(row: Row) -> None:
