@@ -508,12 +508,12 @@ def _run_in_pool(
     cancel = threading.Event()
     shares: dict[str, float] = {}
     interrupted = False
-    with _sigterm_as_interrupt(), ThreadPoolExecutor(max_workers=jobs) as pool:
+    with _stop_on_signals(cancel), ThreadPoolExecutor(max_workers=jobs) as pool:
         pending: dict[Future[Row | None], PlannedCell] = {
             pool.submit(run_cell, folder, c, names, cancel, shares): c for c in todo
         }
         try:
-            while pending:
+            while pending and not cancel.is_set():
                 finished, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
                 for future in finished:
                     row = future.result()
@@ -522,7 +522,8 @@ def _run_in_pool(
                         record(cell, row)
                     shares.pop(cell.name, None)  # here, so the count never goes back
                 running(sum(list(shares.values())))  # a copy: workers write while we read
-        except KeyboardInterrupt:
+            interrupted = cancel.is_set()
+        except KeyboardInterrupt:  # not in the main thread: no handler of ours
             interrupted = True
         finally:
             cancel.set()  # also when a cell raised: no run outlives the experiment
@@ -538,20 +539,23 @@ def _run_in_pool(
 
 
 @contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM stops the experiment as Ctrl-C does (main thread only, where signals land)."""
+def _stop_on_signals(stop: threading.Event) -> Iterator[None]:
+    """Ctrl-C and SIGTERM set ``stop`` (the running cells see it and stop their runs) instead
+    of raising wherever this thread happens to be, e.g. halfway through results.csv or an
+    import. Signals land in the main thread only; elsewhere Ctrl-C stays KeyboardInterrupt."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handle(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
+        stop.set()
 
-    previous = signal.signal(signal.SIGTERM, handle)
+    previous = {s: signal.signal(s, handle) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def sweep_experiment(

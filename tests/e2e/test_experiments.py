@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import os
 import signal
 import subprocess
@@ -48,6 +49,13 @@ def swarm_process(*args: str) -> subprocess.Popen[str]:
         text=True,
         start_new_session=True,
     )
+
+
+def same(cell: object, reported: object) -> bool:
+    """A value of results.csv (read by pandas: an empty cell is NaN) against the report's."""
+    if reported is None:
+        return isinstance(cell, float) and math.isnan(cell)
+    return cell == reported
 
 
 def runs_of(folder: Path) -> list[str]:
@@ -113,14 +121,12 @@ def test_sweep_interrupted_and_resumed_matches_analyze(folder: Path) -> None:
         assert report["run"] == row.run
         assert report["n"] == row.n
         assert bool(row.converged) == report["converged"]
-        assert row.convergence_time_s == report["convergence_time_s"]
-        assert row.eq20_error_m == report["predicted"]["max_error_m"]
+        assert same(row.convergence_time_s, report["convergence_time_s"])
+        assert same(row.eq20_error_m, report["predicted"]["max_error_m"])
         paper = report.get("paper", {}).get("max_error_rotated_m")
-        if paper is None:
-            assert row.n != 8 and str(row.paper_error_m) == "nan"
-        else:
-            assert row.paper_error_m == paper
-        assert row.min_pair_distance_m == report["min_pair_distance_m"]
+        assert (paper is None) == (row.n != 8)  # the paper's arc is for its 8 robots
+        assert same(row.paper_error_m, paper)
+        assert same(row.min_pair_distance_m, report["min_pair_distance_m"])
         assert row.held_commands == report["missed_commands"]
         assert row.faults_injected == 0 == len(report["faults_injected"])
         assert row.wall_s > 0
