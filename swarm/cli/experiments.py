@@ -20,7 +20,7 @@ app = typer.Typer()
 Jobs = Annotated[
     int | None,
     typer.Option(
-        "--jobs", "-j", metavar="N", help="Cells run at once [default: half the cores, at least 1]."
+        "--jobs", "-j", metavar="N", help="Cells run at once (default: half the cores, at least 1)."
     ),
 ]
 Json = Annotated[bool, typer.Option("--json", help="Print JSON on stdout, no progress bar.")]
@@ -41,7 +41,7 @@ def sweep(
         typer.Option(
             "--drop",
             metavar="P,...",
-            help="Drop probabilities, comma-separated [default: 0,0.2,0.4,0.6 without --grid].",
+            help="Drop probabilities, comma-separated (default 0,0.2,0.4,0.6 without --grid).",
         ),
     ] = None,
     delays: Annotated[
@@ -49,7 +49,7 @@ def sweep(
         typer.Option(
             "--delay",
             metavar="MS,...",
-            help="Delays in ms, comma-separated [default: 0,50,100,150 without --grid].",
+            help="Delays in ms, comma-separated (default 0,50,100,150 without --grid).",
         ),
     ] = None,
     grid: Annotated[
@@ -108,7 +108,7 @@ def experiment(
     as_json: Json = False,
 ) -> None:
     """Run an experiment file: a grid or a list of cells over any scenario field, fault
-    setting, n and seed (see docs in swarm/sweep.py). Run it again to resume."""
+    setting, n and seed (README: Experiments). Run it again to resume."""
     from swarm.sweep import load_experiment
 
     chosen = _or_fail(lambda: load_experiment(file))
