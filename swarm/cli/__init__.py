@@ -2,6 +2,8 @@
 
 - :mod:`swarm.cli.run`: ``up`` and ``router``;
 - :mod:`swarm.cli.live`: ``ls``, ``view`` and ``echo`` on a running bus;
+- :mod:`swarm.cli.topic`: ``topic list|hz|echo|pub`` on a running bus;
+- :mod:`swarm.cli.play`: ``play``, a recording back onto the bus;
 - :mod:`swarm.cli.logs`: ``analyze``, ``plot``, ``export`` and ``info`` of a recording;
 - :mod:`swarm.cli.experiments`: ``sweep`` and ``bench``;
 - :mod:`swarm.cli.scenarios`: ``scenarios`` and ``formation design``;
@@ -15,7 +17,7 @@ from typing import Annotated
 import typer
 
 from swarm import __version__
-from swarm.cli import deploy, experiments, live, logs, run, scenarios
+from swarm.cli import deploy, experiments, live, logs, play, run, scenarios, topic
 from swarm.cli.common import console
 
 app = typer.Typer(
@@ -23,10 +25,11 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
-for commands in (run.app, scenarios.app, logs.app, experiments.app, live.app):
+for commands in (run.app, scenarios.app, logs.app, experiments.app, live.app, play.app):
     app.registered_commands += commands.registered_commands
 app.add_typer(scenarios.formation_app, name="formation")
 app.add_typer(deploy.deploy_app, name="deploy")
+app.add_typer(topic.topic_app, name="topic")
 
 
 def _version(value: bool) -> None:

@@ -32,13 +32,37 @@ def floats(text: str, what: str) -> list[float]:
         raise fail(f"{what} {text!r}: expected comma-separated numbers") from None
 
 
-Connect = Annotated[list[str], typer.Option(help="Endpoint of the bus, e.g. tcp/127.0.0.1:7447.")]
+Connect = Annotated[
+    list[str],
+    typer.Option(
+        help="Endpoint of the bus, e.g. tcp/127.0.0.1:7447 (default: the run's, from "
+        "RUNS_DIR/<run>/bus.json, or RUNS_DIR/latest)."
+    ),
+]
+RunsDir = Annotated[
+    Path, typer.Option(help="Where swarm up writes run folders (to find a run's bus).")
+]
 ViewerCredentials = Annotated[
     Path | None, typer.Option("--credentials", help="user:password file: sign in as viewer.")
 ]
 ViewerTls = Annotated[
     Path | None, typer.Option("--tls", help="Folder with ca.pem and viewer.pem/.key.")
 ]
+
+
+def find_bus(connect: list[str], run: str | None, runs_dir: Path) -> tuple[list[str], str | None]:
+    """The endpoints to dial and the run: ``connect`` as given, else the run's (or the latest
+    run's) recorded in its folder by ``swarm up``; a one-line error if none is up."""
+    from swarm.errors import SwarmError
+    from swarm.launch.rundir import find_run
+
+    if connect:
+        return connect, run
+    try:
+        found = find_run(run, runs_dir)
+    except SwarmError as exc:
+        raise fail(str(exc)) from None
+    return list(found.connect), found.run
 
 
 def bus_session(

@@ -3,15 +3,23 @@
 from __future__ import annotations
 
 import contextlib
-import json
-import sys
 import time
+from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
-from swarm.cli.common import Connect, ViewerCredentials, ViewerTls, bus_session, console, fail
+from swarm.cli.common import (
+    Connect,
+    RunsDir,
+    ViewerCredentials,
+    ViewerTls,
+    bus_session,
+    console,
+    fail,
+    find_bus,
+)
 from swarm.cli.run import check_foxglove_port
 
 app = typer.Typer()
@@ -24,14 +32,17 @@ def list_runs(
     run: Annotated[
         str | None, typer.Option(help="Only this run (an error if it is not up).")
     ] = None,
+    runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,
 ) -> None:
-    """Running swarms on the bus and their parts, from their liveliness tokens."""
+    """Running swarms on the bus and their parts, from their liveliness tokens (the bus:
+    --connect, else that of --run or of the latest run started here)."""
     from swarm.launch.supervisor import format_robot_range
     from swarm.protocol import keys
 
-    session = bus_session(connect, credentials, tls)
+    endpoints, _ = find_bus(connect, run, runs_dir)
+    session = bus_session(endpoints, credentials, tls)
     try:
         time.sleep(wait_s)  # let the links come up before asking
         runs: dict[str, list[str]] = {}
@@ -66,7 +77,9 @@ def list_runs(
 
 @app.command()
 def view(
-    run: Annotated[str, typer.Option(help="Run id to watch (swarm ls lists them).")],
+    run: Annotated[
+        str | None, typer.Option(help="Run id to watch (default: the latest started here).")
+    ] = None,
     connect: Connect = [],  # noqa: B006
     foxglove: Annotated[
         bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
@@ -75,6 +88,7 @@ def view(
         int, typer.Option(help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any).")
     ] = 8765,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,
 ) -> None:
@@ -87,15 +101,17 @@ def view(
     from swarm.views.live_views import LiveViews
 
     try:
-        keys.check_run_id(run)
-    except SwarmError as exc:
-        raise fail(str(exc)) from None
-    try:
+        if run is not None:
+            keys.check_run_id(run)
         if foxglove:
             check_foxglove_port(foxglove_port)
-    except SwarmError as exc:
+    except (SwarmError, ValueError) as exc:
         raise fail(str(exc)) from None
-    session = bus_session(connect, credentials, tls)
+    endpoints, found = find_bus(connect, run, runs_dir)
+    if found is None:
+        raise fail("give --run RUN: --connect alone does not say which run (swarm ls lists them)")
+    run = found
+    session = bus_session(endpoints, credentials, tls)
     views: LiveViews | None = None
     try:
         text = query_scenario_toml(session, run)
@@ -130,45 +146,15 @@ def view(
 
 @app.command()
 def echo(
-    key: Annotated[str, typer.Argument(help="Key expression, e.g. swarm/RUN/robot/3/cmd.")],
-    connect: Annotated[list[str], typer.Option(help="Endpoint of the bus.")] = [],  # noqa: B006
+    key: Annotated[str, typer.Argument(help="Key, e.g. robot/3/cmd or swarm/RUN/robot/3/cmd.")],
+    run: Annotated[str | None, typer.Option(help="Run id (default: the latest here).")] = None,
+    connect: Connect = [],  # noqa: B006
     count: Annotated[int, typer.Option(help="Stop after this many messages (0: never).")] = 0,
+    runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,
 ) -> None:
-    """Print live messages on KEY, decoded from msgpack, one JSON line each.
+    """Print live messages on KEY, one JSON line each (the same as swarm topic echo)."""
+    from swarm.cli.topic import echo_messages
 
-    The ground truth travels inside the world's ``world/step`` frames: KEY ending in
-    ``/world/state`` prints the state out of each frame."""
-    import zenoh
-
-    from swarm.errors import MessageError
-    from swarm.protocol.messages import decode_world_step, readable
-
-    try:
-        zenoh.KeyExpr(key)
-    except zenoh.ZError:
-        raise fail(f"{key!r} is not a valid key expression") from None
-    state_only = key.endswith("/world/state")
-    listened = key.removesuffix("state") + "step" if state_only else key
-    session = bus_session(connect, credentials, tls)
-    subscriber = session.declare_subscriber(listened, zenoh.handlers.FifoChannel(1024))
-    seen = 0
-    try:
-        while count == 0 or seen < count:
-            sample = subscriber.recv()
-            shown_key, payload = str(sample.key_expr), sample.payload.to_bytes()
-            if state_only:
-                try:
-                    payload = decode_world_step(payload).state
-                except MessageError:
-                    continue
-                shown_key = shown_key.removesuffix("step") + "state"
-            body = readable(payload)
-            sys.stdout.write(json.dumps({"key": shown_key, "message": body}, default=str) + "\n")
-            sys.stdout.flush()
-            seen += 1
-    except KeyboardInterrupt:
-        pass
-    finally:
-        session.close()
+    echo_messages(key, connect, run, runs_dir, count, credentials, tls)

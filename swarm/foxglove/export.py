@@ -61,6 +61,7 @@ from swarm.protocol.messages import (
     decode_observation,
     decode_world_event,
     decode_world_state,
+    decode_world_step,
 )
 
 log = logging.getLogger(__name__)
@@ -381,6 +382,78 @@ def to_json(topic: str, payload: bytes) -> tuple[str, bytes]:
 
 def malformed_json(payload: bytes, error: str) -> bytes:
     return json.dumps({"hex": payload.hex(), "error": error}, separators=(",", ":")).encode()
+
+
+def message_json(key: str, payload: bytes) -> Json:
+    """One live or replayed message as ``swarm topic echo`` prints it: ``{"key", "schema",
+    "message"}``, the message in the JSON form this export writes (a ``world/step`` frame with
+    its state, observations and commands in that form too); a payload that is not a valid
+    message of its key's kind as ``swarm.Malformed`` ``{"hex", "error"}``."""
+    try:
+        if key.endswith("/world/step"):
+            return {"key": key, "schema": "swarm.WorldStep", "message": _step_json(key, payload)}
+        schema, data = to_json(key, payload)
+    except MessageError as exc:
+        return {
+            "key": key,
+            "schema": "swarm.Malformed",
+            "message": json.loads(malformed_json(payload, str(exc))),
+        }
+    return {"key": key, "schema": schema, "message": json.loads(data)}
+
+
+def _step_json(key: str, payload: bytes) -> Json:
+    frame = decode_world_step(payload)
+    prefix = key.removesuffix("world/step")
+
+    def carried(kind: str, robot: int, inner: bytes) -> Json:
+        return message_json(f"{prefix}robot/{robot}/{kind}", inner)["message"]  # type: ignore[no-any-return]
+
+    return {
+        "v": FORMAT_VERSION,
+        "seq": frame.seq,
+        "step": frame.step,
+        "t_s": frame.t_s,
+        "wall_ns": frame.wall_ns,
+        "state": message_json(prefix + "world/state", frame.state)["message"],
+        "obs": [{"robot": i, "message": carried("obs", i, p)} for i, p in frame.observations],
+        "cmd": [{"robot": i, "message": carried("cmd", i, p)} for i, p in frame.commands],
+    }
+
+
+_XY = frozenset({"x", "y"})
+_ENCODERS = frozenset({"phi1", "phi2"})
+
+
+def _wire_form(value: Any) -> Any:
+    """The export's JSON form back to the wire's: ``{"x", "y"}`` and ``{"phi1", "phi2"}``
+    objects to pairs; anything else as it is."""
+    if isinstance(value, dict):
+        if set(value) == _XY:
+            return [_wire_form(value["x"]), _wire_form(value["y"])]
+        if set(value) == _ENCODERS:
+            return [_wire_form(value["phi1"]), _wire_form(value["phi2"])]
+        return {k: _wire_form(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_wire_form(v) for v in value]
+    return value
+
+
+def from_json(key: str, message: object) -> bytes:
+    """The msgpack payload of ``message`` (the wire's JSON form, or the export's and
+    ``swarm topic echo``'s) for ``key``; raises MessageError (one line) unless it is a valid
+    message of the key's kind. An observation's ``target`` left out means not in sight."""
+    if not isinstance(message, dict):
+        raise MessageError(f"expected a JSON object, got {type(message).__name__}")
+    obj = _wire_form(message)
+    schema, check, _ = message_kind(key)
+    if schema == "swarm.Observation":
+        obj.setdefault("target", None)
+    if schema == "swarm.Command":
+        obj.setdefault("telemetry", None)
+    payload: bytes = msgpack.packb(obj, use_bin_type=True)
+    check(payload)
+    return payload
 
 
 # -- the export -------------------------------------------------------------------------------

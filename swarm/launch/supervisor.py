@@ -35,6 +35,7 @@ from swarm.bus.session import (
     query_scenario_toml,
 )
 from swarm.errors import LaunchError, MessageError, SwarmError
+from swarm.launch.rundir import remove_run_bus, write_run_bus
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
@@ -65,7 +66,10 @@ def free_tcp_port() -> int:
 
 
 def port_is_free(port: int, host: str = "127.0.0.1") -> bool:
+    """Whether a server could listen on ``port`` now. SO_REUSEADDR as every server sets it:
+    without it a connection closed a moment ago (TIME_WAIT) reads as "in use" for a minute."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((host, port))
         except OSError:
@@ -402,6 +406,7 @@ class Supervisor:
         self._event_sub = self._session.declare_subscriber(
             keys.world_event(self.spec.run), self._on_world_event
         )
+        write_run_bus(self.spec.run_dir, self.spec.run, self.spec.bus().connect)
         for c in self.children:
             if c is not self.router:
                 c.start(env)
@@ -559,6 +564,7 @@ class Supervisor:
                 c.process.wait()
 
     def close(self) -> None:
+        remove_run_bus(self.spec.run_dir)
         if self._watch is not None:
             self._watch.undeclare()
             self._watch = None

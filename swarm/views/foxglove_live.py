@@ -30,6 +30,13 @@ FORMATION_SCALE = 0.1
 VELOCITY_COLOR = {"r": 1.0, "g": 0.3, "b": 0.9, "a": 1.0}
 FORMATION_COLOR = {"r": 0.1, "g": 0.9, "b": 0.9, "a": 1.0}
 
+CLIENTS_NOTE = (
+    "only clients offering the WebSocket subprotocol foxglove.sdk.v1 can connect (the Foxglove "
+    "app); clients offering only foxglove.websocket.v1 (older Foxglove Studio, "
+    "@foxglove/ws-protocol 0.8) are refused with HTTP 400: foxglove-sdk 0.30 accepts no other name"
+)
+"""Said when the server starts: the SDK's server has no option for the older subprotocol."""
+
 
 def _arrow(
     x: float, y: float, vector: tuple[float, float], scale: float, color: dict[str, float]

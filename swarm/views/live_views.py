@@ -33,10 +33,11 @@ class LiveViews:
         self.feed = DashboardFeed(session, run, scenario.n, scenario.duration_s, watch)
         self.foxglove = None
         if foxglove_port is not None:
-            from swarm.views.foxglove_live import FoxgloveLive
+            from swarm.views.foxglove_live import CLIENTS_NOTE, FoxgloveLive
 
             self.foxglove = FoxgloveLive(self.feed, scenario, foxglove_port)
             console.print(f"foxglove: {self.foxglove.url}", highlight=False, soft_wrap=True)
+            console.print(f"foxglove: {CLIENTS_NOTE}", highlight=False, soft_wrap=True)
         self.live: Live | None = None
         if console.is_terminal and not quiet:
             self.live = Live(console=console, auto_refresh=False, transient=False)

@@ -1,0 +1,203 @@
+"""What ``swarm topic`` does on a live bus: name keys, list a run's keys, measure their rates.
+
+Keys are given run-relative (``robot/3/cmd``, with the run) or in full (``swarm/<run>/...``).
+The ground truth is not published on its own: it travels inside each ``world/step`` frame,
+so listening to ``world/state`` means listening to ``world/step`` and unpacking the state
+(:func:`listened_key`, :func:`shown_payload`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import zenoh
+
+from swarm.errors import MessageError, SwarmError
+from swarm.protocol import keys
+from swarm.protocol.messages import decode_world_step
+
+STATE = "world/state"
+STEP = "world/step"
+
+
+class TopicError(SwarmError):
+    """A key the topic tools cannot use."""
+
+
+def full_key(key: str, run: str | None) -> str:
+    """``robot/3/cmd`` of run R -> ``swarm/R/robot/3/cmd``; a key under ``swarm/`` as it is."""
+    key = key.strip("/")
+    if not (key == keys.ROOT or key.startswith(keys.ROOT + "/")):
+        if run is None:
+            raise TopicError(f"{key!r} is relative to a run: give --run RUN (or a full key)")
+        key = f"{keys.run_prefix(run)}/{key}"
+    try:
+        zenoh.KeyExpr(key)
+    except zenoh.ZError:
+        raise TopicError(f"{key!r} is not a valid key expression") from None
+    return key
+
+
+def listened_key(key: str) -> str:
+    """The key to subscribe to for ``key``: ``world/step`` for ``world/state``."""
+    return key.removesuffix(STATE) + STEP if key.endswith("/" + STATE) else key
+
+
+def shown_payload(asked: str, key: str, payload: bytes) -> tuple[str, bytes] | None:
+    """(key, payload) to show for a sample heard on ``key`` while asked for ``asked``: the
+    state out of a step frame when the state was asked for; None for a frame that does not
+    decode (it has no state to show)."""
+    if not asked.endswith("/" + STATE) or not key.endswith("/" + STEP):
+        return key, payload
+    try:
+        return key.removesuffix(STEP) + STATE, decode_world_step(payload).state
+    except MessageError:
+        return None
+
+
+def publisher_role(relative: str) -> str:
+    """Who publishes a run-relative key, by the protocol (docs/PROTOCOL.md)."""
+    parts = relative.split("/")
+    if len(parts) == 3 and parts[0] == "robot" and parts[2] == "cmd":
+        return f"robot/{parts[1]}"
+    if parts[0] == "world" or (parts[0] == "robot" and parts[-1] == "obs"):
+        return "world"
+    if relative == "faults":
+        return "supervisor"
+    return "?"
+
+
+# -- rates --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Rate:
+    """A rate like ``ros2 topic hz`` prints it, over the last ``count`` arrivals."""
+
+    count: int
+    mean_hz: float
+    min_interval_s: float
+    max_interval_s: float
+    std_interval_s: float
+    first_ns: int
+    last_ns: int
+
+
+class RateMeter:
+    """Arrival times (ns) of one key's messages, keeping the last ``window`` of them."""
+
+    def __init__(self, window: int = 10_000) -> None:
+        if window < 2:
+            raise TopicError(f"--window {window}: needs at least 2 messages")
+        self._times: deque[int] = deque(maxlen=window)
+        self._lock = threading.Lock()
+
+    def add(self, t_ns: int) -> None:
+        with self._lock:
+            self._times.append(t_ns)
+
+    def rate(self) -> Rate | None:
+        """None until two messages arrived."""
+        with self._lock:
+            times = list(self._times)
+        return rate_of(times)
+
+
+def rate_of(times_ns: list[int]) -> Rate | None:
+    """The rate of arrivals at ``times_ns`` (ascending); None with fewer than two."""
+    if len(times_ns) < 2:
+        return None
+    intervals = [(b - a) / 1e9 for a, b in itertools.pairwise(times_ns)]
+    mean = sum(intervals) / len(intervals)
+    std = math.sqrt(sum((d - mean) ** 2 for d in intervals) / len(intervals))
+    return Rate(
+        count=len(times_ns),
+        mean_hz=1.0 / mean if mean > 0 else math.inf,
+        min_interval_s=min(intervals),
+        max_interval_s=max(intervals),
+        std_interval_s=std,
+        first_ns=times_ns[0],
+        last_ns=times_ns[-1],
+    )
+
+
+# -- listing a run's keys -----------------------------------------------------------------
+
+
+@dataclass
+class KeySeen:
+    key: str
+    messages: int = 0
+    bytes: int = 0
+    times_ns: list[int] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class TopicRow:
+    """One key of a run: its publisher by the protocol, whether that one's token is alive,
+    and what a moment of listening heard."""
+
+    key: str
+    publisher: str
+    alive: bool
+    messages: int
+    rate_hz: float | None
+
+
+def list_run_keys(session: zenoh.Session, run: str, listen_s: float) -> list[TopicRow]:
+    """Every key ``run`` publishes on during ``listen_s``, plus its scenario queryable."""
+    seen: dict[str, KeySeen] = {}
+    lock = threading.Lock()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        with lock:
+            entry = seen.setdefault(key, KeySeen(key))
+            entry.messages += 1
+            entry.bytes += len(sample.payload)
+            entry.times_ns.append(time.monotonic_ns())
+
+    subscriber = session.declare_subscriber(keys.run_all(run), on_sample)
+    try:
+        time.sleep(listen_s)
+    finally:
+        subscriber.undeclare()
+    alive = alive_roles(session, run)
+    rows = [_row(run, entry, alive) for entry in seen.values()]
+    scenario_key = keys.scenario(run)
+    if any(reply.ok is not None for reply in session.get(scenario_key, timeout=1.0)):
+        rows.append(TopicRow(scenario_key, "world (queryable)", "world" in alive, 0, None))
+    return sorted(rows, key=lambda row: row.key)
+
+
+def _row(run: str, entry: KeySeen, alive: set[str]) -> TopicRow:
+    role = publisher_role(keys.relative(run, entry.key))
+    rate = rate_of(entry.times_ns)
+    return TopicRow(entry.key, role, role in alive, entry.messages, rate.mean_hz if rate else None)
+
+
+def alive_roles(session: zenoh.Session, run: str) -> set[str]:
+    """The roles whose liveliness tokens are up in ``run`` (the supervisor has none)."""
+    roles: set[str] = set()
+    for reply in session.liveliness().get(keys.alive_all(run), timeout=1.0):
+        if reply.ok is not None:
+            role = keys.role_of_alive_key(str(reply.ok.key_expr))
+            if role:
+                roles.add(role)
+    return roles
+
+
+def wait_for_subscriber(publisher: zenoh.Publisher, timeout_s: float) -> bool:
+    """Whether a subscriber matches ``publisher`` within ``timeout_s`` (routes take a moment
+    on a fresh session; a message put before would reach no one)."""
+    deadline = time.monotonic() + timeout_s
+    while not publisher.matching_status:
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+    return True

@@ -1,0 +1,276 @@
+"""``swarm topic list|hz|echo|pub``: a run's keys on a live bus, like ``ros2 topic``.
+
+Keys are run-relative (``robot/3/cmd``) or full (``swarm/<run>/robot/3/cmd``). The bus is
+``--connect``'s, else the run's (``--run``) or the latest run's on this machine, from the
+``bus.json`` that ``swarm up`` writes into its run folder."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+from rich.table import Table
+
+from swarm.cli.common import (
+    Connect,
+    RunsDir,
+    ViewerCredentials,
+    ViewerTls,
+    bus_session,
+    console,
+    fail,
+    find_bus,
+)
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from swarm.bus.topics import Rate
+
+topic_app = typer.Typer(no_args_is_help=True, help="A live run's keys: list, hz, echo, pub.")
+
+Run = Annotated[
+    str | None, typer.Option(help="Run id (default: the latest run started on this machine).")
+]
+Key = Annotated[str, typer.Argument(help="Key, run-relative (robot/3/cmd) or full (swarm/...).")]
+
+
+def _join(
+    key: str | None,
+    connect: list[str],
+    run: str | None,
+    runs_dir: Path,
+    credentials: Path | None,
+    tls: Path | None,
+) -> tuple[zenoh.Session, str | None]:
+    """The session, and the run: ``--run``, the run a full key names, or the found run's."""
+    from swarm.protocol import keys
+
+    if run is None and key is not None:
+        named = keys.run_of_key(key.strip("/"))
+        if named is not None:
+            with contextlib.suppress(ValueError):  # a wildcard, not a run id
+                run = keys.check_run_id(named)
+    endpoints, run = find_bus(connect, run, runs_dir)
+    return bus_session(endpoints, credentials, tls), run
+
+
+def _full_key(key: str, run: str | None) -> str:
+    from swarm.bus.topics import full_key
+    from swarm.errors import SwarmError
+
+    try:
+        return full_key(key, run)
+    except SwarmError as exc:
+        raise fail(str(exc)) from None
+
+
+@topic_app.command("list")
+def list_cmd(
+    run: Run = None,
+    connect: Connect = [],  # noqa: B006
+    listen_s: Annotated[float, typer.Option(help="How long to listen to the run's keys.")] = 1.0,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object per key.")] = False,
+    runs_dir: RunsDir = Path("runs"),
+    credentials: ViewerCredentials = None,
+    tls: ViewerTls = None,
+) -> None:
+    """The keys a run is using: publisher (by the protocol), whether its liveliness token is
+    up, messages heard and their rate while listening."""
+    from swarm.bus.topics import list_run_keys
+    from swarm.protocol import keys
+
+    session, found = _join(None, connect, run, runs_dir, credentials, tls)
+    if found is None:
+        session.close()
+        raise fail("give --run RUN: --connect alone does not say which run (swarm ls lists them)")
+    try:
+        rows = list_run_keys(session, found, listen_s)
+    finally:
+        session.close()
+    if not rows:
+        raise fail(f"run {found!r}: nothing heard in {listen_s:g} s (is it up? swarm ls)", 1)
+    if as_json:
+        for row in rows:
+            sys.stdout.write(json.dumps(row.__dict__) + "\n")
+        return
+    table = Table("key", "publisher", "token", "messages", "rate (Hz)", title=f"run {found}")
+    for row in rows:
+        rate = "-" if row.rate_hz is None else f"{row.rate_hz:.1f}"
+        alive = "up" if row.alive else "-"
+        table.add_row(keys.relative(found, row.key), row.publisher, alive, str(row.messages), rate)
+    console.print(table)
+
+
+def _rate_line(rate: Rate) -> str:
+    return (
+        f"average rate: {rate.mean_hz:.3f}\n"
+        f"\tmin: {rate.min_interval_s:.6f}s max: {rate.max_interval_s:.6f}s "
+        f"std dev: {rate.std_interval_s:.6f}s window: {rate.count}"
+    )
+
+
+@topic_app.command("hz")
+def hz_cmd(
+    key: Key,
+    run: Run = None,
+    connect: Connect = [],  # noqa: B006
+    window: Annotated[int, typer.Option(help="Measure over the last N messages.")] = 10_000,
+    duration_s: Annotated[
+        float, typer.Option("--duration", help="Stop after S seconds (0: at Ctrl-C).")
+    ] = 0.0,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Only the final figures, as one JSON object.")
+    ] = False,
+    runs_dir: RunsDir = Path("runs"),
+    credentials: ViewerCredentials = None,
+    tls: ViewerTls = None,
+) -> None:
+    """The rate of messages on KEY (mean, min/max interval, std dev), printed every second,
+    over a window of the last N messages, like ros2 topic hz. Times are wall-clock arrival."""
+    from swarm.bus.topics import RateMeter, TopicError, listened_key
+
+    try:
+        meter = RateMeter(window)
+    except TopicError as exc:
+        raise fail(str(exc)) from None
+    session, found = _join(key, connect, run, runs_dir, credentials, tls)
+    full = _full_key(key, found)
+    subscriber = session.declare_subscriber(
+        listened_key(full), lambda _sample: meter.add(time.time_ns())
+    )
+    started = time.monotonic()
+    try:
+        while duration_s <= 0 or time.monotonic() - started < duration_s:
+            time.sleep(min(1.0, duration_s) if duration_s > 0 else 1.0)
+            rate = meter.rate()
+            if not as_json:
+                console.print(_rate_line(rate) if rate else "no new messages", highlight=False)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        subscriber.undeclare()
+        session.close()
+    rate = meter.rate()
+    if as_json:
+        out = {"key": full, **(rate.__dict__ if rate else {"count": 0})}
+        sys.stdout.write(json.dumps(out) + "\n")
+    if rate is None:
+        raise typer.Exit(1)
+
+
+def echo_messages(
+    key: str,
+    connect: list[str],
+    run: str | None,
+    runs_dir: Path,
+    count: int,
+    credentials: Path | None,
+    tls: Path | None,
+) -> None:
+    """Print the messages on ``key`` (one JSON line each, the export's JSON form) until
+    ``count`` (0: never), Ctrl-C or a closed pipe (then quietly, exit 0)."""
+    import zenoh
+
+    from swarm.bus.topics import listened_key, shown_payload
+    from swarm.foxglove.export import message_json
+
+    session, found = _join(key, connect, run, runs_dir, credentials, tls)
+    full = _full_key(key, found)
+    subscriber = session.declare_subscriber(listened_key(full), zenoh.handlers.FifoChannel(1024))
+    seen = 0
+    try:
+        while count == 0 or seen < count:
+            sample = subscriber.try_recv()
+            if sample is None:
+                time.sleep(0.005)  # polled, so that Ctrl-C is heard at once
+                continue
+            shown = shown_payload(full, str(sample.key_expr), sample.payload.to_bytes())
+            if shown is None:
+                continue
+            sys.stdout.write(json.dumps(message_json(*shown)) + "\n")
+            sys.stdout.flush()
+            seen += 1
+    except KeyboardInterrupt:
+        pass
+    except BrokenPipeError:
+        _quiet_stdout()  # `| head -1`: the reader has all it wanted
+    finally:
+        subscriber.undeclare()
+        session.close()
+
+
+def _quiet_stdout() -> None:
+    """After a closed pipe: point stdout at /dev/null so that the flush at exit is silent."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+@topic_app.command("echo")
+def echo_cmd(
+    key: Key,
+    run: Run = None,
+    connect: Connect = [],  # noqa: B006
+    count: Annotated[int, typer.Option(help="Stop after this many messages (0: never).")] = 0,
+    runs_dir: RunsDir = Path("runs"),
+    credentials: ViewerCredentials = None,
+    tls: ViewerTls = None,
+) -> None:
+    """Print live messages on KEY, one JSON line each: {"key", "schema", "message"}, the
+    message as swarm export --foxglove writes it. world/state prints the state out of each
+    world/step frame; a payload that does not decode prints as swarm.Malformed."""
+    echo_messages(key, connect, run, runs_dir, count, credentials, tls)
+
+
+@topic_app.command("pub")
+def pub_cmd(
+    key: Key,
+    message: Annotated[
+        str, typer.Argument(help="The message as JSON (echo's form or the wire's).")
+    ],
+    run: Run = None,
+    connect: Connect = [],  # noqa: B006
+    count: Annotated[int, typer.Option(help="How many times to publish it.", min=1)] = 1,
+    rate_hz: Annotated[float, typer.Option("--rate", help="Messages per second.")] = 10.0,
+    runs_dir: RunsDir = Path("runs"),
+    credentials: ViewerCredentials = None,
+    tls: ViewerTls = None,
+) -> None:
+    """Publish MESSAGE on KEY, checked as a message of the key's kind (robot/<i>/obs,
+    robot/<i>/cmd, world/state, world/event, faults; any other key takes any JSON object) and
+    encoded to msgpack. For testing: a robot acts on an observation published this way."""
+    from swarm.bus.session import publisher
+    from swarm.bus.topics import wait_for_subscriber
+    from swarm.errors import SwarmError
+    from swarm.foxglove.export import from_json
+
+    try:
+        parsed = json.loads(message)
+    except ValueError as exc:
+        raise fail(f"MESSAGE is not JSON: {exc}") from None
+    session, found = _join(key, connect, run, runs_dir, credentials, tls)
+    try:
+        full = _full_key(key, found)
+        try:
+            payload = from_json(full, parsed)
+        except SwarmError as exc:
+            raise fail(f"{full}: {exc}") from None
+        sender = publisher(session, full)
+        if not wait_for_subscriber(sender, 3.0):
+            console.print(f"note: no subscriber on {full}", highlight=False)
+        for k in range(count):
+            if k:
+                time.sleep(1.0 / rate_hz)
+            sender.put(payload)
+        console.print(f"published {count} message(s) on {full}", highlight=False)
+    finally:
+        session.close()
