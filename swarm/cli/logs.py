@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -86,8 +86,15 @@ def export(
 
 
 @app.command()
-def info(path: Annotated[Path, typer.Argument(help="An MCAP file.")]) -> None:
-    """What an MCAP holds: scenario, run, duration, channels and message counts."""
+def info(
+    path: Annotated[Path, typer.Argument(help="An MCAP file.")],
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Everything, as one JSON object.")
+    ] = False,
+) -> None:
+    """What an MCAP holds, like ros2 bag info: duration, start and end, each topic with its
+    message count, rate and encoding. Read from the file's summary (instant); a file cut short
+    (its recorder killed) is read to its cut."""
     from swarm.errors import SwarmError
     from swarm.logs.info import run_info
 
@@ -95,4 +102,45 @@ def info(path: Annotated[Path, typer.Argument(help="An MCAP file.")]) -> None:
         about = run_info(path)
     except SwarmError as exc:
         raise fail(str(exc)) from None
-    console.print_json(json.dumps(about, default=str))
+    if as_json:
+        console.print_json(json.dumps(about, default=str))
+        return
+    _print_info(about)
+
+
+def _stamp(ns: int | None) -> str:
+    import time
+
+    if ns is None:
+        return "-"
+    seconds = ns / 1e9
+    wall = time.strftime("%b %d %Y %H:%M:%S", time.gmtime(seconds))
+    return f"{wall}.{ns % 10**9 // 10**6:03d} UTC ({seconds:.9f})"
+
+
+def _print_info(about: dict[str, Any]) -> None:
+    duration_s = about["duration_s"]
+    state = "complete" if about["complete"] else f"cut short ({about['cut']})"
+    run = f"{about['run'] or '-'} (scenario {about['scenario'] or '-'}"
+    lines = [
+        ("File", f"{about['path']} ({about['bytes'] / 2**20:.1f} MiB, {state})"),
+        ("Run", f"{run}, swarm {about['swarm_version'] or '-'})"),
+        ("Duration", f"{duration_s:.3f} s"),
+        ("Start", _stamp(about["start_ns"])),
+        ("End", _stamp(about["end_ns"])),
+        ("Messages", str(about["messages"])),
+        ("Metadata", ", ".join(about["metadata"]) or "-"),
+        ("Attachments", str(about["attachments"])),
+        ("Topics", str(len(about["channels"]))),
+    ]
+    for name, value in lines:
+        sys.stdout.write(f"{name + ':':<13} {value}\n")
+    width = max((len(c["topic"]) for c in about["channels"]), default=0)
+    for channel in about["channels"]:
+        rate = channel["messages"] / duration_s if duration_s > 0 else 0.0
+        sys.stdout.write(
+            f"  {channel['topic']:<{width}} | count {channel['messages']:>7} | "
+            f"{rate:8.1f} Hz | {channel['message_encoding']}"
+            + (f" ({channel['schema']})" if channel["schema"] else "")
+            + "\n"
+        )

@@ -1,7 +1,10 @@
 """What an MCAP file holds: run, scenario, duration and every channel with its message count.
 
-One streaming pass over the records (never the summary), so a file whose writer was killed is
-described up to its cut, and the counts are what is really in the file.
+A complete file is described from its summary section (statistics, channels, schemas and the
+metadata its index points at), without reading a chunk: instant whatever the file's size. A
+file without a usable summary (a writer killed mid-run, or one that wrote no statistics) takes
+one streaming pass over the records instead, so it is described up to its cut, with the counts
+of what is really in the file.
 """
 
 from __future__ import annotations
@@ -10,9 +13,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
-from swarm.logs.mcapfile import McapRecords
+from swarm.logs.mcapfile import TRUNCATION_ERRORS, McapRecords, check_mcap
+
+_UNREADABLE_SUMMARY: tuple[type[BaseException], ...] = (*TRUNCATION_ERRORS, OSError)
+"""A summary that cannot be read: the streaming pass decides what the file holds."""
 
 
 @dataclass
@@ -39,6 +46,48 @@ def run_info(path: Path) -> dict[str, Any]:
     ``channels`` is sorted by topic; ``schema`` is "" for a schemaless channel.
     """
     path = Path(path)
+    check_mcap(path)
+    return _from_summary(path) or _from_records(path)
+
+
+def _from_summary(path: Path) -> dict[str, Any] | None:
+    """The description from the summary section; None if the file has none with statistics."""
+    try:
+        with path.open("rb") as stream:
+            reader = SeekingReader(stream)
+            summary = reader.get_summary()
+            if summary is None or summary.statistics is None:
+                return None
+            header = reader.get_header()
+            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    except _UNREADABLE_SUMMARY:
+        return None
+    stats = summary.statistics
+    channels = {
+        channel_id: _ChannelInfo(
+            channel.topic,
+            channel.message_encoding,
+            channel.schema_id,
+            stats.channel_message_counts.get(channel_id, 0),
+        )
+        for channel_id, channel in summary.channels.items()
+    }
+    empty = stats.message_count == 0
+    return _described(
+        path,
+        header,
+        summary.schemas,
+        channels,
+        metadata,
+        stats.attachment_count,
+        stats.message_count,
+        None if empty else stats.message_start_time,
+        None if empty else stats.message_end_time,
+        (True, ""),
+    )
+
+
+def _from_records(path: Path) -> dict[str, Any]:
     records = McapRecords(path)
     header: Header | None = None
     schemas: dict[int, Schema] = {}
@@ -74,6 +123,33 @@ def run_info(path: Path) -> dict[str, Any]:
             header = record
         elif isinstance(record, Attachment):
             attachments += 1
+    return _described(
+        path,
+        header,
+        schemas,
+        channels,
+        metadata,
+        attachments,
+        messages,
+        start_ns,
+        end_ns,
+        (records.complete, records.cut),
+    )
+
+
+def _described(
+    path: Path,
+    header: Header | None,
+    schemas: dict[int, Schema],
+    channels: dict[int, _ChannelInfo],
+    metadata: dict[str, dict[str, str]],
+    attachments: int,
+    messages: int,
+    start_ns: int | None,
+    end_ns: int | None,
+    ending: tuple[bool, str],
+) -> dict[str, Any]:
+    """The JSON-ready description (run_info's docstring); ``ending``: (complete, cut)."""
 
     def schema_of(channel: _ChannelInfo) -> tuple[str, str]:
         schema = schemas.get(channel.schema_id)
@@ -107,8 +183,8 @@ def run_info(path: Path) -> dict[str, Any]:
         "start_ns": start_ns,
         "end_ns": end_ns,
         "duration_s": 0.0 if start_ns is None or end_ns is None else (end_ns - start_ns) / 1e9,
-        "complete": records.complete,
-        "truncated": records.truncated,
-        "cut": records.cut,
+        "complete": ending[0],
+        "truncated": not ending[0],
+        "cut": ending[1],
         "channels": listed,
     }

@@ -97,3 +97,41 @@ def test_missing_file_and_directory(tmp_path: Path) -> None:
     with pytest.raises(LogError, match=r"cannot open") as caught:
         run_info(tmp_path)
     assert "\n" not in str(caught.value)
+
+
+def test_the_summary_says_what_a_full_read_says(fig7_run: FixtureRun) -> None:
+    """A complete file is described from its summary; the streaming pass agrees exactly."""
+    from swarm.logs import info
+
+    from_summary = info._from_summary(fig7_run.path)
+    assert from_summary is not None
+    assert from_summary == info._from_records(fig7_run.path)
+
+
+def test_a_garbled_summary_falls_back_to_the_streaming_pass(
+    fig7_run: FixtureRun, tmp_path: Path
+) -> None:
+    data = bytearray(fig7_run.path.read_bytes())
+    # the footer's summary_start offset (8 bytes after the footer opcode and its length)
+    footer = len(data) - len(MAGIC) - 3 - 8 - 8 - 4 - 9
+    data[footer + 9 : footer + 17] = (len(data) * 7).to_bytes(8, "little")
+    garbled = tmp_path / "garbled.mcap"
+    garbled.write_bytes(bytes(data))
+    described = run_info(garbled)
+    assert {c["topic"]: c["messages"] for c in described["channels"]} == fig7_run.counts
+
+
+def test_swarm_info_prints_a_table_and_json_on_request(fig7_run: FixtureRun) -> None:
+    from typer.testing import CliRunner
+
+    from swarm.cli import app
+
+    table = CliRunner().invoke(app, ["info", str(fig7_run.path)])
+    assert table.exit_code == 0, table.output
+    assert "Duration:" in table.output and "Start:" in table.output
+    state = next(line for line in table.output.splitlines() if "/world/state" in line)
+    assert f"count {fig7_run.counts[f'swarm/{RUN_ID}/world/state']:>7}" in state
+    assert "Hz | msgpack" in state
+    as_json = CliRunner().invoke(app, ["info", "--json", str(fig7_run.path)])
+    assert as_json.exit_code == 0
+    assert json.loads(as_json.stdout) == json.loads(json.dumps(run_info(fig7_run.path)))
