@@ -14,6 +14,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 import zenoh
 
@@ -192,11 +193,18 @@ def alive_roles(session: zenoh.Session, run: str) -> set[str]:
     return roles
 
 
+def has_subscriber(publisher: zenoh.Publisher) -> bool:
+    """Whether a subscriber matches ``publisher`` now."""
+    # zenoh's stub says bool; at run time it is a MatchingStatus, whose truth is always True
+    status: Any = publisher.matching_status
+    return bool(status.matching)
+
+
 def wait_for_subscriber(publisher: zenoh.Publisher, timeout_s: float) -> bool:
     """Whether a subscriber matches ``publisher`` within ``timeout_s`` (routes take a moment
     on a fresh session; a message put before would reach no one)."""
     deadline = time.monotonic() + timeout_s
-    while not publisher.matching_status:
+    while not has_subscriber(publisher):
         if time.monotonic() >= deadline:
             return False
         time.sleep(0.02)

@@ -69,9 +69,10 @@ def _replay_robot(path: Path, robot: int, scenario: Path | None, run_id: str | N
         f"robot {robot}: {replay.observations} observations fed, {diff.compared} commands "
         f"compared, {diff.differing} differ",
         highlight=False,
+        soft_wrap=True,
     )
     if diff.first:
-        console.print(f"first difference: {diff.first}", highlight=False)
+        console.print(f"first difference: {diff.first}", highlight=False, soft_wrap=True)
     if diff.differing:
         raise typer.Exit(1)
 

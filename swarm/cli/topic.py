@@ -24,6 +24,7 @@ from swarm.cli.common import (
     ViewerTls,
     bus_session,
     console,
+    err,
     fail,
     find_bus,
 )
@@ -34,6 +35,10 @@ if TYPE_CHECKING:
     from swarm.bus.topics import Rate
 
 topic_app = typer.Typer(no_args_is_help=True, help="A live run's keys: list, hz, echo, pub.")
+
+PUB_LINGER_S = 0.3
+"""Kept open this long after the last put: closing a session at once can drop what it has
+not sent yet."""
 
 Run = Annotated[
     str | None, typer.Option(help="Run id (default: the latest run started on this machine).")
@@ -266,11 +271,12 @@ def pub_cmd(
             raise fail(f"{full}: {exc}") from None
         sender = publisher(session, full)
         if not wait_for_subscriber(sender, 3.0):
-            console.print(f"note: no subscriber on {full}", highlight=False)
+            err.print(f"note: no subscriber on {full} (yet)", highlight=False)
         for k in range(count):
             if k:
                 time.sleep(1.0 / rate_hz)
             sender.put(payload)
+        time.sleep(PUB_LINGER_S)
         console.print(f"published {count} message(s) on {full}", highlight=False)
     finally:
         session.close()

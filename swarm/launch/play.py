@@ -26,7 +26,7 @@ import zenoh
 
 from swarm.bus.process import PARENT_PID_ENV
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
-from swarm.bus.topics import wait_for_subscriber
+from swarm.bus.topics import has_subscriber, wait_for_subscriber
 from swarm.errors import LaunchError, MessageError
 from swarm.launch.supervisor import free_tcp_port
 from swarm.logs.play import (
@@ -109,7 +109,7 @@ def play_recording(
         frames = sender.publisher(keys.world_step(played))
         states = sender.publisher(keys.world_state(played))
         deadline = time.monotonic() + wait_s
-        while not (frames.matching_status or states.matching_status):
+        while not (has_subscriber(frames) or has_subscriber(states)):
             if time.monotonic() >= deadline:
                 break
             time.sleep(0.02)
