@@ -26,6 +26,11 @@ STATE = "world/state"
 STEP = "world/step"
 
 
+CLOSE_LINGER_S = 0.5
+"""How long a tool that published keeps its session open after the last put: closing at once
+drops what Zenoh has not sent yet (the last steps of a fast ``swarm play``)."""
+
+
 class TopicError(SwarmError):
     """A key the topic tools cannot use."""
 

@@ -36,10 +36,6 @@ if TYPE_CHECKING:
 
 topic_app = typer.Typer(no_args_is_help=True, help="A live run's keys: list, hz, echo, pub.")
 
-PUB_LINGER_S = 0.3
-"""Kept open this long after the last put: closing a session at once can drop what it has
-not sent yet."""
-
 Run = Annotated[
     str | None, typer.Option(help="Run id (default: the latest run started on this machine).")
 ]
@@ -254,7 +250,7 @@ def pub_cmd(
     robot/<i>/cmd, world/state, world/event, faults; any other key takes any JSON object) and
     encoded to msgpack. For testing: a robot acts on an observation published this way."""
     from swarm.bus.session import publisher
-    from swarm.bus.topics import wait_for_subscriber
+    from swarm.bus.topics import CLOSE_LINGER_S, wait_for_subscriber
     from swarm.errors import SwarmError
     from swarm.foxglove.export import from_json
 
@@ -276,7 +272,7 @@ def pub_cmd(
             if k:
                 time.sleep(1.0 / rate_hz)
             sender.put(payload)
-        time.sleep(PUB_LINGER_S)
+        time.sleep(CLOSE_LINGER_S)
         console.print(f"published {count} message(s) on {full}", highlight=False)
     finally:
         session.close()

@@ -26,7 +26,7 @@ import zenoh
 
 from swarm.bus.process import PARENT_PID_ENV
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
-from swarm.bus.topics import has_subscriber, wait_for_subscriber
+from swarm.bus.topics import CLOSE_LINGER_S, wait_for_subscriber
 from swarm.errors import LaunchError, MessageError
 from swarm.launch.supervisor import free_tcp_port
 from swarm.logs.play import (
@@ -94,7 +94,8 @@ def play_recording(
 
     ``rate``: 1 the recorded pace, 2 twice as fast, 0 as fast as the bus takes it.
     ``next_step(step)``, when given, is asked before each step is sent; False stops.
-    Waits up to ``wait_s`` for a subscriber (a view, ``swarm topic echo``) before sending."""
+    Waits up to ``wait_s`` for a subscriber of ``world/step`` (a view, ``swarm topic echo``)
+    before sending."""
     about = recording_about(path)
     played = keys.check_run_id(run) if run else about.run
     session = open_session(bus)
@@ -106,16 +107,12 @@ def play_recording(
     sender = _Sender(session, about.run, played)
     result = PlayResult(played)
     try:
-        frames = sender.publisher(keys.world_step(played))
-        states = sender.publisher(keys.world_state(played))
-        deadline = time.monotonic() + wait_s
-        while not (has_subscriber(frames) or has_subscriber(states)):
-            if time.monotonic() >= deadline:
-                break
-            time.sleep(0.02)
         if on_started is not None:
             on_started(played)
+        # what views and ``swarm topic echo world/state`` listen to
+        wait_for_subscriber(sender.publisher(keys.world_step(played)), wait_s)
         result.stopped = _send_all(path, sender, rate, next_step, result)
+        time.sleep(CLOSE_LINGER_S)
     finally:
         result.published = dict(sender.published)
         sender.undeclare()
