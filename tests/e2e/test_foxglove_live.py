@@ -87,3 +87,51 @@ def test_foxglove_client_sees_the_world(tmp_path: Path, run_id: str) -> None:
         if t > 0.5:  # the first scenes can come before the robots' first telemetry
             assert any(e["id"] == "vectors/1" for e in scene["entities"])
     assert checked >= 10
+
+
+async def _handshake(url: str, subprotocol: str, timeout_s: float) -> str:
+    """Connect offering only ``subprotocol``: "accepted" once the server's first message
+    (serverInfo) came, or the refusal's text."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            async with websockets.connect(url, subprotocols=[subprotocol]) as ws:  # type: ignore[list-item]
+                first = json.loads(await asyncio.wait_for(ws.recv(), timeout_s))
+                return "accepted" if first.get("op") == "serverInfo" else str(first)
+        except websockets.InvalidStatus as exc:
+            return str(exc)
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.2)
+
+
+def test_each_subprotocol_is_served_or_refused_as_announced_and_the_port_is_reusable(
+    tmp_path: Path, run_id: str
+) -> None:
+    """foxglove-sdk 0.30 serves foxglove.sdk.v1 only: swarm up says so before any client
+    connects. The refused handshake leaves the port in TIME_WAIT; a second run there starts."""
+    port = free_tcp_port()
+    answers: dict[str, str] = {}
+
+    def clients() -> None:
+        url = f"ws://127.0.0.1:{port}"
+        for subprotocol in ("foxglove.websocket.v1", "foxglove.sdk.v1"):
+            answers[subprotocol] = asyncio.run(_handshake(url, subprotocol, 60.0))
+
+    reader = threading.Thread(target=clients, daemon=True)
+    reader.start()
+    code, output, _ = swarm_up(
+        tmp_path, run_id, "--duration", "6", "--foxglove", "--foxglove-port", str(port)
+    )
+    reader.join(timeout=5)
+    assert code == 0, output
+    assert answers["foxglove.sdk.v1"] == "accepted"
+    assert "HTTP 400" in answers["foxglove.websocket.v1"]
+    assert "clients offering only foxglove.websocket.v1" in output  # said in advance
+    second = tmp_path / "second"
+    second.mkdir()
+    again, output, _ = swarm_up(
+        second, run_id, "--duration", "1", "--foxglove", "--foxglove-port", str(port)
+    )
+    assert again == 0, output

@@ -47,3 +47,45 @@ def test_a_local_router_topology_takes_the_low_latency_transport_and_passes_it_o
     assert not make_spec(FIG7, None, tmp_path).bus().lowlatency
     split = Placement(Parts.everything(8), connect=("tcp/10.0.0.1:7447",))
     assert not make_spec(FIG7, None, tmp_path, "r1", placement=split).bus().lowlatency
+
+
+def test_a_port_left_in_time_wait_by_a_closed_connection_is_free() -> None:
+    """A server closing a client's connection first leaves its port in TIME_WAIT for a
+    minute; the next server (SO_REUSEADDR, as every server sets) can listen there at once."""
+    import socket
+
+    from swarm.launch.supervisor import port_is_free
+
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
+    assert not port_is_free(port)  # a listening server: in use
+    client = socket.create_connection(("127.0.0.1", port))
+    accepted, _ = server.accept()
+    accepted.close()  # the server side closes first: TIME_WAIT on the server's port
+    client.recv(1)
+    client.close()
+    server.close()
+    assert port_is_free(port)
+
+
+def test_find_run_reads_the_bus_a_run_wrote_and_says_when_none_is_up(tmp_path: Path) -> None:
+    from swarm.launch.rundir import find_run, remove_run_bus, write_run_bus
+
+    runs = tmp_path / "runs"
+    with pytest.raises(LaunchError, match="no run started under"):
+        find_run(None, runs)
+    write_run_bus(runs / "a", "a", ("tcp/127.0.0.1:1",))
+    write_run_bus(runs / "b", "b", ("tcp/127.0.0.1:2",))
+    assert find_run(None, runs).connect == ("tcp/127.0.0.1:2",)  # runs/latest
+    assert find_run("a", runs).connect == ("tcp/127.0.0.1:1",)
+    remove_run_bus(runs / "b")
+    with pytest.raises(LaunchError, match=r"the latest run \(b\) is not up"):
+        find_run(None, runs)
+    with pytest.raises(LaunchError, match="run id"):
+        find_run("../etc", runs)
+    (runs / "a" / "bus.json").write_text("{nope")
+    with pytest.raises(LaunchError, match="unreadable"):
+        find_run("a", runs)
