@@ -60,6 +60,15 @@ def remove_run_bus(run_dir: Path) -> None:
         (run_dir / BUS_FILE).unlink()
 
 
+def _not_up(run: str | None, runs_dir: Path) -> str:
+    if run is not None:
+        return f"run {run!r} is not up on this machine (no {runs_dir / run / BUS_FILE})"
+    latest = runs_dir / LATEST
+    if latest.exists():
+        return f"the latest run ({latest.resolve().name}) is not up on this machine"
+    return f"no run was started under {runs_dir}/ on this machine"
+
+
 def find_run(run: str | None = None, runs_dir: Path = DEFAULT_RUNS_DIR) -> RunBus:
     """The run ``run`` (default: the latest started under ``runs_dir``) if it is up on this
     machine; a one-line LaunchError otherwise."""
@@ -73,12 +82,8 @@ def find_run(run: str | None = None, runs_dir: Path = DEFAULT_RUNS_DIR) -> RunBu
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        which = f"run {run!r}" if run is not None else f"no run started under {runs_dir}/"
-        if run is None and (runs_dir / LATEST).exists():
-            which = f"the latest run ({(runs_dir / LATEST).resolve().name})"
         raise LaunchError(
-            f"{which} is not up on this machine ({path} missing); give --connect ENDPOINT "
-            "for a bus elsewhere"
+            f"{_not_up(run, runs_dir)}; give --connect ENDPOINT for a bus elsewhere"
         ) from None
     except (OSError, ValueError) as exc:
         raise LaunchError(f"{path}: unreadable ({exc})") from None

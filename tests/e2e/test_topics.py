@@ -135,4 +135,4 @@ def test_a_relative_key_without_a_run_is_one_clear_line(tmp_path: Path) -> None:
     result = RUNNER.invoke(app, ["topic", "echo", "robot/3/cmd", "--runs-dir", str(tmp_path)])
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
-    assert len(lines) == 1 and "not up on this machine" in lines[0]
+    assert len(lines) == 1 and "on this machine" in lines[0] and "--connect" in lines[0]

@@ -75,7 +75,7 @@ def test_find_run_reads_the_bus_a_run_wrote_and_says_when_none_is_up(tmp_path: P
     from swarm.launch.rundir import find_run, remove_run_bus, write_run_bus
 
     runs = tmp_path / "runs"
-    with pytest.raises(LaunchError, match="no run started under"):
+    with pytest.raises(LaunchError, match="no run was started under"):
         find_run(None, runs)
     write_run_bus(runs / "a", "a", ("tcp/127.0.0.1:1",))
     write_run_bus(runs / "b", "b", ("tcp/127.0.0.1:2",))
