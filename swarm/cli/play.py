@@ -47,8 +47,8 @@ def play(
     ] = Path("runs"),
 ) -> None:
     """Republish a recording onto the bus so that swarm view, swarm topic and Foxglove live
-    see the old run as if it were running (it serves the run's scenario and holds the world's
-    token); or, with --robot, check a robot's law against the recording."""
+    see the old run as if it were running (it serves the run's scenario and holds its world's
+    and robots' tokens); or, with --robot, check a robot's law against the recording."""
     from swarm.errors import SwarmError
 
     try:

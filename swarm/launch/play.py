@@ -1,11 +1,11 @@
 """``swarm play``: a recording back onto the bus, and one robot process replayed against it.
 
-:func:`play_recording` stands in for the recorded world: it serves the run's scenario, holds
-the world's liveliness token and republishes every recorded message on its key (each step's
-``world/step`` frame rebuilt, which is what live views listen to) at the recorded pace, faster,
-or a step at a time. :func:`replay_robot` starts ``python -m robot_agent`` for one robot,
-feeds it that robot's recorded observations one at a time, and diffs its commands against
-the recorded ones.
+:func:`play_recording` stands in for the recorded run: it serves the run's scenario, holds the
+liveliness tokens of its world and robots, and republishes every recorded message on its key
+(each step's ``world/step`` frame rebuilt, which is what live views listen to) at the recorded
+pace, faster, or a step at a time. :func:`replay_robot` starts ``python -m robot_agent`` for
+one robot, feeds it that robot's recorded observations one at a time, and diffs its commands
+against the recorded ones.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from swarm.logs.play import (
 )
 from swarm.protocol import keys
 from swarm.protocol.messages import Command, decode_command, decode_observation
+from swarm.protocol.scenario import scenario_from_toml
 
 ROBOT_START_TIMEOUT_S = 30.0
 
@@ -103,7 +104,10 @@ def play_recording(
     queryable = session.declare_queryable(
         keys.scenario(played), lambda query: query.reply(query.key_expr, toml)
     )
-    token = session.liveliness().declare_token(keys.alive(played, "world"))
+    # the recorded run's world and robots, as a live view counts them
+    n = scenario_from_toml(about.scenario_toml, f"{path} metadata").n
+    roles = ["world", *(keys.alive_robot(i) for i in range(1, n + 1))]
+    tokens = [session.liveliness().declare_token(keys.alive(played, role)) for role in roles]
     sender = _Sender(session, about.run, played)
     result = PlayResult(played)
     try:
@@ -116,7 +120,8 @@ def play_recording(
     finally:
         result.published = dict(sender.published)
         sender.undeclare()
-        token.undeclare()
+        for token in tokens:
+            token.undeclare()
         queryable.undeclare()
         session.close()
     return result

@@ -9,7 +9,7 @@ import threading
 import time
 from pathlib import Path
 
-from swarm.bus.session import BusConfig, open_session, query_scenario_toml
+from swarm.bus.session import BusConfig, LivelinessWatch, open_session, query_scenario_toml
 from swarm.cli import app
 from swarm.errors import SwarmError
 from swarm.launch.rundir import RunBus, find_run
@@ -61,6 +61,8 @@ def test_play_republishes_every_recorded_message_on_its_key_in_order(
         session = open_session(BusConfig(connect=bus.connect, must_connect=True))
         try:
             served = query_scenario_toml(session, run_id)
+            roles = {"world", *(f"robot/{i}" for i in range(1, 9))}
+            assert not LivelinessWatch(session, run_id).wait_for(roles, 10.0)
             subscriber = session.declare_subscriber(f"swarm/{run_id}/**", on_sample)
             out, err = player.communicate(timeout=120)
             subscriber.undeclare()
