@@ -108,3 +108,35 @@ def test_formation_design_unknown_shape(tmp_path: Path) -> None:
     result = RUNNER.invoke(app, ["formation", "design", "hexagon", "-o", str(tmp_path / "x")])
     assert result.exit_code == 2
     _one_error_line(result.output)
+
+
+def test_play_and_topic_refuse_bad_input_in_one_line(tmp_path: Path) -> None:
+    text = tmp_path / "notes.txt"
+    text.write_text("hello")
+    runs = str(tmp_path / "runs")
+    for command in (
+        ["play", str(text)],
+        ["play", str(text), "--robot", "1"],
+        ["play", str(tmp_path / "missing.mcap")],
+        ["topic", "pub", "robot/1/cmd", "{not json", "--runs-dir", runs],
+        ["topic", "hz", "world/state", "--window", "1", "--runs-dir", runs],
+        ["topic", "list", "--run", "bad/id", "--runs-dir", runs],
+        ["topic", "echo", "robot/1/cmd", "--run", "nosuch", "--runs-dir", runs],
+    ):
+        result = RUNNER.invoke(app, command)
+        assert result.exit_code == 2, (command, result.output)
+        _one_error_line(result.output)
+
+
+def test_play_refuses_a_recording_without_its_run(tmp_path: Path) -> None:
+    """An MCAP that is not a swarm recording (no run or scenario metadata)."""
+    from mcap.writer import Writer
+
+    other = tmp_path / "other.mcap"
+    with other.open("wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        writer.finish()
+    result = RUNNER.invoke(app, ["play", str(other), "--rate", "0"])
+    assert result.exit_code == 2
+    assert "no run or scenario metadata" in _one_error_line(result.output)
