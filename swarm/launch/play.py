@@ -198,7 +198,7 @@ def replay_robot(
             _await_robot(watch, robot, robot_id, log_path)
             obs_publisher = publisher(session, keys.robot_obs(played, robot_id))
             wait_for_subscriber(obs_publisher, ROBOT_START_TIMEOUT_S)
-            replayed = _feed(track.observations, obs_publisher, replies, reply_timeout_s)
+            replayed = _feed(track.observations, obs_publisher, replies, reply_timeout_s, robot)
             subscriber.undeclare()
         finally:
             if robot is not None:
@@ -239,15 +239,21 @@ def _await_robot(
             raise LaunchError(f"robot {robot_id} did not come up: {last}")
 
 
+MAX_SILENT_REPLIES = 3
+"""Observations in a row the robot may leave unanswered before the replay gives up on it."""
+
+
 def _feed(
     observations: list[bytes],
     obs_publisher: zenoh.Publisher,
     replies: queue.Queue[bytes],
     timeout_s: float,
+    robot: subprocess.Popen[bytes],
 ) -> dict[int, Command]:
     """Each observation in turn; a fresh one (a later step) waits for the robot's answer."""
     replayed: dict[int, Command] = {}
     last_step = -1
+    silent = 0
     for payload in observations:
         obs_publisher.put(payload)
         try:
@@ -257,16 +263,31 @@ def _feed(
         if step <= last_step:
             continue
         last_step = step
-        deadline = time.monotonic() + timeout_s
-        while step not in replayed:
-            try:
-                reply = replies.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                break
-            with contextlib.suppress(MessageError):
-                command = decode_command(reply)
-                replayed.setdefault(command.step, command)
+        if _await_reply(step, replies, timeout_s, replayed):
+            silent = 0
+            continue
+        silent += 1
+        if robot.poll() is not None:
+            raise LaunchError(f"the robot exited ({robot.returncode}) at step {step}")
+        if silent >= MAX_SILENT_REPLIES:
+            raise LaunchError(f"the robot answered none of {silent} observations up to step {step}")
     return replayed
+
+
+def _await_reply(
+    step: int, replies: queue.Queue[bytes], timeout_s: float, replayed: dict[int, Command]
+) -> bool:
+    """Collect replies until the one for ``step`` (True) or ``timeout_s`` passes (False)."""
+    deadline = time.monotonic() + timeout_s
+    while step not in replayed:
+        try:
+            reply = replies.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            return False
+        with contextlib.suppress(MessageError):
+            command = decode_command(reply)
+            replayed.setdefault(command.step, command)
+    return True
 
 
 def _stop(robot: subprocess.Popen[bytes]) -> None:

@@ -106,3 +106,12 @@ def test_play_robot_finds_no_difference_for_the_same_law_and_some_for_another_ga
     assert other.exit_code == 1, other.output
     differing = int(re.search(r"(\d+) differ", other.output).group(1))  # type: ignore[union-attr]
     assert differing > 0 and "first difference: step" in other.output
+    broken = tmp_path / "broken.toml"
+    broken.write_text("this is not toml [")
+    refused = RUNNER.invoke(
+        app,
+        ["play", str(record), "--robot", "3", "--run-id", run_id, "--robot-scenario", str(broken)],
+    )
+    assert refused.exit_code == 2
+    lines = refused.output.strip().splitlines()
+    assert len(lines) == 1 and "robot 3 did not come up" in lines[0], refused.output
