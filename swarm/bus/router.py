@@ -22,6 +22,8 @@ def router_config(
     connect: tuple[str, ...] = (),
     config_file: str | None = None,
     lowlatency: bool = False,
+    tls_dir: str | None = None,
+    acl_file: str | None = None,
 ) -> BusConfig:
     """``listen`` empty: the config file's endpoints, or DEFAULT_LISTEN without a file."""
     if not listen and config_file is None:
@@ -33,6 +35,8 @@ def router_config(
         config_file=config_file,
         identity="router",
         lowlatency=lowlatency,
+        tls_dir=tls_dir,
+        acl_file=acl_file,
     )
 
 
@@ -69,13 +73,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
     )
+    parser.add_argument(
+        "--tls", default=None, metavar="DIR", help="ca.pem and router.pem/.key (mutual TLS)"
+    )
+    parser.add_argument(
+        "--acl", default=None, metavar="FILE", help="access control (JSON), with --tls"
+    )
     args = parser.parse_args(argv)
     log = setup_logging("router")
     stop = stop_event()
     bind_to_parent(stop)
     config = router_config(
-        tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency
-    )
+        tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency,
+        args.tls, args.acl,
+    )  # fmt: skip
     try:
         serve(config, stop, log)
     except BusError as exc:

@@ -45,6 +45,10 @@ class BusConfig:
     """``ca.pem`` plus ``<identity>.pem`` / ``<identity>.key``: mutual TLS on tls/ endpoints."""
     identity: str | None = None
     """Who this process is on a secured bus: world, recorder, supervisor, router, robot<i>."""
+    acl_file: str | None = None
+    """Zenoh's ``access_control`` section (JSON) this session enforces on its own links. In a
+    peer mesh every process has direct links to every other, so each one checks who may say
+    what to it; behind a router only the router needs it."""
     lowlatency: bool = False
     """Zenoh's low-latency transport (with QoS off, as it requires): a message is written by
     the thread that sends it instead of being handed to a transmit thread, one thread wake-up
@@ -65,12 +69,21 @@ class BusConfig:
             args += ["--credentials", self.credentials_file]
         if self.tls_dir:
             args += ["--tls", self.tls_dir]
+        if self.acl_file:
+            args += ["--acl", self.acl_file]
         if self.lowlatency:
             args.append("--lowlatency")
         return args
 
     def as_identity(self, identity: str) -> BusConfig:
         return replace(self, identity=identity)
+
+    def listen_endpoints(self) -> list[str]:
+        """With TLS every listener is a TLS one: a plain TCP listener next to it would take
+        links from anyone (peers dial whatever locators a peer gossips)."""
+        if not self.tls_dir:
+            return list(self.listen)
+        return [e.replace("tcp/", "tls/", 1) if e.startswith("tcp/") else e for e in self.listen]
 
     @property
     def secured(self) -> bool:
@@ -89,7 +102,7 @@ class BusConfig:
             if self.connect:
                 config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
             if self.mode != "client" and self.listen:
-                config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+                config.insert_json5("listen/endpoints", json.dumps(self.listen_endpoints()))
             if self.must_connect:
                 config.insert_json5("connect/exit_on_failure", "true")
                 config.insert_json5("connect/timeout_ms", "3000")
@@ -131,9 +144,14 @@ class BusConfig:
             for path in files.values():
                 if not path.is_file():
                     raise BusError(f"{path}: no such file (make them with swarm deploy mtls)")
+            if self.mode != "client":  # it answers dials too, with the same certificate
+                files["listen_certificate"] = files["connect_certificate"]
+                files["listen_private_key"] = files["connect_private_key"]
             for name, path in files.items():
                 out[f"transport/link/tls/{name}"] = json.dumps(str(path))
             out["transport/link/tls/enable_mtls"] = "true"
+        if self.acl_file:
+            out["access_control"] = _read_text(self.acl_file)
         # Refused credentials must stop the process at start, never leave it running alone
         # (a peer that cannot authenticate otherwise opens fine and stays isolated).
         out["connect/exit_on_failure"] = "true"
@@ -159,12 +177,16 @@ ACROSS_HOSTS = {
 one unreachable host stalls the router's pipeline, and with it every other host."""
 
 
-def read_credentials(path: str) -> dict[str, str]:
-    """``user:password`` per line (blank lines and ``#`` comments allowed)."""
+def _read_text(path: str) -> str:
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise BusError(f"{path}: {exc.strerror}") from None
+
+
+def read_credentials(path: str) -> dict[str, str]:
+    """``user:password`` per line (blank lines and ``#`` comments allowed)."""
+    text = _read_text(path)
     out: dict[str, str] = {}
     for number, line in enumerate(text.splitlines(), 1):
         line = line.strip()
@@ -189,6 +211,9 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
         "--tls", default=None, metavar="DIR", help="ca.pem and <identity>.pem/.key (mutual TLS)"
     )
     parser.add_argument(
+        "--acl", default=None, metavar="FILE", help="access control this session enforces"
+    )
+    parser.add_argument(
         "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
     )
 
@@ -202,6 +227,7 @@ def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
         credentials_file=args.credentials,
         tls_dir=args.tls,
         identity=identity,
+        acl_file=args.acl,
         lowlatency=args.lowlatency,
     )
 

@@ -23,6 +23,7 @@ from swarm.launch.supervisor import (
     Parts,
     Placement,
     Supervisor,
+    describe_security,
     format_robot_range,
     make_spec,
     parse_robot_range,
@@ -173,6 +174,15 @@ def up(
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    insecure: Annotated[
+        bool,
+        typer.Option(
+            "--insecure",
+            help="On one host: an open bus (anyone on this host can read and steer the run), "
+            "for debugging with plain Zenoh tools. Default: per-run certificates and access "
+            "control.",
+        ),
+    ] = False,
     robots: Annotated[
         str | None,
         typer.Option(
@@ -296,6 +306,7 @@ def up(
             record_log=record_log,
             placement=placement,
             topology=topology,
+            secure=not insecure,
         )
         if foxglove:
             check_foxglove_port(foxglove_port)
@@ -312,6 +323,10 @@ def up(
         bus = spec.bus()
         shown = ", ".join(bus.connect) if spec.distributed else spec.listen_endpoint
         console.print(f"bus {shown}", highlight=False)
+    if insecure and not spec.distributed:
+        err.print(describe_security(spec), highlight=False)
+    elif not quiet:
+        console.print(describe_security(spec), highlight=False)
     monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
     try:
         result = run_swarm(spec, monitor=monitor)
@@ -969,11 +984,13 @@ def _print_profile(written: list[Path], how: str) -> None:
 
 
 _INSTALLED_HELP = "Where the folder will live on the router host [--out]."
+_RUN_HELP = "The one run the access control admits (every host's swarm up --run-id)."
 
 
 @deploy_app.command("usrpwd")
 def deploy_usrpwd(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write.")],
+    run: Annotated[str, typer.Option("--run", help=_RUN_HELP)],
     n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
     listen: Annotated[list[str], typer.Option(help="Router endpoints [tcp/0.0.0.0:7447].")] = [],  # noqa: B006
     installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
@@ -981,7 +998,10 @@ def deploy_usrpwd(
     """User-password sign-in (one random password per process identity) and access control."""
     from swarm.launch.deploy import write_usrpwd_profile
 
-    written = write_usrpwd_profile(out, n, listen or ["tcp/0.0.0.0:7447"], installed_at)
+    try:
+        written = write_usrpwd_profile(out, n, listen or ["tcp/0.0.0.0:7447"], run, installed_at)
+    except (SwarmError, ValueError) as exc:
+        raise _fail(str(exc)) from None
     _print_profile(
         written,
         f"router: swarm up --router --router-config {out}/router.json5 ...; every host: "
@@ -996,6 +1016,7 @@ def deploy_mtls(
         list[str],
         typer.Option(help="Address or DNS name clients dial the router by (repeatable)."),
     ],
+    run: Annotated[str, typer.Option("--run", help=_RUN_HELP)],
     n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
     listen: Annotated[list[str], typer.Option(help="Router endpoints [tls/0.0.0.0:7447].")] = [],  # noqa: B006
     installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
@@ -1005,13 +1026,13 @@ def deploy_mtls(
 
     try:
         written = write_mtls_profile(
-            out, n, listen or ["tls/0.0.0.0:7447"], router_name, installed_at
+            out, n, listen or ["tls/0.0.0.0:7447"], router_name, run, installed_at
         )
-    except SwarmError as exc:
+    except (SwarmError, ValueError) as exc:
         raise _fail(str(exc)) from None
     _print_profile(
         written,
         f"router: swarm up --router --router-config {out}/router.json5 ...; every host: "
         f"swarm up ... --connect tls/ROUTER:7447 --tls {out}/tls (copy each host only "
-        "ca.pem and its own identities' .pem/.key; keep ca.key offline)",
+        f"ca.pem and its own identities' .pem/.key; keep {out}/ca.key offline)",
     )

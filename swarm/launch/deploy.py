@@ -1,6 +1,7 @@
-"""Security profiles for a swarm split over hosts (``swarm deploy usrpwd|mtls``): the router's
+"""Security profiles: for a swarm split over hosts (``swarm deploy usrpwd|mtls``), the router's
 Zenoh config with authentication and access control, and the secrets every process signs in
-with.
+with; for a run on one host (``swarm up``'s default), per-run certificates and the access
+control every process enforces on its own links.
 
 Every process has an identity: ``world``, ``recorder``, ``supervisor`` (each host's
 ``swarm up``), ``viewer`` (``swarm ls/echo/view``) and ``robot<i>``. Every identity may
@@ -11,6 +12,9 @@ listen to the run; the router lets each say only what its role says, and denies 
 - a supervisor publishes only ``faults``;
 - the recorder and the viewer publish nothing;
 - each holds only its own liveliness token (``alive/<role>``).
+
+Every rule names one run's keys (``swarm/<run>/...``): an identity of one run can neither
+say nor hear anything in another run on the same router.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import datetime
 import ipaddress
 import json
 import secrets
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -57,28 +62,28 @@ def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) ->
     }
 
 
-def access_control(n: int, subject_kind: str) -> dict[str, Any]:
-    """Zenoh's ``access_control`` section for n robots; ``subject_kind`` is ``usernames``
-    (usrpwd) or ``cert_common_names`` (mutual TLS).
+def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
+    """Zenoh's ``access_control`` section for run ``run_id`` with n robots; ``subject_kind``
+    is ``usernames`` (usrpwd) or ``cert_common_names`` (mutual TLS).
 
     Listening is open to every identity (subscribe, query, and the router telling a
     publisher who listens); what a process may *say* (put, liveliness token, queryable) is
     limited to its own keys."""
-    run = "swarm/*"
+    run = keys.run_prefix(keys.check_run_id(run_id))
     rules = [
         _rule(
             "listen_in",
             "ingress",
             ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query",
              "reply"],
-            ["swarm/**"],
+            [f"{run}/**"],
         ),
         _rule(
             "listen_out",
             "egress",
             ["put", "delete", "reply", "query", "declare_subscriber", "declare_queryable",
              "liveliness_token", "liveliness_query"],
-            ["swarm/**"],
+            [f"{run}/**"],
         ),
         _rule(
             "world_says",
@@ -120,11 +125,11 @@ def _write(path: Path, text: str, private: bool = False) -> None:
 
 
 def write_usrpwd_profile(
-    out: Path, n: int, listen: list[str], installed_at: Path | None = None
+    out: Path, n: int, listen: list[str], run_id: str, installed_at: Path | None = None
 ) -> list[Path]:
-    """``credentials`` (one random password per identity) and ``router.json5``, whose paths
-    point into ``installed_at`` (where the folder will live on the router host; default:
-    ``out`` itself)."""
+    """``credentials`` (one random password per identity) and ``router.json5`` for run
+    ``run_id``, whose paths point into ``installed_at`` (where the folder will live on the
+    router host; default: ``out`` itself)."""
     home = installed_at or out.resolve()
     credentials = out / "credentials"
     lines = [f"{who}:{secrets.token_urlsafe(18)}" for who in identities(n)]
@@ -135,7 +140,7 @@ def write_usrpwd_profile(
         "listen": {"endpoints": listen},
         "scouting": {"multicast": {"enabled": False}},
         "transport": {"auth": {"usrpwd": {"dictionary_file": str(home / "credentials")}}},
-        "access_control": access_control(n, "usernames"),
+        "access_control": access_control(n, "usernames", run_id),
     }
     router = out / "router.json5"
     _write(router, json.dumps(config, indent=2) + "\n")
@@ -185,33 +190,49 @@ def _certificate(
     return builder.sign(signer, hashes.SHA256())
 
 
+class _Authority:
+    """A certificate authority in memory: it signs, and its key is written only if asked."""
+
+    def __init__(self, name: str) -> None:
+        self.key = ec.generate_private_key(ec.SECP256R1())
+        self.name = _name(name)
+        self.certificate = _certificate(name, self.key, self.name, self.key, ca=True)
+
+    def issue(self, tls: Path, who: str, names: list[str] | None) -> Path:
+        """``tls/<who>.pem`` signed by this CA, and its private ``tls/<who>.key``."""
+        key = ec.generate_private_key(ec.SECP256R1())
+        cert = _certificate(who, key, self.name, self.key, names=names)
+        _write(tls / f"{who}.pem", cert.public_bytes(serialization.Encoding.PEM).decode())
+        _write(tls / f"{who}.key", _key_pem(key), private=True)
+        return tls / f"{who}.pem"
+
+    def write_certificate(self, path: Path) -> Path:
+        _write(path, self.certificate.public_bytes(serialization.Encoding.PEM).decode())
+        return path
+
+
 def write_mtls_profile(
     out: Path,
     n: int,
     listen: list[str],
     router_names: list[str],
+    run_id: str,
     installed_at: Path | None = None,
 ) -> list[Path]:
     """``tls/ca.pem``, ``tls/<identity>.pem|.key`` for every identity and the router (whose
-    certificate names ``router_names``: the addresses clients dial), and ``router.json5``
-    (paths into ``installed_at``, as for the usrpwd profile)."""
+    certificate names ``router_names``: the addresses clients dial), ``router.json5`` for run
+    ``run_id`` (paths into ``installed_at``, as for the usrpwd profile), and ``ca.key``
+    beside ``tls/``, not in it: ``tls/`` is what hosts get copies of, the CA key signs new
+    identities and stays with whoever makes them."""
     home = installed_at or out.resolve()
     if not router_names:
         raise DeployError("--router-name: give the router's address or DNS name (as dialled)")
     tls = out / "tls"
-    ca_key = ec.generate_private_key(ec.SECP256R1())
-    ca_name = _name("swarm CA")
-    ca_cert = _certificate("swarm CA", ca_key, ca_name, ca_key, ca=True)
-    written = [tls / "ca.pem"]
-    _write(tls / "ca.pem", ca_cert.public_bytes(serialization.Encoding.PEM).decode())
-    _write(tls / "ca.key", _key_pem(ca_key), private=True)
+    authority = _Authority("swarm CA")
+    written = [authority.write_certificate(tls / "ca.pem")]
+    _write(out / "ca.key", _key_pem(authority.key), private=True)
     for who in ["router", *identities(n)]:
-        key = ec.generate_private_key(ec.SECP256R1())
-        names = router_names if who == "router" else None
-        cert = _certificate(who, key, ca_name, ca_key, names=names)
-        _write(tls / f"{who}.pem", cert.public_bytes(serialization.Encoding.PEM).decode())
-        _write(tls / f"{who}.key", _key_pem(key), private=True)
-        written.append(tls / f"{who}.pem")
+        written.append(authority.issue(tls, who, router_names if who == "router" else None))
     config = {
         "mode": "router",
         "listen": {"endpoints": listen},
@@ -226,8 +247,41 @@ def write_mtls_profile(
                 }
             }
         },
-        "access_control": access_control(n, "cert_common_names"),
+        "access_control": access_control(n, "cert_common_names", run_id),
     }
     router = out / "router.json5"
     _write(router, json.dumps(config, indent=2) + "\n")
-    return [*written, router]
+    return [*written, out / "ca.key", router]
+
+
+LOOPBACK_NAMES = ["127.0.0.1"]
+"""What every certificate of a one-host run names: each process listens on loopback, and a
+peer dialling another checks that the certificate names the address it dialled."""
+
+
+@dataclass(frozen=True)
+class RunSecrets:
+    """A one-host run's secrets (``swarm up``'s default): a folder only the user can open,
+    with the run's own CA certificate, a certificate and key per identity (``router`` too),
+    and ``acl.json``, the access control each process enforces on its links."""
+
+    tls_dir: Path
+    acl_file: Path
+
+
+def write_run_secrets(folder: Path, n: int, run_id: str) -> RunSecrets:
+    """Mutual TLS rather than user-password sign-in: a password proves who dialled to the
+    one who answered, never the other way round, so in a peer mesh (where either side of a
+    link may have dialled) half the links would carry messages from an unknown sender. A
+    certificate names both ends. The CA's key is never written: a new identity for this run
+    cannot be made once this returns, and another run's certificates are refused."""
+    folder.mkdir(parents=True, exist_ok=True)
+    folder.chmod(0o700)
+    authority = _Authority(f"swarm run {run_id}")
+    authority.write_certificate(folder / "ca.pem")
+    for who in ["router", *identities(n)]:
+        authority.issue(folder, who, LOOPBACK_NAMES)
+    acl_file = folder / "acl.json"
+    _write(acl_file, json.dumps(access_control(n, "cert_common_names", run_id)) + "\n",
+           private=True)  # fmt: skip
+    return RunSecrets(tls_dir=folder, acl_file=acl_file)

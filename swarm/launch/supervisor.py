@@ -35,6 +35,7 @@ from swarm.bus.session import (
     query_scenario_toml,
 )
 from swarm.errors import LaunchError, MessageError, SwarmError
+from swarm.launch.deploy import RunSecrets, write_run_secrets
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
@@ -206,6 +207,8 @@ class RunSpec:
     extra_env: dict[str, str] = field(default_factory=dict)
     placement: Placement | None = None
     """This host's share of a run split over hosts; None runs everything here."""
+    secrets: RunSecrets | None = None
+    """One host: the run's own certificates and access control (None: an open bus)."""
 
     @property
     def here(self) -> Parts:
@@ -224,8 +227,26 @@ class RunSpec:
     def bus(self) -> BusConfig:
         """How this host's processes join the bus."""
         if self.placement is None:
-            return BusConfig(connect=(self.listen_endpoint,))
+            return replace(self._secured(BusConfig()), connect=(self.listen_endpoint,))
         return self.placement.bus()
+
+    def hub_bus(self) -> BusConfig:
+        """How this host's supervisor joins: on one host its session is the hub."""
+        if self.distributed:
+            return self.bus().as_identity("supervisor")
+        return self._secured(BusConfig(listen=(self.listen_endpoint,))).as_identity("supervisor")
+
+    def _secured(self, config: BusConfig) -> BusConfig:
+        if self.secrets is None:
+            return config
+        return replace(
+            config, tls_dir=str(self.secrets.tls_dir), acl_file=str(self.secrets.acl_file)
+        )
+
+    def tool_bus(self, identity: str = "viewer") -> BusConfig:
+        """How a tool or a test joins this host's run from outside, as ``identity`` (on the
+        default secured bus it signs in with the run's certificate for that identity)."""
+        return self.bus().as_identity(identity)
 
 
 @dataclass(frozen=True)
@@ -242,8 +263,12 @@ class Placement:
     """This host's name (inventory): marks its supervisor's fault reports."""
     lowlatency: bool = False
     """Zenoh's low-latency transport on every session of this host (BusConfig.lowlatency)."""
+    router_acl: str | None = None
+    """The access control the router started here enforces (a one-host run's own; a
+    multi-host router has it in its --router-config)."""
 
     def bus(self) -> BusConfig:
+        """How this host's processes join: clients of the router, which does the checking."""
         return BusConfig(
             mode="client",
             connect=self.connect or tuple(_dialable(e) for e in self.router_listen),
@@ -251,6 +276,16 @@ class Placement:
             tls_dir=self.tls_dir,
             lowlatency=self.lowlatency,
         )
+
+    def router_args(self) -> list[str]:
+        args = [a for e in self.router_listen for a in ("--listen", e)]
+        if self.router_config:
+            args += ["--zenoh-config", self.router_config]
+        if self.router_acl and self.tls_dir:
+            args += ["--tls", self.tls_dir, "--acl", self.router_acl]
+        if self.lowlatency:
+            args.append("--lowlatency")
+        return args
 
     def check(self) -> None:
         if not self.connect and not self.parts.router:
@@ -320,12 +355,7 @@ class Supervisor:
         self.record_parts = [spec.record_path] if here.recorder else []
         self.router: Child | None = None
         if spec.placement is not None and here.router:
-            router_args = ["--run", spec.run]
-            router_args += [a for e in spec.placement.router_listen for a in ("--listen", e)]
-            if spec.placement.router_config:
-                router_args += ["--zenoh-config", spec.placement.router_config]
-            if spec.placement.lowlatency:
-                router_args.append("--lowlatency")
+            router_args = ["--run", spec.run, *spec.placement.router_args()]
             self.router = child("router", "swarm.bus.router", *router_args, run_args=False)
         self.recorder: Child | None = None
         if here.recorder:
@@ -384,16 +414,11 @@ class Supervisor:
             return self.recorder
         return self.robots.get(int(target.split("/")[1]))
 
-    def _own_bus(self) -> BusConfig:
-        if self.spec.distributed:
-            return self.spec.bus().as_identity("supervisor")
-        return BusConfig(listen=(self.spec.listen_endpoint,))
-
     def start(self) -> None:
         env = self._env()
         if self.router is not None:
             self.router.start(env)
-        self._session = open_session(self._own_bus())
+        self._session = open_session(self.spec.hub_bus())
         self._step_sub = self._session.declare_subscriber(
             keys.world_step(self.spec.run), zenoh.handlers.RingChannel(1)
         )
@@ -714,27 +739,22 @@ def make_spec(
     record_log: bool = True,
     placement: Placement | None = None,
     topology: str = "auto",
+    secure: bool = True,
 ) -> RunSpec:
     """``topology`` (one host): ``mesh`` makes every process a peer of every other; ``router``
     makes them clients of one local router; ``auto`` takes the router from ROUTER_FROM_N
-    robots on (``swarm bench`` measures both)."""
+    robots on (``swarm bench`` measures both).
+
+    ``secure`` (one host): write the run's own secrets into its folder (write_run_secrets)
+    and have every link signed and every message checked against its sender's role;
+    without it the bus is open to anyone who reaches loopback. A run split over hosts
+    brings its own (``swarm deploy``)."""
     if restart not in RESTART_POLICIES:
         raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
     if topology not in TOPOLOGIES:
         raise LaunchError(f"--topology {topology!r}: expected one of {', '.join(TOPOLOGIES)}")
     check_events(scenario)
-    if placement is None and (
-        topology == "router" or (topology == "auto" and scenario.n >= ROUTER_FROM_N)
-    ):
-        parts = replace(Parts.everything(scenario.n), recorder=record_log, router=True)
-        # Every session of this bus is ours, so all can take the low-latency transport (in a
-        # peer mesh it left pairs of peers unconnected; with one router it does not).
-        placement = Placement(
-            parts=parts,
-            router_listen=(f"tcp/127.0.0.1:{free_tcp_port()}",),
-            lowlatency=True,
-        )
-    elif placement is not None:
+    if placement is not None:
         placement.check()
         if not run:
             raise LaunchError(
@@ -746,14 +766,52 @@ def make_spec(
     record_path = record if record is not None else run_dir / f"{scenario.name}.mcap"
     if record_path.exists() and record_path.is_dir():
         raise LaunchError(f"--record {record_path}: is a directory")
+    secrets: RunSecrets | None = None
+    if placement is None and secure:
+        secrets = write_run_secrets(run_dir / "secrets", scenario.n, run_id)
+    link = "tls" if secrets else "tcp"
+    if placement is None and (
+        topology == "router" or (topology == "auto" and scenario.n >= ROUTER_FROM_N)
+    ):
+        placement = _local_router(scenario.n, record_log, link, secrets)
     return RunSpec(
         scenario=scenario,
         run=run_id,
         record_path=record_path,
         run_dir=run_dir,
-        listen_endpoint=f"tcp/127.0.0.1:{free_tcp_port()}",
+        listen_endpoint=f"{link}/127.0.0.1:{free_tcp_port()}",
         realtime=realtime,
         restart=restart,
         record=record_log,
         placement=placement,
+        secrets=secrets,
+    )
+
+
+def describe_security(spec: RunSpec) -> str:
+    """One line for the terminal: who can join this host's bus."""
+    if spec.distributed:
+        return "security: this host's part of the run signs in as the deploy profile says"
+    if spec.secrets is None:
+        return (
+            "warning: insecure: an open bus, anyone on this host can read and steer the run "
+            f"({spec.listen_endpoint})"
+        )
+    return (
+        f"security: mutual TLS and access control with this run's own certificates "
+        f"(tools join with --tls {spec.secrets.tls_dir})"
+    )
+
+
+def _local_router(n: int, record_log: bool, link: str, secrets: RunSecrets | None) -> Placement:
+    """Everything on this host, as clients of a router of its own (which enforces the run's
+    access control when the run has secrets)."""
+    # Every session of this bus is ours, so all can take the low-latency transport (in a
+    # peer mesh it left pairs of peers unconnected; with one router it does not).
+    return Placement(
+        parts=replace(Parts.everything(n), recorder=record_log, router=True),
+        router_listen=(f"{link}/127.0.0.1:{free_tcp_port()}",),
+        lowlatency=True,
+        tls_dir=str(secrets.tls_dir) if secrets else None,
+        router_acl=str(secrets.acl_file) if secrets else None,
     )

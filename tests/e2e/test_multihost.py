@@ -139,7 +139,7 @@ def test_a_secured_run_over_three_hosts(tmp_path: Path, run_id: str) -> None:
     """The usrpwd profile across hosts: every process signs in as its role, the router's
     access control lets each say its own keys (every command arrives), and a stranger on a
     robot host without credentials is refused while a viewer with them gets in."""
-    write_usrpwd_profile(tmp_path / "secure", 8, [f"tcp/0.0.0.0:{PORT}"])
+    write_usrpwd_profile(tmp_path / "secure", 8, [f"tcp/0.0.0.0:{PORT}"], run_id)
     secure = 'credentials = "secure/credentials"\nrouter_config = "secure/router.json5"'
     record = tmp_path / "secured.mcap"
     with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:

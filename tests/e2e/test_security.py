@@ -32,10 +32,10 @@ INTRUDER_WHEELS = (40.0, -40.0)
 
 
 @pytest.fixture
-def profile(tmp_path: Path) -> tuple[Path, Path, str]:
+def profile(tmp_path: Path, run_id: str) -> tuple[Path, Path, str]:
     """The profile's credentials and router config, and the endpoint its router listens on."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    credentials, router_config = write_usrpwd_profile(tmp_path / "secure", 8, [endpoint])
+    credentials, router_config = write_usrpwd_profile(tmp_path / "secure", 8, [endpoint], run_id)
     return credentials, router_config, endpoint
 
 
@@ -159,7 +159,7 @@ def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
 
     endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
     profile = tmp_path / "mtls"
-    write_mtls_profile(profile, 8, [endpoint], ["127.0.0.1"])
+    write_mtls_profile(profile, 8, [endpoint], ["127.0.0.1"], run_id)
     with (tmp_path / "router.log").open("wb") as log:
         process = subprocess.Popen(
             [sys.executable, "-m", "swarm.bus.router", "--run", run_id,
@@ -206,7 +206,7 @@ def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
         with pytest.raises(BusError):
             open_session(no_certificate)
         rogue = tmp_path / "rogue"
-        write_mtls_profile(rogue, 8, [endpoint], ["127.0.0.1"])  # another CA's certificates
+        write_mtls_profile(rogue, 8, [endpoint], ["127.0.0.1"], run_id)  # another CA's certificates
         shutil.copy(profile / "tls" / "ca.pem", rogue / "tls" / "ca.pem")
         with pytest.raises(BusError, match="refused or unreachable"):
             open_session(tls_client("robot1", rogue / "tls"))

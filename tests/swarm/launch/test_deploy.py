@@ -10,9 +10,17 @@ from cryptography import x509
 from cryptography.x509.oid import NameOID
 
 from swarm.bus.session import BusConfig, BusError, read_credentials
-from swarm.launch.deploy import access_control, identities, write_mtls_profile, write_usrpwd_profile
+from swarm.launch.deploy import (
+    access_control,
+    identities,
+    write_mtls_profile,
+    write_run_secrets,
+    write_usrpwd_profile,
+)
 
 DEPLOY = Path(__file__).parents[3] / "deploy"
+EXAMPLE_RUN = "lab-fig7"
+"""The run of deploy/inventory.example.toml, which the committed router configs admit."""
 
 
 @pytest.mark.parametrize(
@@ -23,7 +31,7 @@ def test_the_committed_router_configs_are_what_swarm_deploy_writes(
     name: str, subject_kind: str
 ) -> None:
     committed = json.loads((DEPLOY / name).read_text())
-    assert committed["access_control"] == access_control(8, subject_kind)
+    assert committed["access_control"] == access_control(8, subject_kind, EXAMPLE_RUN)
     zenoh.Config.from_file(str(DEPLOY / name))  # Zenoh itself accepts it
 
 
@@ -33,7 +41,7 @@ def test_the_client_example_is_a_zenoh_config() -> None:
 
 
 def test_the_usrpwd_profile_has_one_private_password_per_identity(tmp_path: Path) -> None:
-    credentials, router = write_usrpwd_profile(tmp_path, 3, ["tcp/0.0.0.0:7447"])
+    credentials, router = write_usrpwd_profile(tmp_path, 3, ["tcp/0.0.0.0:7447"], "r1")
     users = read_credentials(str(credentials))
     assert sorted(users) == sorted(identities(3))
     assert len(set(users.values())) == len(users)
@@ -43,7 +51,7 @@ def test_the_usrpwd_profile_has_one_private_password_per_identity(tmp_path: Path
 
 
 def test_the_mtls_profile_signs_every_identity_with_its_ca(tmp_path: Path) -> None:
-    write_mtls_profile(tmp_path, 2, ["tls/0.0.0.0:7447"], ["10.0.0.1", "router.lab"])
+    write_mtls_profile(tmp_path, 2, ["tls/0.0.0.0:7447"], ["10.0.0.1", "router.lab"], "r1")
     tls = tmp_path / "tls"
     ca = x509.load_pem_x509_certificate((tls / "ca.pem").read_bytes())
     for who in ["router", *identities(2)]:
@@ -72,3 +80,31 @@ def test_a_secured_session_without_its_own_line_is_refused_before_dialling(
     config = BusConfig(mode="client", credentials_file=str(path), identity="robot3")
     with pytest.raises(BusError, match="no line for user 'robot3'"):
         config.zenoh_config()
+
+
+def test_every_rule_names_one_run_only() -> None:
+    control = access_control(3, "usernames", "r1")
+    for rule in control["rules"]:
+        assert all(k.startswith("swarm/r1/") for k in rule["key_exprs"]), rule
+    with pytest.raises(ValueError, match="run id"):
+        access_control(3, "usernames", "*")
+
+
+def test_the_ca_key_stays_out_of_the_folder_hosts_get(tmp_path: Path) -> None:
+    written = write_mtls_profile(tmp_path, 1, ["tls/0.0.0.0:7447"], ["10.0.0.1"], "r1")
+    assert not (tmp_path / "tls" / "ca.key").exists()
+    assert tmp_path / "ca.key" in written
+    assert stat.S_IMODE((tmp_path / "ca.key").stat().st_mode) == 0o600
+
+
+def test_a_run_s_own_secrets_name_loopback_and_keep_no_ca_key(tmp_path: Path) -> None:
+    secrets = write_run_secrets(tmp_path / "secrets", 2, "r1")
+    assert stat.S_IMODE(secrets.tls_dir.stat().st_mode) == 0o700
+    assert not list(secrets.tls_dir.glob("ca.key"))
+    ca = x509.load_pem_x509_certificate((secrets.tls_dir / "ca.pem").read_bytes())
+    for who in ["router", *identities(2)]:
+        cert = x509.load_pem_x509_certificate((secrets.tls_dir / f"{who}.pem").read_bytes())
+        cert.verify_directly_issued_by(ca)
+        names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+        assert [str(ip) for ip in names.get_values_for_type(x509.IPAddress)] == ["127.0.0.1"]
+    assert json.loads(secrets.acl_file.read_text()) == access_control(2, "cert_common_names", "r1")

@@ -40,7 +40,7 @@ def test_a_local_router_topology_takes_the_low_latency_transport_and_passes_it_o
 ) -> None:
     bus = make_spec(FIG7, None, tmp_path, topology="router").bus()
     assert bus.lowlatency and "--lowlatency" in bus.to_args()
-    config = bus.zenoh_config()
+    config = bus.as_identity("robot1").zenoh_config()
     assert config.get_json("transport/unicast/lowlatency") == "true"
     assert config.get_json("transport/unicast/qos/enabled") == "false"
     # a peer mesh, and a run split over hosts (whose routers are the user's), keep Zenoh's usual
