@@ -85,6 +85,9 @@ def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
              "liveliness_token", "liveliness_query"],
             [f"{run}/**"],
         ),
+        # ``swarm ls`` asks for every run's tokens; the answers it gets back are only this
+        # run's (listen_out), so it learns nothing of other runs on the router.
+        _rule("discover", "ingress", ["liveliness_query"], [keys.alive_all("*")]),
         _rule(
             "world_says",
             "ingress",
@@ -94,7 +97,11 @@ def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
         _rule("supervisor_says", "ingress", ["put"], [f"{run}/faults"]),
     ]  # fmt: skip
     policies = [
-        {"id": "everyone", "rules": ["listen_in", "listen_out"], "subjects": identities(n)},
+        {
+            "id": "everyone",
+            "rules": ["listen_in", "listen_out", "discover"],
+            "subjects": identities(n),
+        },
         {"id": "world", "rules": ["world_says"], "subjects": ["world"]},
         {"id": "supervisor", "rules": ["supervisor_says"], "subjects": ["supervisor"]},
     ]

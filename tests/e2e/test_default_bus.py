@@ -8,7 +8,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +22,7 @@ from swarm.logs.runlog import RunLog, read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import Command
 from swarm.protocol.scenario import load_scenario
-from tests.e2e.helpers import swarm_up
+from tests.e2e.helpers import join_when_up, swarm_up
 
 DURATION_S = 5.0
 FORGED_WHEELS = (40.0, -40.0)
@@ -107,18 +107,6 @@ def _strangers(spec: RunSpec, tmp_path: Path) -> tuple[list[Attacker], list[str]
     return attackers, refused
 
 
-def _join_when_up(config: BusConfig, timeout_s: float = 30.0) -> zenoh.Session:
-    """A session to a run whose hub is still starting (swarm up opens it first)."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            return open_session(replace(config, extra_json5={"connect/timeout_ms": "500"}))
-        except BusError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.1)
-
-
 def _run(tmp_path: Path, run_id: str, topology: str, attacked: bool) -> tuple[RunLog, Attack]:
     scenario = load_scenario("fig7").with_duration(DURATION_S)
     label = "attacked" if attacked else "clean"
@@ -132,7 +120,7 @@ def _run(tmp_path: Path, run_id: str, topology: str, attacked: bool) -> tuple[Ru
     runner.start()
     try:
         if attacked:
-            insider = Attacker("robot 2's certificate", _join_when_up(spec.tool_bus("robot2")))
+            insider = Attacker("robot 2's certificate", join_when_up(spec.tool_bus("robot2")))
             _capture(attack, insider)
             attack.attackers, attack.refused = _strangers(spec, tmp_path)
             attack.attackers.append(insider)

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from swarm.bus.session import BusConfig, LivelinessWatch, open_session
+from swarm.bus.session import LivelinessWatch
 from swarm.cli import app
 from swarm.launch.supervisor import RunResult, make_spec, run_swarm
 from swarm.protocol.scenario import load_scenario
-from tests.e2e.helpers import RUNNER
+from tests.e2e.helpers import RUNNER, join_run, tool_args
 
 
 @pytest.mark.parametrize("topology", ["mesh", "router"])
@@ -22,25 +22,24 @@ def test_ls_and_echo_see_a_live_run(tmp_path: Path, run_id: str, topology: str) 
     it with Zenoh's usual one."""
     scenario = load_scenario("fig7").with_duration(8.0)
     spec = make_spec(scenario, None, tmp_path / "runs", run_id, topology=topology)
-    endpoint = spec.bus().connect[0] if spec.distributed else spec.listen_endpoint
+    bus = tool_args(spec)
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
-    session = open_session(BusConfig(connect=(endpoint,)))
+    session = join_run(spec)
     try:
         assert not LivelinessWatch(session, run_id).wait_for({"world"}, 30.0)
-        listed = RUNNER.invoke(app, ["ls", "--connect", endpoint])
+        listed = RUNNER.invoke(app, ["ls", *bus])
         assert listed.exit_code == 0, listed.output
         assert run_id in listed.output and "8: 1-8" in listed.output
-        missing = RUNNER.invoke(app, ["ls", "--connect", endpoint, "--run", "nosuch"])
+        missing = RUNNER.invoke(app, ["ls", *bus, "--run", "nosuch"])
         assert missing.exit_code == 2 and "no run 'nosuch' on this bus" in missing.output
         echoed = RUNNER.invoke(
             app,
             [
                 "echo",
                 f"swarm/{run_id}/world/state",
-                "--connect",
-                endpoint,
+                *bus,
                 "--count",
                 "3",
             ],
@@ -70,10 +69,11 @@ def test_view_attaches_to_a_running_swarm_and_ends_with_it(tmp_path: Path, run_i
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
-    session = open_session(BusConfig(connect=(spec.listen_endpoint,)))
+    session = join_run(spec)
+    bus = tool_args(spec)
     try:
         assert not LivelinessWatch(session, run_id).wait_for({"world"}, 30.0)
-        missing = RUNNER.invoke(app, ["view", "--run", "nosuch", "--connect", spec.listen_endpoint])
+        missing = RUNNER.invoke(app, ["view", "--run", "nosuch", *bus])
         assert missing.exit_code == 2
         assert "no run 'nosuch' on this bus serves its scenario" in missing.output
         port = free_tcp_port()
@@ -86,7 +86,7 @@ def test_view_attaches_to_a_running_swarm_and_ends_with_it(tmp_path: Path, run_i
         client.start()
         viewed = RUNNER.invoke(
             app,
-            ["view", "--run", run_id, "--connect", spec.listen_endpoint,
+            ["view", "--run", run_id, *bus,
              "--foxglove", "--foxglove-port", str(port)],
         )  # fmt: skip
         client.join(timeout=60)

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import msgpack
 
-from swarm.bus.session import BusConfig, LivelinessWatch, open_session
+from swarm.bus.session import LivelinessWatch
 from swarm.launch.supervisor import RunResult, make_spec, run_swarm
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.scenario import load_scenario
 from tests.conftest import processes_of_run
-from tests.e2e.helpers import analyze_json, swarm_up_process
+from tests.e2e.helpers import analyze_json, join_run, swarm_up_process
 
 
 def _pid_of(run: str, needle: str, timeout_s: float = 30.0) -> int:
@@ -102,18 +102,21 @@ def test_malformed_input_is_counted_and_never_crashes(tmp_path: Path, run_id: st
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
-    session = open_session(BusConfig(connect=(spec.listen_endpoint,)))
+    # Signed in with the run's own certificates of the world and of robot 2: the only ones
+    # the secured bus lets say these keys (a stranger's garbage never reaches anyone).
+    as_world, as_robot_2 = join_run(spec, "world"), join_run(spec, "robot2")
     try:
-        watch = LivelinessWatch(session, run_id)
+        watch = LivelinessWatch(as_world, run_id)
         assert not watch.wait_for({"world", "robot/2"}, 30.0)
         time.sleep(0.3)
         for payload in BAD_PAYLOADS:
-            session.put(keys.robot_obs(run_id, 2), payload)
-            session.put(keys.robot_cmd(run_id, 2), payload)
+            as_world.put(keys.robot_obs(run_id, 2), payload)
+            as_robot_2.put(keys.robot_cmd(run_id, 2), payload)
             time.sleep(0.05)
         runner.join(timeout=90)
     finally:
-        session.close()
+        as_world.close()
+        as_robot_2.close()
     assert results and results[0].completed, results
     log = read_run(tmp_path / "run.mcap")
     finished = [e for e in log.events if e.kind == "finished"][-1]

@@ -85,6 +85,9 @@ def test_a_secured_session_without_its_own_line_is_refused_before_dialling(
 def test_every_rule_names_one_run_only() -> None:
     control = access_control(3, "usernames", "r1")
     for rule in control["rules"]:
+        if rule["id"] == "discover":  # asking which runs are up: the answers are r1's only
+            assert rule["messages"] == ["liveliness_query"]
+            continue
         assert all(k.startswith("swarm/r1/") for k in rule["key_exprs"]), rule
     with pytest.raises(ValueError, match="run id"):
         access_control(3, "usernames", "*")
