@@ -15,6 +15,16 @@ from swarm.bus.process import bind_to_parent, setup_logging, stop_event
 from swarm.bus.session import BusConfig, BusError, open_session
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+REFUSALS_LOG = (
+    "error,zenoh_link_tls=debug,zenoh_transport::unicast::establishment::accept=debug,"
+    "zenoh::net::routing::interceptor::access_control=info"
+)
+"""What a router logs unless RUST_LOG says otherwise: errors, every TLS link it refuses (a
+certificate of another CA, none) or accepts, with the certificate's name, every sign-in it
+refuses (``Invalid password.``, ``Invalid user.``), and every session whose identity no
+access-control subject names. Zenoh 1.10 logs each access-control decision (allowed and
+denied alike) only at trace level, and counts none:
+``RUST_LOG=error,zenoh::net::routing::interceptor::access_control=trace`` shows them all."""
 
 
 def router_config(
@@ -24,6 +34,7 @@ def router_config(
     lowlatency: bool = False,
     tls_dir: str | None = None,
     acl_file: str | None = None,
+    credentials_file: str | None = None,
 ) -> BusConfig:
     """``listen`` empty: the config file's endpoints, or DEFAULT_LISTEN without a file."""
     if not listen and config_file is None:
@@ -37,6 +48,7 @@ def router_config(
         lowlatency=lowlatency,
         tls_dir=tls_dir,
         acl_file=acl_file,
+        credentials_file=credentials_file,
     )
 
 
@@ -77,15 +89,20 @@ def main(argv: list[str] | None = None) -> int:
         "--tls", default=None, metavar="DIR", help="ca.pem and router.pem/.key (mutual TLS)"
     )
     parser.add_argument(
-        "--acl", default=None, metavar="FILE", help="access control (JSON), with --tls"
+        "--credentials", default=None, metavar="FILE", help="user:password lines it checks"
     )
+    parser.add_argument(
+        "--acl", default=None, metavar="FILE", help="access control (JSON), with --tls or "
+        "--credentials"
+    )  # fmt: skip
     args = parser.parse_args(argv)
     log = setup_logging("router")
+    zenoh.init_log_from_env_or(REFUSALS_LOG)  # before open_session, whose default is quieter
     stop = stop_event()
     bind_to_parent(stop)
     config = router_config(
         tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency,
-        args.tls, args.acl,
+        args.tls, args.acl, args.credentials,
     )  # fmt: skip
     try:
         serve(config, stop, log)

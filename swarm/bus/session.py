@@ -40,7 +40,7 @@ class BusConfig:
     """Fail at open when a connect endpoint cannot be reached (tools), instead of retrying."""
     credentials_file: str | None = None
     """``user:password`` lines (Zenoh's usrpwd dictionary format); the session authenticates
-    as ``identity`` with the password on that user's line."""
+    as ``identity`` with the password on that user's line (a router checks every line)."""
     tls_dir: str | None = None
     """``ca.pem`` plus ``<identity>.pem`` / ``<identity>.key``: mutual TLS on tls/ endpoints."""
     identity: str | None = None
@@ -128,7 +128,11 @@ class BusConfig:
         if self.identity is None:
             raise BusError("a secured bus needs the process's identity")
         out: dict[str, str] = {}
-        if self.credentials_file:
+        if self.credentials_file and self.mode == "router":
+            # a router checks everyone's password, and dials no one
+            read_credentials(self.credentials_file)  # a broken file fails here, named
+            out["transport/auth/usrpwd/dictionary_file"] = json.dumps(self.credentials_file)
+        elif self.credentials_file:
             password = read_credentials(self.credentials_file).get(self.identity)
             if password is None:
                 raise BusError(f"{self.credentials_file}: no line for user {self.identity!r}")

@@ -20,6 +20,7 @@ from swarm.analysis.check import analyze
 from swarm.bus.session import BusConfig, open_session
 from swarm.errors import LaunchError, SwarmError
 from swarm.launch.supervisor import (
+    OwnSecrets,
     Parts,
     Placement,
     Supervisor,
@@ -229,7 +230,8 @@ def up(
     credentials: Annotated[
         Path | None,
         typer.Option(
-            help="user:password file: each process signs in as its role.",
+            help="user:password file: each process signs in as its role (on one host: "
+            "checked by a local router).",
             rich_help_panel="Several hosts",
         ),
     ] = None,
@@ -291,10 +293,10 @@ def up(
                 credentials_file=str(credentials) if credentials else None,
                 tls_dir=str(tls) if tls else None,
             )
-        elif placement is None and (credentials or tls or listen or router_config):
+        elif placement is None and (listen or router_config):
             raise LaunchError(
-                "--credentials, --tls, --listen and --router-config are for a run split over "
-                "hosts (with --connect or --router); on one host the bus stays on loopback"
+                "--listen and --router-config are for a run split over hosts (with --connect "
+                "or --router); on one host the bus stays on loopback"
             )
         spec = make_spec(
             chosen,
@@ -307,6 +309,12 @@ def up(
             placement=placement,
             topology=topology,
             secure=not insecure,
+            own_secrets=OwnSecrets(
+                credentials_file=str(credentials) if credentials else None,
+                tls_dir=str(tls) if tls else None,
+            )
+            if credentials or tls
+            else None,
         )
         if foxglove:
             check_foxglove_port(foxglove_port)

@@ -288,7 +288,13 @@ def write_run_secrets(folder: Path, n: int, run_id: str) -> RunSecrets:
     authority.write_certificate(folder / "ca.pem")
     for who in ["router", *identities(n)]:
         authority.issue(folder, who, LOOPBACK_NAMES)
+    return RunSecrets(tls_dir=folder, acl_file=write_acl(folder, n, run_id, "cert_common_names"))
+
+
+def write_acl(folder: Path, n: int, run_id: str, subject_kind: str) -> Path:
+    """``folder/acl.json``: the run's access control, for a session's ``--acl``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    folder.chmod(0o700)
     acl_file = folder / "acl.json"
-    _write(acl_file, json.dumps(access_control(n, "cert_common_names", run_id)) + "\n",
-           private=True)  # fmt: skip
-    return RunSecrets(tls_dir=folder, acl_file=acl_file)
+    _write(acl_file, json.dumps(access_control(n, subject_kind, run_id)) + "\n", private=True)
+    return acl_file

@@ -35,7 +35,7 @@ from swarm.bus.session import (
     query_scenario_toml,
 )
 from swarm.errors import LaunchError, MessageError, SwarmError
-from swarm.launch.deploy import RunSecrets, write_run_secrets
+from swarm.launch.deploy import RunSecrets, write_acl, write_run_secrets
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
@@ -281,8 +281,10 @@ class Placement:
         args = [a for e in self.router_listen for a in ("--listen", e)]
         if self.router_config:
             args += ["--zenoh-config", self.router_config]
-        if self.router_acl and self.tls_dir:
-            args += ["--tls", self.tls_dir, "--acl", self.router_acl]
+        if self.router_acl:  # a router of this host's own, checking this host's secrets
+            args += ["--acl", self.router_acl]
+            args += ["--tls", self.tls_dir] if self.tls_dir else []
+            args += ["--credentials", self.credentials_file] if self.credentials_file else []
         if self.lowlatency:
             args.append("--lowlatency")
         return args
@@ -740,6 +742,7 @@ def make_spec(
     placement: Placement | None = None,
     topology: str = "auto",
     secure: bool = True,
+    own_secrets: OwnSecrets | None = None,
 ) -> RunSpec:
     """``topology`` (one host): ``mesh`` makes every process a peer of every other; ``router``
     makes them clients of one local router; ``auto`` takes the router from ROUTER_FROM_N
@@ -747,8 +750,9 @@ def make_spec(
 
     ``secure`` (one host): write the run's own secrets into its folder (write_run_secrets)
     and have every link signed and every message checked against its sender's role;
-    without it the bus is open to anyone who reaches loopback. A run split over hosts
-    brings its own (``swarm deploy``)."""
+    without it the bus is open to anyone who reaches loopback. ``own_secrets`` (one host):
+    the user's profile from ``swarm deploy`` instead, checked by a local router. A run split
+    over hosts brings its own (``swarm deploy``)."""
     if restart not in RESTART_POLICIES:
         raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
     if topology not in TOPOLOGIES:
@@ -767,7 +771,9 @@ def make_spec(
     if record_path.exists() and record_path.is_dir():
         raise LaunchError(f"--record {record_path}: is a directory")
     secrets: RunSecrets | None = None
-    if placement is None and secure:
+    if placement is None and own_secrets is not None:
+        placement = own_secrets.local_router(scenario.n, record_log, run_dir / "secrets", run_id)
+    elif placement is None and secure:
         secrets = write_run_secrets(run_dir / "secrets", scenario.n, run_id)
     link = "tls" if secrets else "tcp"
     if placement is None and (
@@ -790,6 +796,11 @@ def make_spec(
 
 def describe_security(spec: RunSpec) -> str:
     """One line for the terminal: who can join this host's bus."""
+    if spec.placement is not None and spec.placement.router_acl and spec.secrets is None:
+        return (
+            "security: a local router checks every sign-in against your profile, and this "
+            "run's access control"
+        )
     if spec.distributed:
         return "security: this host's part of the run signs in as the deploy profile says"
     if spec.secrets is None:
@@ -801,6 +812,29 @@ def describe_security(spec: RunSpec) -> str:
         f"security: mutual TLS and access control with this run's own certificates "
         f"(tools join with --tls {spec.secrets.tls_dir})"
     )
+
+
+@dataclass(frozen=True)
+class OwnSecrets:
+    """A profile of ``swarm deploy`` used on one host (``swarm up --credentials|--tls``)."""
+
+    credentials_file: str | None = None
+    tls_dir: str | None = None
+    """With ``router.pem`` naming 127.0.0.1 (``swarm deploy mtls --router-name 127.0.0.1``)."""
+
+    def local_router(self, n: int, record_log: bool, folder: Path, run_id: str) -> Placement:
+        """Every process a client of a router of this host's, which checks every sign-in and
+        this run's access control: a password proves its sender only to the one it is sent
+        to, so one router, not a mesh of peers, has to be the one that checks."""
+        kind = "cert_common_names" if self.tls_dir else "usernames"
+        acl_file = write_acl(folder, n, run_id, kind)
+        link = "tls" if self.tls_dir else "tcp"
+        return replace(
+            _local_router(n, record_log, link, None),
+            credentials_file=self.credentials_file,
+            tls_dir=self.tls_dir,
+            router_acl=str(acl_file),
+        )
 
 
 def _local_router(n: int, record_log: bool, link: str, secrets: RunSecrets | None) -> Placement:

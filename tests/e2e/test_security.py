@@ -90,6 +90,8 @@ def test_no_or_wrong_credentials_are_refused(
     wrong.write_text("robot1:not-the-password\n")
     with pytest.raises(BusError, match="refused or unreachable"):
         open_session(_client(router, wrong, "robot1"))
+    router_log = (tmp_path / "router.log").read_text()  # where an operator looks
+    assert "Invalid password" in router_log, router_log[-2000:]
 
 
 def test_a_peer_with_bad_credentials_exits_with_a_clear_error(
@@ -210,7 +212,44 @@ def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
         shutil.copy(profile / "tls" / "ca.pem", rogue / "tls" / "ca.pem")
         with pytest.raises(BusError, match="refused or unreachable"):
             open_session(tls_client("robot1", rogue / "tls"))
+        # where an operator looks: the router's log names each refused link
+        router_log = (tmp_path / "router.log").read_text()
+        assert "invalid peer certificate" in router_log, router_log[-2000:]
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGKILL)
         process.wait()
+
+
+def test_a_profile_on_one_host_is_checked_by_a_local_router(run_id: str, tmp_path: Path) -> None:
+    """``swarm up --credentials FILE`` on one host: a router of the run's own checks every
+    password, and robot 1's cannot move robot 2."""
+    from swarm.launch.supervisor import OwnSecrets, RunResult, make_spec, run_swarm
+    from swarm.protocol.scenario import load_scenario
+    from tests.e2e.helpers import join_when_up
+
+    credentials, _ = write_usrpwd_profile(tmp_path / "secure", 8, ["tcp/0.0.0.0:7447"], run_id)
+    spec = make_spec(
+        load_scenario("fig7").with_duration(3.0), tmp_path / "run.mcap", tmp_path / "runs",
+        run_id, own_secrets=OwnSecrets(credentials_file=str(credentials)),
+    )  # fmt: skip
+    assert spec.distributed and spec.here.router and spec.secrets is None
+    results: list[RunResult] = []
+    runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
+    runner.start()
+    intruder = join_when_up(spec.tool_bus("robot1"))
+    try:
+        with pytest.raises(BusError):
+            open_session(replace(spec.tool_bus("robot1"), credentials_file=None, must_connect=True))
+        seq = 10**9
+        while runner.is_alive():
+            seq += 1
+            intruder.put(keys.robot_cmd(run_id, 2), Command(seq, 0, 0.0, *INTRUDER_WHEELS).encode())
+            time.sleep(0.005)
+        runner.join()
+    finally:
+        intruder.close()
+    assert results and results[0].completed, results
+    assert seq > 10**9 + 100
+    wheels_2 = read_run(tmp_path / "run.mcap").wheels[1]
+    assert not np.any(np.all(np.isclose(wheels_2, INTRUDER_WHEELS), axis=1)), "robot 2 obeyed"
