@@ -227,10 +227,12 @@ def _unrecorded(path: Path, run: str, n: int, steps: int) -> int:
 
 
 def measure_lockstep(
-    n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto"
+    n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto", secure: bool = True
 ) -> dict[str, Any]:
     scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
-    spec = make_spec(scenario, None, workdir / "runs", record_log=record, topology=topology)
+    spec = make_spec(
+        scenario, None, workdir / "runs", record_log=record, topology=topology, secure=secure
+    )
     rss: list[float] = []
     cpu = _CpuMeter(sim_s * 0.2, sim_s * 0.9)
 
@@ -249,6 +251,7 @@ def measure_lockstep(
         "recorder_lost": lost,
         "n": n,
         "topology": "router" if spec.here.router else "mesh",
+        "secure": secure,
         "cpu_ms_per_step": cpu.ms_per_step(),
         "recorder": record,
         "steps": steps,
@@ -283,9 +286,9 @@ def _obs_to_cmd_latencies(paths: list[Path]) -> list[float]:
     return latencies
 
 
-def measure_realtime(n: int, sim_s: float, workdir: Path) -> dict[str, Any]:
+def measure_realtime(n: int, sim_s: float, workdir: Path, secure: bool = True) -> dict[str, Any]:
     scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
-    spec = make_spec(scenario, None, workdir / "runs", realtime=True)
+    spec = make_spec(scenario, None, workdir / "runs", realtime=True, secure=secure)
     result = run_swarm(spec)
     if not result.completed:
         raise RuntimeError(f"real-time n={n} did not complete: {result.failures}")
@@ -375,7 +378,9 @@ def run_bench(
     realtime_s: float = 10.0,
     recorder_messages: int = 100_000,
     report: Report | None = None,
+    secure: bool = True,
 ) -> dict[str, Any]:
+    """``secure``: the runs take swarm up's default secured bus (False: --insecure's)."""
     say = report or (lambda _line: None)
     out: dict[str, Any] = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
     with tempfile.TemporaryDirectory(prefix="swarm-bench-") as scratch:
@@ -387,7 +392,7 @@ def run_bench(
         for n in sizes:
             for record in (True, False):
                 say(f"lockstep n={n} recorder {'on' if record else 'off'}")
-                row = measure_lockstep(n, record, sim_s, workdir)
+                row = measure_lockstep(n, record, sim_s, workdir, secure=secure)
                 row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
                 out["lockstep"].append(row)
         # the topology auto did not pick, at the smallest and largest n, recorder on
@@ -396,11 +401,11 @@ def run_bench(
             picked = next(r["topology"] for r in out["lockstep"] if r["n"] == n)
             other = "mesh" if picked == "router" else "router"
             say(f"lockstep n={n} recorder on, {other}")
-            row = measure_lockstep(n, True, sim_s, workdir, topology=other)
+            row = measure_lockstep(n, True, sim_s, workdir, topology=other, secure=secure)
             row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
             out["other_topology"].append(row)
         say("real time n=8 at 200 Hz")
-        out["realtime"] = measure_realtime(8, realtime_s, workdir)
+        out["realtime"] = measure_realtime(8, realtime_s, workdir, secure)
         say("recorder alone")
         out["recorder"] = measure_recorder(recorder_messages, workdir)
     return out

@@ -623,6 +623,9 @@ def bench(
         int, typer.Option(help="Messages for the recorder alone.")
     ] = 100_000,
     as_json: Annotated[bool, typer.Option("--json")] = False,
+    insecure: Annotated[
+        bool, typer.Option("--insecure", help="Runs on the open bus (swarm up --insecure).")
+    ] = False,
 ) -> None:
     """Measure the runtime on this machine: Zenoh round trip, lockstep steps/s by n, real-time
     latency, recorder throughput, memory per robot."""
@@ -635,6 +638,7 @@ def bench(
         realtime_s,
         recorder_messages,
         report=None if as_json else lambda line: err.print(line),
+        secure=not insecure,
     )
     if as_json:
         sys.stdout.write(json.dumps(result, indent=2) + "\n")
