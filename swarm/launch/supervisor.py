@@ -802,7 +802,12 @@ def describe_security(spec: RunSpec) -> str:
             "run's access control"
         )
     if spec.distributed:
-        return "security: this host's part of the run signs in as the deploy profile says"
+        if spec.bus().secured:
+            return "security: this host's processes sign in with your deploy profile"
+        return (
+            "warning: no sign-in: anyone who reaches the router can read and steer the run "
+            "(swarm deploy makes a profile)"
+        )
     if spec.secrets is None:
         return (
             "warning: insecure: an open bus, anyone on this host can read and steer the run "

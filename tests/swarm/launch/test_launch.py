@@ -47,3 +47,23 @@ def test_a_local_router_topology_takes_the_low_latency_transport_and_passes_it_o
     assert not make_spec(FIG7, None, tmp_path).bus().lowlatency
     split = Placement(Parts.everything(8), connect=("tcp/10.0.0.1:7447",))
     assert not make_spec(FIG7, None, tmp_path, "r1", placement=split).bus().lowlatency
+
+
+def test_the_terminal_is_told_who_can_join(tmp_path: Path) -> None:
+    from swarm.launch.supervisor import OwnSecrets, describe_security
+
+    secured = make_spec(FIG7, None, tmp_path, "r1")
+    assert describe_security(secured).startswith("security: mutual TLS")
+    assert str(secured.secrets.tls_dir) in describe_security(secured)  # type: ignore[union-attr]
+    insecure = make_spec(FIG7, None, tmp_path, "r2", secure=False)
+    assert describe_security(insecure).startswith("warning: insecure: an open bus")
+    assert insecure.listen_endpoint.startswith("tcp/") and secured.listen_endpoint.startswith(
+        "tls/"
+    )
+    credentials = tmp_path / "credentials"
+    credentials.write_text("world:pw\n")
+    own = make_spec(FIG7, None, tmp_path, "r3", own_secrets=OwnSecrets(str(credentials)))
+    assert describe_security(own).startswith("security: a local router checks")
+    open_split = Placement(Parts.everything(8), connect=("tcp/10.0.0.1:7447",))
+    split = make_spec(FIG7, None, tmp_path, "r4", placement=open_split)
+    assert describe_security(split).startswith("warning: no sign-in")
