@@ -699,8 +699,6 @@ def _bus_session(
         must_connect=True,
         credentials_file=str(credentials) if credentials else None,
         tls_dir=str(tls) if tls else None,
-        # a one-host run's secrets: as a peer of its mesh, check senders like every member
-        acl_file=str(tls / "acl.json") if tls and (tls / "acl.json").is_file() else None,
         identity="viewer",
     )
     try:
