@@ -50,25 +50,32 @@ ViewerTls = Annotated[
 ]
 
 
-def find_bus(connect: list[str], run: str | None, runs_dir: Path) -> tuple[list[str], str | None]:
-    """The endpoints to dial and the run: ``connect`` as given, else the run's (or the latest
-    run's) recorded in its folder by ``swarm up``; a one-line error if none is up."""
+def find_bus(
+    connect: list[str], run: str | None, runs_dir: Path, tls: Path | None
+) -> tuple[list[str], str | None, Path | None]:
+    """The endpoints to dial, the run and the certificates to sign in with: ``connect`` and
+    ``tls`` as given, else the run's (or the latest run's) that ``swarm up`` recorded in its
+    folder; a one-line error if none is up."""
     from swarm.errors import SwarmError
     from swarm.launch.rundir import find_run
 
     if connect:
-        return connect, run
+        return connect, run, tls
     try:
         found = find_run(run, runs_dir)
     except SwarmError as exc:
         raise fail(str(exc)) from None
-    return list(found.connect), found.run
+    return list(found.connect), found.run, tls or found.tls_dir
 
 
 def bus_session(
-    connect: list[str], credentials: Path | None = None, tls: Path | None = None
+    connect: list[str],
+    credentials: Path | None = None,
+    tls: Path | None = None,
+    identity: str = "viewer",
 ) -> zenoh.Session:
-    """A viewer's session on a running swarm's bus, or a one-line error."""
+    """A tool's session on a running swarm's bus (signed in as ``identity``, a viewer unless
+    told), or a one-line error."""
     from swarm.bus.session import BusConfig, open_session
     from swarm.errors import SwarmError
 
@@ -79,7 +86,7 @@ def bus_session(
         must_connect=True,
         credentials_file=str(credentials) if credentials else None,
         tls_dir=str(tls) if tls else None,
-        identity="viewer",
+        identity=identity,
     )
     try:
         return open_session(config)

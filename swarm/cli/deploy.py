@@ -24,19 +24,25 @@ def _print_profile(written: list[Path], how: str) -> None:
 
 
 _INSTALLED_HELP = "Where the folder will live on the router host [--out]."
+_RUN_HELP = "The one run the access control admits (every host's swarm up --run-id)."
 
 
 @deploy_app.command("usrpwd")
 def deploy_usrpwd(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write.")],
+    run: Annotated[str, typer.Option("--run", help=_RUN_HELP)],
     n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
     listen: Annotated[list[str], typer.Option(help="Router endpoints [tcp/0.0.0.0:7447].")] = [],  # noqa: B006
     installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
 ) -> None:
     """User-password sign-in (one random password per process identity) and access control."""
+    from swarm.errors import SwarmError
     from swarm.launch.deploy import write_usrpwd_profile
 
-    written = write_usrpwd_profile(out, n, listen or ["tcp/0.0.0.0:7447"], installed_at)
+    try:
+        written = write_usrpwd_profile(out, n, listen or ["tcp/0.0.0.0:7447"], run, installed_at)
+    except (SwarmError, ValueError) as exc:
+        raise fail(str(exc)) from None
     _print_profile(
         written,
         f"router: swarm up --router --router-config {out}/router.json5 ...; every host: "
@@ -51,6 +57,7 @@ def deploy_mtls(
         list[str],
         typer.Option(help="Address or DNS name clients dial the router by (repeatable)."),
     ],
+    run: Annotated[str, typer.Option("--run", help=_RUN_HELP)],
     n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
     listen: Annotated[list[str], typer.Option(help="Router endpoints [tls/0.0.0.0:7447].")] = [],  # noqa: B006
     installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
@@ -61,13 +68,13 @@ def deploy_mtls(
 
     try:
         written = write_mtls_profile(
-            out, n, listen or ["tls/0.0.0.0:7447"], router_name, installed_at
+            out, n, listen or ["tls/0.0.0.0:7447"], router_name, run, installed_at
         )
-    except SwarmError as exc:
+    except (SwarmError, ValueError) as exc:
         raise fail(str(exc)) from None
     _print_profile(
         written,
         f"router: swarm up --router --router-config {out}/router.json5 ...; every host: "
         f"swarm up ... --connect tls/ROUTER:7447 --tls {out}/tls (copy each host only "
-        "ca.pem and its own identities' .pem/.key; keep ca.key offline)",
+        f"ca.pem and its own identities' .pem/.key; keep {out}/ca.key offline)",
     )

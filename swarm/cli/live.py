@@ -41,7 +41,7 @@ def list_runs(
     from swarm.launch.supervisor import format_robot_range
     from swarm.protocol import keys
 
-    endpoints, _ = find_bus(connect, run, runs_dir)
+    endpoints, _, tls = find_bus(connect, run, runs_dir, tls)
     session = bus_session(endpoints, credentials, tls)
     try:
         time.sleep(wait_s)  # let the links come up before asking
@@ -107,7 +107,7 @@ def view(
             check_foxglove_port(foxglove_port)
     except (SwarmError, ValueError) as exc:
         raise fail(str(exc)) from None
-    endpoints, found = find_bus(connect, run, runs_dir)
+    endpoints, found, tls = find_bus(connect, run, runs_dir, tls)
     if found is None:
         raise fail("give --run RUN: --connect alone does not say which run (swarm ls lists them)")
     run = found

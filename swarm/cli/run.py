@@ -65,6 +65,15 @@ def up(
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    insecure: Annotated[
+        bool,
+        typer.Option(
+            "--insecure",
+            help="On one host: an open bus (anyone on this host can read and steer the run), "
+            "for debugging with plain Zenoh tools. Default: per-run certificates and access "
+            "control.",
+        ),
+    ] = False,
     robots: Annotated[
         str | None,
         typer.Option(
@@ -111,7 +120,8 @@ def up(
     credentials: Annotated[
         Path | None,
         typer.Option(
-            help="user:password file: each process signs in as its role.",
+            help="user:password file: each process signs in as its role (on one host: "
+            "checked by a local router).",
             rich_help_panel="Several hosts",
         ),
     ] = None,
@@ -139,7 +149,14 @@ def up(
     Split over hosts, each host runs its share (--robots, --world, --recorder, --router, or
     its entry in --inventory) and every process dials the router (--connect)."""
     from swarm.errors import LaunchError, SwarmError
-    from swarm.launch.supervisor import Parts, Placement, make_spec, run_swarm
+    from swarm.launch.supervisor import (
+        OwnSecrets,
+        Parts,
+        Placement,
+        describe_security,
+        make_spec,
+        run_swarm,
+    )
 
     try:
         placement: Placement | None = None
@@ -165,10 +182,10 @@ def up(
                 credentials_file=str(credentials) if credentials else None,
                 tls_dir=str(tls) if tls else None,
             )
-        elif placement is None and (credentials or tls or listen or router_config):
+        elif placement is None and (listen or router_config):
             raise LaunchError(
-                "--credentials, --tls, --listen and --router-config are for a run split over "
-                "hosts (with --connect or --router); on one host the bus stays on loopback"
+                "--listen and --router-config are for a run split over hosts (with --connect "
+                "or --router); on one host the bus stays on loopback"
             )
         spec = make_spec(
             chosen,
@@ -180,6 +197,13 @@ def up(
             record_log=record_log,
             placement=placement,
             topology=topology,
+            secure=not insecure,
+            own_secrets=OwnSecrets(
+                credentials_file=str(credentials) if credentials else None,
+                tls_dir=str(tls) if tls else None,
+            )
+            if credentials or tls
+            else None,
         )
         if foxglove:
             check_foxglove_port(foxglove_port)
@@ -187,6 +211,10 @@ def up(
         raise fail(str(exc)) from None
     if not quiet:
         _print_banner(spec, chosen, realtime)
+    if insecure and not spec.distributed:
+        err.print(describe_security(spec), highlight=False)
+    elif not quiet:
+        console.print(describe_security(spec), highlight=False)
     monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
     try:
         result = run_swarm(spec, monitor=monitor)

@@ -49,6 +49,7 @@ def _join(
     runs_dir: Path,
     credentials: Path | None,
     tls: Path | None,
+    identity: str = "viewer",
 ) -> tuple[zenoh.Session, str | None]:
     """The session, and the run: ``--run``, the run a full key names, or the found run's."""
     from swarm.protocol import keys
@@ -58,8 +59,8 @@ def _join(
         if named is not None:
             with contextlib.suppress(ValueError):  # a wildcard, not a run id
                 run = keys.check_run_id(named)
-    endpoints, run = find_bus(connect, run, runs_dir)
-    return bus_session(endpoints, credentials, tls), run
+    endpoints, run, tls = find_bus(connect, run, runs_dir, tls)
+    return bus_session(endpoints, credentials, tls, identity), run
 
 
 def _full_key(key: str, run: str | None) -> str:
@@ -245,6 +246,14 @@ def pub_cmd(
     runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,
+    identity: Annotated[
+        str,
+        typer.Option(
+            "--as",
+            help="Sign in as this identity of the run (world, supervisor, robot3, ...): on a "
+            "secured run the viewer may publish nothing, and each key has one publisher.",
+        ),
+    ] = "viewer",
 ) -> None:
     """Publish MESSAGE on KEY, checked as a message of the key's kind (robot/<i>/obs,
     robot/<i>/cmd, world/state, world/event, faults; any other key takes any JSON object) and
@@ -258,7 +267,7 @@ def pub_cmd(
         parsed = json.loads(message)
     except ValueError as exc:
         raise fail(f"MESSAGE is not JSON: {exc}") from None
-    session, found = _join(key, connect, run, runs_dir, credentials, tls)
+    session, found = _join(key, connect, run, runs_dir, credentials, tls, identity)
     try:
         full = _full_key(key, found)
         try:

@@ -18,6 +18,7 @@ from swarm.errors import LaunchError
 from swarm.protocol import keys
 
 BUS_FILE = "bus.json"
+SECRETS_DIR = "secrets"
 LATEST = "latest"
 DEFAULT_RUNS_DIR = Path("runs")
 
@@ -29,6 +30,13 @@ class RunBus:
     run: str
     connect: tuple[str, ...]
     run_dir: Path
+
+    @property
+    def tls_dir(self) -> Path | None:
+        """The run's own certificates (``swarm up``'s secured default), if it has them: a
+        tool on this machine signs in with the run's ``viewer`` identity."""
+        secrets = self.run_dir / SECRETS_DIR
+        return secrets if (secrets / "ca.pem").is_file() else None
 
 
 def write_run_bus(run_dir: Path, run: str, connect: tuple[str, ...]) -> Path:

@@ -11,13 +11,13 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from swarm.bus.session import BusConfig, LivelinessWatch, open_session
+from swarm.bus.session import LivelinessWatch
 from swarm.cli import app
 from swarm.launch.rundir import find_run
 from swarm.launch.supervisor import RunResult, make_spec, run_swarm
 from swarm.protocol.messages import decode_fault_report
 from swarm.protocol.scenario import load_scenario
-from tests.e2e.helpers import RUNNER
+from tests.e2e.helpers import RUNNER, join_run
 
 FAULT_REPORT = {
     "v": 2,
@@ -64,7 +64,7 @@ def test_topic_tools_on_a_live_run(tmp_path: Path, run_id: str) -> None:
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
-    session = open_session(BusConfig(connect=(spec.listen_endpoint,)))
+    session = join_run(spec)
     try:
         assert not LivelinessWatch(session, run_id).wait_for({"world"}, 30.0)
         assert find_run(None, runs).connect == (spec.listen_endpoint,)  # runs/latest
@@ -98,7 +98,7 @@ def test_topic_tools_on_a_live_run(tmp_path: Path, run_id: str) -> None:
         assert json.loads(first)["schema"] == "swarm.Observation"
 
         published = RUNNER.invoke(
-            app, ["topic", "pub", "faults", json.dumps(FAULT_REPORT), *common]
+            app, ["topic", "pub", "faults", json.dumps(FAULT_REPORT), *common, "--as", "supervisor"]
         )
         assert published.exit_code == 0, published.output
         assert "no subscriber" not in published.output, published.output
