@@ -9,7 +9,6 @@ well under a second. SIGINT or SIGTERM: stop listening, drain, write the summary
 
 from __future__ import annotations
 
-import argparse
 import logging
 import queue
 import threading
@@ -18,13 +17,14 @@ from collections.abc import Callable
 
 import zenoh
 
-from recorder.recording import Recording, swarm_version
-from swarm.bus.process import RateLimitedLog, bind_to_parent, setup_logging, stop_event
-from swarm.bus.session import add_bus_arguments, bus_config_from_args, open_session
-from swarm.errors import SwarmError
+import swarm
+from recorder.recording import Recording
+from swarm.bus.args import RECORDER
+from swarm.bus.node import EXIT_BAD_START, Node, run_node
+from swarm.bus.process import RateLimitedLog
 from swarm.logs.writer import McapLog
 from swarm.protocol import keys
-from swarm.protocol.scenario import load_scenario
+from swarm.protocol.scenario import Scenario, load_scenario
 
 FLUSH_INTERVAL_S = 0.25  # the brief asks for at most 0.5 s; half of it leaves room for a slow write
 BATCH = 1000  # samples written between two looks at the clock
@@ -96,29 +96,6 @@ def pump(
     return max_backlog
 
 
-def _parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        prog="python -m recorder",
-        description="Records everything a swarm run publishes to one MCAP file.",
-    )
-    parser.add_argument(
-        "--run", required=True, help="run id (records swarm/<run>/world/** and its faults)"
-    )
-    parser.add_argument(
-        "--scenario",
-        default="fig7",
-        help="built-in name or TOML file (stored as metadata, drawn in /scene)",
-    )
-    parser.add_argument(
-        "--output",
-        required=True,
-        metavar="PATH.mcap",
-        help="the MCAP file to write (replaced if it exists)",
-    )
-    add_bus_arguments(parser)
-    return parser.parse_args(argv)
-
-
 def _finish(mcap: McapLog, inbox: Inbox, recording: Recording, log: logging.Logger) -> bool:
     """Write what is still queued, then the summary; False if the file could not be written."""
     ok = True
@@ -135,57 +112,48 @@ def _finish(mcap: McapLog, inbox: Inbox, recording: Recording, log: logging.Logg
     return ok
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parse_args(argv)
-    log = setup_logging("recorder")
-    stop = stop_event()
-    bind_to_parent(stop)
-    started_wall_ns = time.time_ns()
+def _record(node: Node[tuple[Scenario, int]]) -> int:
+    args, session, log = node.args, node.session, node.log
+    scenario, started_wall_ns = node.prepared
     try:
-        keys.check_run_id(args.run)
-        scenario = load_scenario(args.scenario)
-        bus = bus_config_from_args(args, ROLE)
-    except (SwarmError, ValueError) as exc:
-        log.error("%s", exc)
-        return 2
-    try:
-        mcap = McapLog(args.output, library=f"swarm-recorder {swarm_version()}")
+        mcap = McapLog(args.output, library=f"swarm-recorder {swarm.__version__}")
         recording = Recording(mcap, args.run, scenario, log, started_wall_ns)
-        mcap.flush()  # header and metadata on disk before anything else happens
+        mcap.flush()  # header and metadata on disk before anything is subscribed
     except OSError as exc:
         log.error("cannot write %s: %s", args.output, exc)
-        return 2
-    try:
-        session = open_session(bus)
-    except SwarmError as exc:
-        log.error("%s", exc)
-        mcap.finish()
-        return 2
+        return EXIT_BAD_START
     inbox: Inbox = queue.SimpleQueue()
     ok = True
     max_backlog = 0
+    on_sample = enqueuer(inbox)
+    subscribers = [session.declare_subscriber(k, on_sample) for k in keys.recorded(args.run)]
+    # Declared only now: whoever waits for this token knows our subscribers are in place,
+    # so the first message of the run is recorded.
+    token = session.liveliness().declare_token(keys.alive(args.run, ROLE))
+    log.info("recording %s to %s", ", ".join(keys.recorded(args.run)), args.output)
     try:
-        on_sample = enqueuer(inbox)
-        subscribers = [session.declare_subscriber(k, on_sample) for k in keys.recorded(args.run)]
-        # Declared only now: whoever waits for this token knows our subscribers are in place,
-        # so the first message of the run is recorded.
-        token = session.liveliness().declare_token(keys.alive(args.run, ROLE))
-        log.info("recording %s to %s", ", ".join(keys.recorded(args.run)), args.output)
-        try:
-            max_backlog = pump(inbox, recording, stop, log)
-        except OSError as exc:
-            log.error("writing %s failed: %s", args.output, exc)
-            ok = False
-        finally:
-            token.undeclare()
-            for subscriber in subscribers:
-                subscriber.undeclare()
-            ok = _finish(mcap, inbox, recording, log) and ok
+        max_backlog = pump(inbox, recording, node.stop, log)
+    except OSError as exc:
+        log.error("writing %s failed: %s", args.output, exc)
+        ok = False
     finally:
-        session.close()
+        token.undeclare()
+        for subscriber in subscribers:
+            subscriber.undeclare()
+        ok = _finish(mcap, inbox, recording, log) and ok
     log.info(
         "recorded %s (largest backlog %d) to %s", recording.summary(), max_backlog, args.output
     )
     for key, count in sorted(recording.counts().items()):
         log.debug("  %s: %d", key, count)
     return 0 if ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(
+        RECORDER,
+        argv,
+        identity=lambda _args: ROLE,
+        prepare=lambda args: (load_scenario(args.scenario), time.time_ns()),
+        body=_record,
+    )

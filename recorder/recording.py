@@ -15,7 +15,6 @@ downsampling.
 
 from __future__ import annotations
 
-import importlib.metadata
 import logging
 
 import swarm
@@ -65,24 +64,11 @@ def scenario_metadata(scenario: Scenario) -> dict[str, str]:
     return {"name": scenario.name, "toml": scenario.to_toml(), "json": scenario.to_json()}
 
 
-def swarm_version() -> str:
-    """The installed swarm distribution's version (``swarm.__version__`` if not installed).
-
-    The distribution metadata comes first because the bare module ``swarm`` is not always the
-    package: under pytest, a ``tests/swarm`` folder on sys.path can stand in for it as a
-    namespace package without ``__version__``.
-    """
-    try:
-        return importlib.metadata.version("swarm")
-    except importlib.metadata.PackageNotFoundError:
-        return str(getattr(swarm, "__version__", "unknown"))
-
-
 def run_metadata(run: str, started_wall_ns: int) -> dict[str, str]:
     """The MCAP metadata record ``run`` (MCAP metadata values are strings)."""
     return {
         "run": run,
-        "swarm_version": swarm_version(),
+        "swarm_version": swarm.__version__,
         "started_wall_ns": str(started_wall_ns),
     }
 

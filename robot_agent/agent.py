@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import logging
 import threading
 import time
@@ -10,21 +9,11 @@ import time
 import zenoh
 
 from robot_agent.controller import Controller, RobotConfig
-from swarm.bus.process import (
-    RateLimitedLog,
-    add_run_arguments,
-    bind_to_parent,
-    setup_logging,
-    stop_event,
-)
-from swarm.bus.session import (
-    LivelinessWatch,
-    add_bus_arguments,
-    bus_config_from_args,
-    open_session,
-    publisher,
-)
-from swarm.errors import MessageError, SwarmError
+from swarm.bus.args import ROBOT
+from swarm.bus.node import EXIT_GAVE_UP, Node, run_node, wait_or_give_up
+from swarm.bus.process import RateLimitedLog
+from swarm.bus.session import LivelinessWatch, publisher
+from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.messages import decode_observation
 from swarm.protocol.scenario import load_scenario
@@ -85,50 +74,25 @@ class RobotAgent:
                     self._cmd.put(self.controller.stop_command().encode())
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m robot_agent", description="One robot of a swarm run."
-    )
-    add_run_arguments(
-        parser, "declare liveliness only once ROLE is alive (world, recorder); repeatable"
-    )
-    parser.add_argument("--id", type=int, required=True, help="this robot's id, 1..n")
-    parser.add_argument(
-        "--watchdog-s",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="command zero wheel speed after S seconds without a fresh observation (0: off; "
-        "for real-time runs, where lockstep's world-side hold limit does not apply)",
-    )
-    add_bus_arguments(parser)
-    args = parser.parse_args(argv)
-    log = setup_logging(keys.robot_identity(args.id))
-    stop = stop_event()
-    bind_to_parent(stop)
-    try:
-        keys.check_run_id(args.run)
-        config = RobotConfig.from_scenario(load_scenario(args.scenario), args.id)
-        session = open_session(bus_config_from_args(args, keys.robot_identity(args.id)))
-    except (SwarmError, ValueError) as exc:
-        log.error("%s", exc)
-        return 2
-    try:
-        RobotAgent(session, args.run, args.id, config, log, args.watchdog_s)
-        watch = LivelinessWatch(session, args.run)
-        missing = watch.wait_for(args.await_roles, args.start_timeout)
-        if missing:
-            log.error(
-                "gave up after %.0f s waiting for %s",
-                args.start_timeout,
-                ", ".join(sorted(missing)),
-            )
-            return 3
-        # Declared last: whoever sees this token can already reach our subscriber, and the
-        # parts we awaited can already hear our publishers.
-        token = session.liveliness().declare_token(keys.alive(args.run, keys.alive_robot(args.id)))
-        stop.wait()
-        token.undeclare()
-    finally:
-        session.close()
+def _body(node: Node[RobotConfig]) -> int:
+    args, session = node.args, node.session
+    RobotAgent(session, args.run, args.id, node.prepared, node.log, args.watchdog_s)
+    watch = LivelinessWatch(session, args.run)
+    if not wait_or_give_up(watch, args.await_roles, args.start_timeout, node.log):
+        return EXIT_GAVE_UP
+    # Declared last: whoever sees this token can already reach our subscriber, and the
+    # parts we awaited can already hear our publishers.
+    token = session.liveliness().declare_token(keys.alive(args.run, keys.alive_robot(args.id)))
+    node.stop.wait()
+    token.undeclare()
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(
+        ROBOT,
+        argv,
+        identity=lambda args: keys.robot_identity(args.id),
+        prepare=lambda args: RobotConfig.from_scenario(load_scenario(args.scenario), args.id),
+        body=_body,
+    )

@@ -15,7 +15,6 @@ waiting: robots act on the newest observation and the world applies the newest c
 
 from __future__ import annotations
 
-import argparse
 import logging
 import queue
 import threading
@@ -23,21 +22,11 @@ import time
 
 import zenoh
 
-from swarm.bus.process import (
-    RateLimitedLog,
-    add_run_arguments,
-    bind_to_parent,
-    setup_logging,
-    stop_event,
-)
-from swarm.bus.session import (
-    LivelinessWatch,
-    add_bus_arguments,
-    bus_config_from_args,
-    open_session,
-    publisher,
-)
-from swarm.errors import MessageError, SwarmError
+from swarm.bus.args import WORLD
+from swarm.bus.node import EXIT_GAVE_UP, Node, run_node, wait_or_give_up
+from swarm.bus.process import RateLimitedLog
+from swarm.bus.session import LivelinessWatch, publisher
+from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.faults import Decision, LinkFaults
 from swarm.protocol.messages import (
@@ -430,69 +419,47 @@ class WorldNode:
         return True
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m world", description="The simulated world of a swarm run."
+def _serve(node: Node[Scenario]) -> int:
+    args, session, scenario, log = node.args, node.session, node.prepared, node.log
+    world = WorldNode(
+        session,
+        args.run,
+        scenario,
+        log,
+        realtime=args.realtime,
+        await_roles=frozenset(args.await_roles),
     )
-    add_run_arguments(
-        parser,
-        "step only while ROLE is alive, besides every robot at the start "
-        "(e.g. recorder); repeatable",
+    watch = LivelinessWatch(session, args.run)
+    scenario_toml = scenario.to_toml().encode()
+    # Whoever joins the run later (another host's supervisor, swarm view) asks for it.
+    queryable = session.declare_queryable(
+        keys.scenario(args.run), lambda query: query.reply(query.key_expr, scenario_toml)
     )
-    parser.add_argument(
-        "--realtime", action="store_true", help="integrate on the wall clock instead of in lockstep"
+    token = session.liveliness().declare_token(keys.alive(args.run, "world"))
+    wanted = {keys.alive_robot(i) for i in range(1, scenario.n + 1)} | set(args.await_roles)
+    if not wait_or_give_up(watch, wanted, args.start_timeout, log):
+        return EXIT_GAVE_UP
+    started = time.monotonic()
+    completed = world.run_scenario(watch, node.stop, args.start_timeout)
+    wall_s = time.monotonic() - started
+    log.info(
+        "%s %d steps in %.2f s wall (%.0f steps/s), %d held commands",
+        "completed" if completed else "stopped",
+        world.sim.step,
+        wall_s,
+        world.sim.step / max(wall_s, 1e-9),
+        world.held_commands,
     )
-    add_bus_arguments(parser)
-    args = parser.parse_args(argv)
-    log = setup_logging("world")
-    stop = stop_event()
-    bind_to_parent(stop)
-    try:
-        keys.check_run_id(args.run)
-        scenario = load_scenario(args.scenario)
-        session = open_session(bus_config_from_args(args, "world"))
-    except (SwarmError, ValueError) as exc:
-        log.error("%s", exc)
-        return 2
-    completed = False
-    try:
-        node = WorldNode(
-            session,
-            args.run,
-            scenario,
-            log,
-            realtime=args.realtime,
-            await_roles=frozenset(args.await_roles),
-        )
-        watch = LivelinessWatch(session, args.run)
-        scenario_toml = scenario.to_toml().encode()
-        # Whoever joins the run later (another host's supervisor, swarm view) asks for it.
-        queryable = session.declare_queryable(
-            keys.scenario(args.run), lambda query: query.reply(query.key_expr, scenario_toml)
-        )
-        token = session.liveliness().declare_token(keys.alive(args.run, "world"))
-        wanted = {keys.alive_robot(i) for i in range(1, scenario.n + 1)} | set(args.await_roles)
-        missing = watch.wait_for(wanted, args.start_timeout)
-        if missing:
-            log.error(
-                "gave up after %.0f s waiting for %s",
-                args.start_timeout,
-                ", ".join(sorted(missing)),
-            )
-            return 3
-        started = time.monotonic()
-        completed = node.run_scenario(watch, stop, args.start_timeout)
-        wall_s = time.monotonic() - started
-        log.info(
-            "%s %d steps in %.2f s wall (%.0f steps/s), %d held commands",
-            "completed" if completed else "stopped",
-            node.sim.step,
-            wall_s,
-            node.sim.step / max(wall_s, 1e-9),
-            node.held_commands,
-        )
-        token.undeclare()
-        queryable.undeclare()
-    finally:
-        session.close()
+    token.undeclare()
+    queryable.undeclare()
     return 0 if completed else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(
+        WORLD,
+        argv,
+        identity=lambda _args: "world",
+        prepare=lambda args: load_scenario(args.scenario),
+        body=_serve,
+    )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -137,13 +138,14 @@ def rotation_drift_deg_per_s(averaged: FloatArray, t_s: FloatArray, span_s: floa
     return math.degrees(angle) / float(t_s[-1] - t_s[k])
 
 
-def _percentiles_ms(values: list[int]) -> dict[str, float] | None:
-    if not values:
+def percentiles_ms(values_ms: Sequence[float], digits: int = 3) -> dict[str, float] | None:
+    """The median and 99th percentile of ``values_ms``, rounded; None for no values."""
+    if not values_ms:
         return None
-    arr = np.asarray(values, dtype=np.float64) / 1e6
+    arr = np.asarray(values_ms, dtype=np.float64)
     return {
-        "p50": round(float(np.percentile(arr, 50)), 3),
-        "p99": round(float(np.percentile(arr, 99)), 3),
+        "p50": round(float(np.percentile(arr, 50)), digits),
+        "p99": round(float(np.percentile(arr, 99)), digits),
     }
 
 
@@ -280,7 +282,7 @@ def _latencies(log: RunLog) -> dict[str, dict[str, float]]:
         grouped.setdefault(kind, []).extend(stats.latencies_ns)
     out = {}
     for kind, values in sorted(grouped.items()):
-        pct = _percentiles_ms(values)
+        pct = percentiles_ms([v / 1e6 for v in values])
         if pct is not None:
             out[kind] = pct
     return out

@@ -7,10 +7,7 @@ real-time run for control latency, and a recorder fed as fast as a publisher can
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -21,13 +18,21 @@ from typing import Any
 import msgpack
 import numpy as np
 import zenoh
-from mcap.records import Channel, Message
-from mcap.stream_reader import StreamReader
 
+from swarm.analysis.check import percentiles_ms
 from swarm.bench.echo_peer import ping_key, pong_key
-from swarm.bus.process import PARENT_PID_ENV
+from swarm.bus.args import ECHO, RECORDER
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
-from swarm.launch.supervisor import Supervisor, free_tcp_port, make_spec, run_swarm
+from swarm.launch.supervisor import (
+    Child,
+    Supervisor,
+    child_env,
+    free_tcp_port,
+    make_spec,
+    run_swarm,
+    stop_children,
+)
+from swarm.logs.mcapfile import McapRecords
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import (
@@ -43,12 +48,8 @@ from swarm.protocol.scenario import load_scenario
 Report = Callable[[str], None]
 
 
-def _percentiles_ms(values_s: Sequence[float]) -> dict[str, float]:
-    arr = np.asarray(values_s) * 1e3
-    return {
-        "p50": round(float(np.percentile(arr, 50)), 4),
-        "p99": round(float(np.percentile(arr, 99)), 4),
-    }
+def _percentiles_ms(values_s: Sequence[float]) -> dict[str, float] | None:
+    return percentiles_ms([v * 1e3 for v in values_s], digits=4)
 
 
 def _typical_command() -> bytes:
@@ -98,28 +99,10 @@ def _typical_observation() -> bytes:
     ).encode()
 
 
-def _child(argv: list[str]) -> subprocess.Popen[bytes]:
-    env = dict(os.environ)
-    env[PARENT_PID_ENV] = str(os.getpid())
-    return subprocess.Popen(
-        argv,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-        env=env,
-    )
-
-
-def _stop(process: subprocess.Popen[bytes]) -> None:
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(process.pid, signal.SIGTERM)
-    try:
-        process.wait(5)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
+def _child(name: str, argv: list[str]) -> Child:
+    child = Child(name, argv, Path(os.devnull))
+    child.start(child_env())
+    return child
 
 
 def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
@@ -127,16 +110,7 @@ def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
     run = f"bench{os.getpid()}"
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     session = open_session(BusConfig(listen=(endpoint,)))
-    echo = _child(
-        [
-            sys.executable,
-            "-m",
-            "swarm.bench.echo_peer",
-            "--run",
-            run,
-            *BusConfig(connect=(endpoint,)).to_args(),
-        ]
-    )
+    echo = _child("echo", ECHO.command(sys.executable, run=run, **_peer_of(endpoint)))
     try:
         replies = session.declare_subscriber(pong_key(run), zenoh.handlers.FifoChannel(16))
         ping = publisher(session, ping_key(run))
@@ -153,9 +127,9 @@ def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
             if k >= 200:  # warm-up
                 rtts.append(time.perf_counter() - t0)
         watch.undeclare()
-        return {"payload_bytes": len(payload), **_percentiles_ms(rtts)}
+        return {"payload_bytes": len(payload), **(_percentiles_ms(rtts) or {})}
     finally:
-        _stop(echo)
+        stop_children([echo])
         session.close()
 
 
@@ -264,23 +238,22 @@ def _obs_to_cmd_latencies(paths: list[Path]) -> list[float]:
     sent: dict[tuple[int, int], int] = {}
     latencies = []
     for path in paths:
-        channels: dict[int, str] = {}
-        with path.open("rb") as stream:
-            for record in StreamReader(stream).records:
-                if isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                elif isinstance(record, Message):
-                    topic = channels.get(record.channel_id, "")
-                    if not topic.endswith(("/obs", "/cmd")):
-                        continue
-                    robot = keys.robot_id_of_key(topic)
-                    msg = msgpack.unpackb(record.data)
-                    key = (robot or 0, int(msg["step"]))
-                    if topic.endswith("/obs"):
-                        sent[key] = int(msg["wall_ns"])
-                    elif key in sent:
-                        latencies.append((int(msg["wall_ns"]) - sent.pop(key)) / 1e9)
+        for topic, record in McapRecords(path).messages():
+            if not topic.endswith(("/obs", "/cmd")):
+                continue
+            robot = keys.robot_id_of_key(topic)
+            msg = msgpack.unpackb(record.data)
+            key = (robot or 0, int(msg["step"]))
+            if topic.endswith("/obs"):
+                sent[key] = int(msg["wall_ns"])
+            elif key in sent:
+                latencies.append((int(msg["wall_ns"]) - sent.pop(key)) / 1e9)
     return latencies
+
+
+def _peer_of(endpoint: str) -> dict[str, object]:
+    """The bus flags of a child that joins this process's session at ``endpoint``."""
+    return BusConfig(connect=(endpoint,)).arg_values()
 
 
 def measure_realtime(n: int, sim_s: float, workdir: Path) -> dict[str, Any]:
@@ -311,16 +284,8 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
     output = workdir / "recorder-bench.mcap"
     session = open_session(BusConfig(listen=(endpoint,)))
     recorder = _child(
-        [
-            sys.executable,
-            "-m",
-            "recorder",
-            "--run",
-            run,
-            "--output",
-            str(output),
-            *BusConfig(connect=(endpoint,)).to_args(),
-        ]
+        "recorder",
+        RECORDER.command(sys.executable, run=run, output=str(output), **_peer_of(endpoint)),
     )
     try:
         watch = LivelinessWatch(session, run)
@@ -349,16 +314,9 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
             cpu_s = now_s
         watch.undeclare()
     finally:
-        _stop(recorder)
+        stop_children([recorder])
         session.close()
-    recorded = 0
-    with output.open("rb") as stream:
-        channels: dict[int, str] = {}
-        for record in StreamReader(stream).records:
-            if isinstance(record, Channel):
-                channels[record.id] = record.topic
-            elif isinstance(record, Message) and channels.get(record.channel_id) != "/scene":
-                recorded += 1
+    recorded = sum(1 for topic, _ in McapRecords(output).messages() if topic != "/scene")
     return {
         "robots_per_step": n,
         "published": messages,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import logging
 import os
@@ -76,19 +75,3 @@ class RateLimitedLog:
         self.logger.warning("%s%s", message, extra)
         self._last = now
         self._suppressed = 0
-
-
-def add_run_arguments(parser: argparse.ArgumentParser, await_help: str) -> None:
-    """The arguments every run process takes: which run, which scenario, which parts to await."""
-    parser.add_argument("--run", required=True, help="run id (the key prefix swarm/<run>/)")
-    parser.add_argument("--scenario", default="fig7", help="built-in name or TOML file")
-    parser.add_argument(
-        "--await", dest="await_roles", action="append", default=[], metavar="ROLE", help=await_help
-    )
-    parser.add_argument(
-        "--start-timeout",
-        type=float,
-        default=30.0,
-        metavar="S",
-        help="give up when the awaited parts are not up after S seconds",
-    )

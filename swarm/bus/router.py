@@ -11,8 +11,9 @@ import threading
 
 import zenoh
 
-from swarm.bus.process import bind_to_parent, setup_logging, stop_event
-from swarm.bus.session import BusConfig, BusError, open_session
+from swarm.bus.args import ROUTER
+from swarm.bus.node import Node, nothing, run_node
+from swarm.bus.session import BusConfig, open_session
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
@@ -39,49 +40,48 @@ def router_config(
 def serve(config: BusConfig, stop: threading.Event, log: logging.Logger) -> None:
     """Run the router until ``stop`` is set, logging every session that joins or leaves."""
     session = open_session(config)
+    try:
+        serve_on(session, config, stop, log)
+    finally:
+        session.close()
+
+
+def serve_on(
+    session: zenoh.Session, config: BusConfig, stop: threading.Event, log: logging.Logger
+) -> None:
+    """The router's work on its open ``session``, until ``stop`` is set."""
 
     def on_transport(event: zenoh.TransportEvent) -> None:
         verb = "joined" if event.kind == zenoh.SampleKind.PUT else "left"
         log.info("%s %s %s", event.transport.whatami, event.transport.zid, verb)
 
-    try:
-        listener = session.info.declare_transport_events_listener(on_transport)
-        endpoints = ", ".join(config.listen) or f"the endpoints of {config.config_file}"
-        log.info("router %s listening on %s", session.info.zid(), endpoints)
-        stop.wait()
-        listener.undeclare()
-    finally:
-        session.close()
+    listener = session.info.declare_transport_events_listener(on_transport)
+    endpoints = ", ".join(config.listen) or f"the endpoints of {config.config_file}"
+    log.info("router %s listening on %s", session.info.zid(), endpoints)
+    stop.wait()
+    listener.undeclare()
+
+
+def _config_from_args(args: argparse.Namespace, _identity: str) -> BusConfig:
+    return router_config(
+        tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency
+    )
+
+
+def _serve(node: Node[None]) -> int:
+    serve_on(node.session, _config_from_args(node.args, "router"), node.stop, node.log)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m swarm.bus.router", description="A Zenoh router for a multi-host swarm."
+    return run_node(
+        ROUTER,
+        argv,
+        identity=lambda _args: "router",
+        prepare=nothing,
+        body=_serve,
+        bus=_config_from_args,
     )
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
-    parser.add_argument(
-        "--connect", action="append", default=[], metavar="ENDPOINT", help="other routers"
-    )
-    parser.add_argument("--zenoh-config", default=None, metavar="FILE")
-    parser.add_argument(
-        "--run", default=None, help="the run that started it (a label: it serves any run)"
-    )
-    parser.add_argument(
-        "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
-    )
-    args = parser.parse_args(argv)
-    log = setup_logging("router")
-    stop = stop_event()
-    bind_to_parent(stop)
-    config = router_config(
-        tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency
-    )
-    try:
-        serve(config, stop, log)
-    except BusError as exc:
-        log.error("%s", exc)
-        return 2
-    return 0
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import zenoh
 
+from swarm.bus.args import BUS, flags_argv
 from swarm.errors import SwarmError
 from swarm.protocol import keys
 
@@ -51,23 +52,22 @@ class BusConfig:
     less per message. A session without it still talks to one with it (the pair falls back to
     the usual transport)."""
 
-    def to_args(self) -> list[str]:
-        """Command-line arguments that rebuild this config in a child (see add_bus_arguments);
+    def arg_values(self) -> dict[str, object]:
+        """This config as the values of the bus flags (``swarm.bus.args.BUS``), keyed by name;
         the child sets its own identity."""
-        args = ["--mode", self.mode]
-        for endpoint in self.connect:
-            args += ["--connect", endpoint]
-        for endpoint in self.listen:
-            args += ["--listen", endpoint]
-        if self.config_file:
-            args += ["--zenoh-config", self.config_file]
-        if self.credentials_file:
-            args += ["--credentials", self.credentials_file]
-        if self.tls_dir:
-            args += ["--tls", self.tls_dir]
-        if self.lowlatency:
-            args.append("--lowlatency")
-        return args
+        return {
+            "mode": self.mode,
+            "connect": self.connect,
+            "listen": self.listen,
+            "zenoh_config": self.config_file,
+            "credentials": self.credentials_file,
+            "tls": self.tls_dir,
+            "lowlatency": self.lowlatency,
+        }
+
+    def to_args(self) -> list[str]:
+        """Command-line arguments that rebuild this config in a child (see bus_config_from_args)."""
+        return flags_argv(BUS, self.arg_values())
 
     def as_identity(self, identity: str) -> BusConfig:
         return replace(self, identity=identity)
@@ -175,22 +175,6 @@ def read_credentials(path: str) -> dict[str, str]:
             raise BusError(f"{path}:{number}: expected user:password")
         out[user] = password
     return out
-
-
-def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--mode", choices=("peer", "client", "router"), default="peer")
-    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT")
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
-    parser.add_argument("--zenoh-config", default=None, metavar="FILE")
-    parser.add_argument(
-        "--credentials", default=None, metavar="FILE", help="user:password lines (usrpwd auth)"
-    )
-    parser.add_argument(
-        "--tls", default=None, metavar="DIR", help="ca.pem and <identity>.pem/.key (mutual TLS)"
-    )
-    parser.add_argument(
-        "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
-    )
 
 
 def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:

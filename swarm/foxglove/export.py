@@ -44,12 +44,12 @@ from typing import Any
 
 import msgpack
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from swarm import __version__
 from swarm.errors import LogError, MessageError
 from swarm.logs.mcapfile import McapRecords, check_mcap
 from swarm.logs.runlog import run_parts
+from swarm.logs.writer import McapLog
 from swarm.protocol import keys
 from swarm.protocol.messages import (
     EVENT_KINDS,
@@ -389,7 +389,7 @@ def malformed_json(payload: bytes, error: str) -> bytes:
 class _Output:
     """The Foxglove file being written: schemas and channels registered once, by content."""
 
-    def __init__(self, writer: Writer) -> None:
+    def __init__(self, writer: McapLog) -> None:
         self.writer = writer
         self.schemas: dict[tuple[str, str, bytes], int] = {}
         self.swarm_schemas: dict[str, int] = {}
@@ -399,7 +399,7 @@ class _Output:
     def schema(self, name: str, encoding: str, data: bytes) -> int:
         key = (name, encoding, data)
         if key not in self.schemas:
-            self.schemas[key] = self.writer.register_schema(name, encoding, data)
+            self.schemas[key] = self.writer.add_schema(name, encoding, data)
         return self.schemas[key]
 
     def swarm_schema(self, name: str) -> int:
@@ -413,12 +413,12 @@ class _Output:
     def channel(self, topic: str, encoding: str, schema_id: int) -> int:
         key = (topic, encoding, schema_id)
         if key not in self.channels:
-            self.channels[key] = self.writer.register_channel(topic, encoding, schema_id)
+            self.channels[key] = self.writer.add_channel(topic, encoding, schema_id)
         return self.channels[key]
 
     def write(self, channel_id: int, topic: str, message: Message, data: bytes) -> None:
-        self.writer.add_message(
-            channel_id, message.log_time, data, message.publish_time, message.sequence
+        self.writer.write(
+            channel_id, message.log_time, message.publish_time, data, message.sequence
         )
         self.counts[topic] += 1
 
@@ -485,21 +485,21 @@ def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
         raise LogError(f"{out}: is an input; write the export somewhere else")
     partial = out.with_name(out.name + ".partial")
     try:
-        with partial.open("wb") as stream:
-            writer = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-            writer.start(profile="", library=f"swarm export {__version__}; {LIBRARY_IDENTIFIER}")
-            output = _Output(writer)
-            metadata_seen: set[str] = set()
-            for path in inputs:
-                _export_file(path, output, metadata_seen)
-            writer.finish()
-        os.replace(partial, out)
+        mcap = McapLog(str(partial), library=f"swarm export {__version__}", chunk_size=CHUNK_SIZE)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            partial.unlink()
         raise LogError(f"{out}: cannot write: {exc.strerror or exc}") from None
-    except BaseException:
+    try:
+        output = _Output(mcap)
+        metadata_seen: set[str] = set()
+        for path in inputs:
+            _export_file(path, output, metadata_seen)
+        mcap.finish()
+        os.replace(partial, out)
+    except BaseException as exc:
+        mcap.close()
         with contextlib.suppress(OSError):
             partial.unlink()
+        if isinstance(exc, OSError):
+            raise LogError(f"{out}: cannot write: {exc.strerror or exc}") from None
         raise
     return dict(sorted(output.counts.items()))

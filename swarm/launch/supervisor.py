@@ -26,6 +26,7 @@ from types import FrameType
 
 import zenoh
 
+from swarm.bus.args import RECORDER, ROBOT, ROUTER, WORLD, ProcessArgs
 from swarm.bus.process import PARENT_PID_ENV
 from swarm.bus.session import (
     BusConfig,
@@ -129,6 +130,34 @@ class Child:
         except OSError:
             return ""
         return "\n".join(text[-lines:])
+
+
+def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a child that must not outlive this process (see bind_to_parent)."""
+    env = dict(os.environ)
+    env[PARENT_PID_ENV] = str(os.getpid())
+    env.update(extra or {})
+    return env
+
+
+def stop_children(children: list[Child], grace_s: float = STOP_GRACE_S) -> list[Child]:
+    """SIGTERM each child's group, give them ``grace_s`` together, then SIGKILL the groups
+    still there; returns the children that were still running at the deadline."""
+    for c in children:
+        c.expected_exit = True
+        c.signal_group(signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    killed = []
+    for c in children:
+        if c.process is None:
+            continue
+        try:
+            c.process.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            killed.append(c)
+        c.signal_group(signal.SIGKILL)
+        c.process.wait()
+    return killed
 
 
 @dataclass(frozen=True)
@@ -306,41 +335,47 @@ class Supervisor:
             spec.record_path.parent.mkdir(parents=True, exist_ok=True)
         self.scenario_file = spec.run_dir / "scenario.toml"
         self.scenario_file.write_text(spec.scenario.to_toml(), encoding="utf-8")
-        common = ["--run", spec.run, "--scenario", str(self.scenario_file), *spec.bus().to_args()]
+        bus = spec.bus().arg_values()
+        common = {"run": spec.run, "scenario": str(self.scenario_file), **bus}
         logs = spec.run_dir / "logs"
         logs.mkdir(exist_ok=True)
 
-        def child(name: str, module: str, *args: str, run_args: bool = True) -> Child:
-            return Child(
-                name,
-                [spec.python, "-m", module, *(common if run_args else []), *args],
-                logs / f"{name.replace(' ', '')}.log",
-            )
+        def child(name: str, process: ProcessArgs, **values: object) -> Child:
+            argv = process.command(spec.python, **values)
+            return Child(name, argv, logs / f"{name.replace(' ', '')}.log")
 
         self.record_parts = [spec.record_path] if here.recorder else []
         self.router: Child | None = None
         if spec.placement is not None and here.router:
-            router_args = ["--run", spec.run]
-            router_args += [a for e in spec.placement.router_listen for a in ("--listen", e)]
-            if spec.placement.router_config:
-                router_args += ["--zenoh-config", spec.placement.router_config]
-            if spec.placement.lowlatency:
-                router_args.append("--lowlatency")
-            self.router = child("router", "swarm.bus.router", *router_args, run_args=False)
+            self.router = child(
+                "router",
+                ROUTER,
+                run=spec.run,
+                listen=spec.placement.router_listen,
+                zenoh_config=spec.placement.router_config,
+                lowlatency=spec.placement.lowlatency,
+            )
         self.recorder: Child | None = None
         if here.recorder:
-            self.recorder = child("recorder", "recorder", "--output", str(spec.record_path))
-        awaited = ["--await", "recorder"] if spec.record else []
-        robot_args = ["--await", "world", *awaited]
-        if spec.realtime:
-            robot_args += ["--watchdog-s", str(spec.scenario.observation_timeout_s)]
+            self.recorder = child("recorder", RECORDER, **common, output=str(spec.record_path))
+        awaited = ["recorder"] if spec.record else []
+        watchdog_s = spec.scenario.observation_timeout_s if spec.realtime else None
         self.robots = {
-            i: child(f"robot {i}", "robot_agent", "--id", str(i), *robot_args) for i in here.robots
+            i: child(
+                f"robot {i}",
+                ROBOT,
+                **common,
+                id=i,
+                await_roles=["world", *awaited],
+                watchdog_s=watchdog_s,
+            )
+            for i in here.robots
         }
         self.world: Child | None = None
         if here.world:
-            world_args = [*awaited, *(["--realtime"] if spec.realtime else [])]
-            self.world = child("world", "world", *world_args)
+            self.world = child(
+                "world", WORLD, **common, await_roles=awaited, realtime=spec.realtime
+            )
         self.children = [
             c for c in [self.router, self.recorder, *self.robots.values(), self.world] if c
         ]
@@ -371,10 +406,7 @@ class Supervisor:
         return self._watch
 
     def _env(self) -> dict[str, str]:
-        env = dict(os.environ)
-        env[PARENT_PID_ENV] = str(os.getpid())
-        env.update(self.spec.extra_env)
-        return env
+        return child_env(self.spec.extra_env)
 
     def child_named(self, target: str) -> Child | None:
         """The child a fault plan's target names, or None if it runs on another host."""
@@ -540,23 +572,13 @@ class Supervisor:
                 out.append(c)
         return out
 
-    def stop(self) -> None:
+    def stop(self) -> list[Child]:
         """SIGTERM every child (world and robots before the recorder so it records to the
-        end), wait, then SIGKILL any group still there."""
+        end), wait, then SIGKILL any group still there; returns the children killed so."""
         started = [c for c in self.children if c.process is not None]
         last = [c for c in started if c in (self.recorder, self.router)]
-        for group in ([c for c in started if c not in last], last):
-            for c in group:
-                c.expected_exit = True
-                c.signal_group(signal.SIGTERM)
-            deadline = time.monotonic() + STOP_GRACE_S
-            for c in group:
-                if c.process is None:
-                    continue
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    c.process.wait(max(0.0, deadline - time.monotonic()))
-                c.signal_group(signal.SIGKILL)
-                c.process.wait()
+        first = [c for c in started if c not in last]
+        return stop_children(first) + stop_children(last)
 
     def close(self) -> None:
         if self._watch is not None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Footer, McapRecord
+from mcap.records import Channel, Footer, McapRecord, Message
 from mcap.stream_reader import StreamReader
 
 from swarm.errors import LogError
@@ -87,3 +87,13 @@ class McapRecords:
                         self.cut = "no footer"
         except OSError as exc:
             raise LogError(f"{self.path}: cannot read: {exc.strerror}") from None
+
+    def messages(self) -> Iterator[tuple[str, Message]]:
+        """Every message with its channel's topic (``?`` for a channel not yet seen); the
+        other records are only read through."""
+        topics: dict[int, str] = {}
+        for record in self:
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message):
+                yield topics.get(record.channel_id, "?"), record

@@ -57,6 +57,11 @@ class McapLog:
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.add_metadata(name, data)
 
+    def add_attachment(
+        self, create_time_ns: int, log_time_ns: int, name: str, media_type: str, data: bytes
+    ) -> None:
+        self._writer.add_attachment(create_time_ns, log_time_ns, name, media_type, data)
+
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         schema_id: int = self._writer.register_schema(name, encoding, data)
         return schema_id
@@ -80,6 +85,11 @@ class McapLog:
     def flush(self) -> None:
         """Close the current chunk and flush the file (see :func:`close_chunk_and_flush`)."""
         close_chunk_and_flush(self._writer, self._stream)
+
+    def close(self) -> None:
+        """Close the file as it is, without the summary (for a file about to be thrown away)."""
+        self._finished = True
+        self._stream.close()
 
     def finish(self) -> None:
         """Write the last chunk and the summary (statistics, indexes), then close the file."""
