@@ -197,6 +197,7 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "duration_s": round(float(log.t_s[-1]), 4),
         "steps": int(log.steps[-1]),
         "truncated": log.truncated,
+        "skipped_chunks": [line for _, line in log.skipped_chunks],
         "final": {
             "relative_positions": _labelled(final),
             "formation_vectors": _labelled(formation),

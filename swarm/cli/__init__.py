@@ -19,6 +19,7 @@ from swarm import __version__
 from swarm.analysis.check import analyze
 from swarm.bus.session import BusConfig, open_session
 from swarm.errors import LaunchError, SwarmError
+from swarm.launch.capacity import check_memory, mem_available_mb
 from swarm.launch.supervisor import (
     Parts,
     Placement,
@@ -173,6 +174,12 @@ def up(
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    no_memory_check: Annotated[
+        bool,
+        typer.Option(
+            "--no-memory-check", help="Start even when -n looks too large for this machine."
+        ),
+    ] = False,
     robots: Annotated[
         str | None,
         typer.Option(
@@ -297,6 +304,10 @@ def up(
             placement=placement,
             topology=topology,
         )
+        if not no_memory_check:
+            check_memory(
+                len(spec.here.robots), mesh=not spec.distributed, available_mb=mem_available_mb()
+            )
         if foxglove:
             check_foxglove_port(foxglove_port)
     except (SwarmError, ValueError) as exc:
@@ -450,6 +461,7 @@ def _summary_lines(report: dict[str, Any]) -> list[str]:
         lines.append(f"faults injected: {report['faults_injected']}")
     if report.get("truncated"):
         lines.append("log truncated (its writer was killed): read up to the cut")
+    lines += report.get("skipped_chunks", [])
     return lines
 
 
@@ -942,7 +954,9 @@ def export(
 
 
 @app.command()
-def info(path: Annotated[Path, typer.Argument(help="An MCAP file.")]) -> None:
+def info(
+    path: Annotated[Path, typer.Argument(help="An MCAP file (a run's parts come along).")],
+) -> None:
     """What an MCAP holds: scenario, run, duration, channels and message counts."""
     from swarm.logs.info import run_info
 

@@ -47,8 +47,7 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 
 from swarm import __version__
 from swarm.errors import LogError, MessageError
-from swarm.logs.mcapfile import McapRecords, check_mcap
-from swarm.logs.runlog import run_parts
+from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
 from swarm.logs.writer import McapLog
 from swarm.protocol import keys
 from swarm.protocol.messages import (
@@ -463,6 +462,8 @@ def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
             out.writer.add_attachment(
                 record.create_time, record.log_time, record.name, record.media_type, record.data
             )
+    for _, line in records.skipped:
+        log.warning("%s", line)
     if records.truncated:
         log.warning("%s: cut short (%s); exported up to the cut", path, records.cut)
 
@@ -477,7 +478,7 @@ def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
     """
     if not paths:
         raise LogError("export: no input file")
-    inputs = run_parts(Path(paths[0])) if len(paths) == 1 else [Path(p) for p in paths]
+    inputs = run_files(paths)
     for path in inputs:
         check_mcap(path)
     out = Path(out)

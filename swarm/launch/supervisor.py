@@ -36,6 +36,7 @@ from swarm.bus.session import (
     query_scenario_toml,
 )
 from swarm.errors import LaunchError, MessageError, SwarmError
+from swarm.logs.mcapfile import has_footer, part_path
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
@@ -77,13 +78,6 @@ def port_is_free(port: int, host: str = "127.0.0.1") -> bool:
 def new_run_id(scenario_name: str) -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return keys.check_run_id(f"{scenario_name}-{stamp}-{secrets.token_hex(2)}")
-
-
-def part_path(record_path: Path, part: int) -> Path:
-    """Where a restarted recorder writes: ``run.mcap``, then ``run.part2.mcap``, ..."""
-    if part == 1:
-        return record_path
-    return record_path.with_name(f"{record_path.stem}.part{part}{record_path.suffix}")
 
 
 @dataclass
@@ -345,6 +339,8 @@ class Supervisor:
             return Child(name, argv, logs / f"{name.replace(' ', '')}.log")
 
         self.record_parts = [spec.record_path] if here.recorder else []
+        self.cut_on_purpose: set[Path] = set()
+        """Record parts the fault plan cut short by killing their recorder."""
         self.router: Child | None = None
         if spec.placement is not None and here.router:
             self.router = child(
@@ -490,6 +486,7 @@ class Supervisor:
         if child.process is not None:
             child.process.wait()
         if child is self.recorder:
+            self.cut_on_purpose.add(self.record_parts[-1])
             self._unrecorded_from = len(self._reports)
             self._wait_until_gone("recorder")
         self.report([FaultItem(_role(child), "kill", detail=why)])
@@ -579,6 +576,19 @@ class Supervisor:
         last = [c for c in started if c in (self.recorder, self.router)]
         first = [c for c in started if c not in last]
         return stop_children(first) + stop_children(last)
+
+    def unfinished_recordings(self) -> list[str]:
+        """A line for each record part that lacks its footer, unless the plan cut it."""
+        out = []
+        for part in self.record_parts:
+            if part in self.cut_on_purpose or has_footer(part):
+                continue
+            if part.exists():
+                why = "unfinished (no footer): what came after its last flush is lost"
+            else:
+                why = "never written"
+            out.append(f"recording {part} is {why}")
+        return out
 
     def close(self) -> None:
         if self._watch is not None:
@@ -689,8 +699,13 @@ def run_swarm(
     finally:
         restore()
         wall_s = time.monotonic() - started
-        supervisor.stop()
+        killed = supervisor.stop()
         supervisor.close()
+    failures += [
+        f"{c.name} (pid {c.pid}) did not stop within {STOP_GRACE_S:g} s of SIGTERM: killed"
+        for c in killed
+    ]
+    failures += supervisor.unfinished_recordings()
     for c in supervisor.children:
         if any(f.startswith(c.name + " ") for f in failures):
             tail = c.log_tail()

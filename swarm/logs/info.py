@@ -1,4 +1,5 @@
-"""What an MCAP file holds: run, scenario, duration and every channel with its message count.
+"""What an MCAP file (or a run's parts) holds: run, scenario, duration and every channel with
+its message count.
 
 One streaming pass over the records (never the summary), so a file whose writer was killed is
 described up to its cut, and the counts are what is really in the file.
@@ -12,7 +13,7 @@ from typing import Any
 
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
-from swarm.logs.mcapfile import McapRecords
+from swarm.logs.mcapfile import McapRecords, run_parts
 
 
 @dataclass
@@ -24,6 +25,54 @@ class _ChannelInfo:
 
 
 def run_info(path: Path) -> dict[str, Any]:
+    """Describe the run whose first file is ``path``, the parts a restarted recorder wrote
+    beside it included: :func:`file_info` of each, added up (messages and bytes summed,
+    channels merged by topic, ``complete`` only if every part is), plus ``parts``, the files
+    read in order. One file alone is described as :func:`file_info` does."""
+    infos = [file_info(part) for part in run_parts(Path(path))]
+    first = infos[0]
+    if len(infos) == 1:
+        return {**first, "parts": [first["path"]]}
+    starts = [i["start_ns"] for i in infos if i["start_ns"] is not None]
+    ends = [i["end_ns"] for i in infos if i["end_ns"] is not None]
+    start_ns, end_ns = (min(starts), max(ends)) if starts else (None, None)
+    return {
+        **first,
+        "bytes": sum(i["bytes"] for i in infos),
+        "metadata": sorted({name for i in infos for name in i["metadata"]}),
+        "attachments": sum(i["attachments"] for i in infos),
+        "messages": sum(i["messages"] for i in infos),
+        "start_ns": start_ns,
+        "end_ns": end_ns,
+        "duration_s": 0.0 if start_ns is None or end_ns is None else (end_ns - start_ns) / 1e9,
+        "complete": all(i["complete"] for i in infos),
+        "truncated": any(i["truncated"] for i in infos),
+        "cut": "; ".join(f"{i['path']}: {i['cut']}" for i in infos if i["cut"]),
+        "skipped_chunks": [line for i in infos for line in i["skipped_chunks"]],
+        "channels": _merged_channels(infos),
+        "parts": [i["path"] for i in infos],
+    }
+
+
+def _merged_channels(infos: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    merged: dict[tuple[str, str, str, str], int] = {}
+    for info in infos:
+        for c in info["channels"]:
+            key = (c["topic"], c["message_encoding"], c["schema"], c["schema_encoding"])
+            merged[key] = merged.get(key, 0) + c["messages"]
+    return [
+        {
+            "topic": topic,
+            "message_encoding": encoding,
+            "schema": schema,
+            "schema_encoding": schema_encoding,
+            "messages": count,
+        }
+        for (topic, encoding, schema, schema_encoding), count in sorted(merged.items())
+    ]
+
+
+def file_info(path: Path) -> dict[str, Any]:
     """Describe ``path``; raises LogError (one line) if it does not exist or is not MCAP.
 
     The result (JSON-ready)::
@@ -34,6 +83,7 @@ def run_info(path: Path) -> dict[str, Any]:
          "messages": int, "start_ns", "end_ns",     # first and last log time (None if empty)
          "duration_s": float,                       # (end_ns - start_ns) / 1e9, 0 if empty
          "complete": bool, "truncated": bool, "cut": str,   # cut: why a truncated file ends
+         "skipped_chunks": [str],                   # damaged chunks left out, with offsets
          "channels": [{"topic", "message_encoding", "schema", "schema_encoding", "messages"}]}
 
     ``channels`` is sorted by topic; ``schema`` is "" for a schemaless channel.
@@ -110,5 +160,6 @@ def run_info(path: Path) -> dict[str, Any]:
         "complete": records.complete,
         "truncated": records.truncated,
         "cut": records.cut,
+        "skipped_chunks": [line for _, line in records.skipped],
         "channels": listed,
     }

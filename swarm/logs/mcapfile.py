@@ -3,28 +3,37 @@
 A recorder killed mid-run leaves a file without summary or footer, most likely cut inside a
 record. :class:`McapRecords` reads it front to back with mcap's stream reader and ends the
 iteration at the cut instead of raising, setting ``truncated`` (and ``cut``, why it ended), so
-whatever was written before the cut is still read.
+whatever was written before the cut is still read. Chunks are opened one by one, so bytes
+damaged inside one chunk cost that chunk only (it is listed in ``skipped``).
+
+Every MCAP read and write of the project goes through this package: this module reads, and
+knows how a run's parts are named; :mod:`swarm.logs.writer` writes.
 """
 
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Channel, Footer, McapRecord, Message
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Footer, McapRecord, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from swarm.errors import LogError
 
 MAGIC = b"\x89MCAP"
+FILE_MAGIC = b"\x89MCAP0\r\n"
+"""The 8 bytes that open an MCAP file and, after its footer, close it."""
+_FOOTER_RECORD = b"\x02" + (20).to_bytes(8, "little")
+"""A footer record's opcode and length; its 20 bytes and the closing magic follow."""
 RECORD_SIZE_LIMIT = 1 << 30
 
-# What a stream cut short raises in mcap's reader: a missing record or field (EndOfFile is an
-# McapError; EOFError for good measure), a fixed-size field cut in half (struct.error), a chunk
-# cut inside its zstd frame (ZstdError) or a garbled length or opcode (ValueError).
+# What a stream cut short or damaged raises in mcap's reader: a missing record or field
+# (EndOfFile is an McapError; EOFError for good measure), a fixed-size field cut in half
+# (struct.error), a chunk whose zstd frame does not decompress (ZstdError), a garbled length or
+# opcode, or a chunk whose content fails its CRC (ValueError, CRCValidationError).
 TRUNCATION_ERRORS: tuple[type[BaseException], ...] = (
     McapError,
     EOFError,
@@ -47,6 +56,47 @@ def check_mcap(path: Path) -> None:
         raise LogError(f"{path}: not an MCAP file")
 
 
+def has_footer(path: Path) -> bool:
+    """Whether ``path`` ends with a footer record and the closing magic, as an MCAP file its
+    writer finished does (one read of its last bytes; False for a missing file)."""
+    tail_size = len(_FOOTER_RECORD) + 20 + len(FILE_MAGIC)
+    try:
+        with path.open("rb") as stream:
+            stream.seek(0, 2)
+            if stream.tell() < tail_size:
+                return False
+            stream.seek(-tail_size, 2)
+            tail = stream.read(tail_size)
+    except OSError:
+        return False
+    return tail.startswith(_FOOTER_RECORD) and tail.endswith(FILE_MAGIC)
+
+
+def part_path(record_path: Path, part: int) -> Path:
+    """Where a restarted recorder writes: ``run.mcap``, then ``run.part2.mcap``, ..."""
+    if part == 1:
+        return record_path
+    return record_path.with_name(f"{record_path.stem}.part{part}{record_path.suffix}")
+
+
+def run_parts(path: Path) -> list[Path]:
+    """``run.mcap`` and the parts a restarted recorder wrote beside it (``run.part2.mcap``...)."""
+    parts = [path]
+    while (part := part_path(path, len(parts) + 1)).exists():
+        parts.append(part)
+    return parts
+
+
+def run_files(paths: str | Path | Sequence[str | Path]) -> list[Path]:
+    """The files of one run: a single path (alone or in a list) brings the parts a restarted
+    recorder wrote beside it; several paths are taken as given, in order."""
+    if isinstance(paths, (str, Path)):
+        return run_parts(Path(paths))
+    if len(paths) == 1:
+        return run_parts(Path(paths[0]))
+    return [Path(p) for p in paths]
+
+
 def _describe(exc: BaseException) -> str:
     name = "struct.error" if isinstance(exc, struct.error) else type(exc).__name__
     text = str(exc)
@@ -57,7 +107,10 @@ class McapRecords:
     """Every record of ``path`` in file order (chunks opened); iterate once.
 
     After the iteration ``complete`` says whether the footer was reached, ``truncated`` the
-    opposite, and ``cut`` why the stream ended early (empty when it did not).
+    opposite, and ``cut`` why the stream ended early (empty when it did not). A chunk whose
+    content does not decompress or check (its bytes damaged in place) is left out and listed
+    in ``skipped`` as (its byte offset, one line naming file and offset); the records after
+    it are still read.
     """
 
     def __init__(self, path: Path) -> None:
@@ -65,6 +118,7 @@ class McapRecords:
         self.path = path
         self.complete = False
         self.cut = ""
+        self.skipped: list[tuple[int, str]] = []
 
     @property
     def truncated(self) -> bool:
@@ -73,12 +127,16 @@ class McapRecords:
     def __iter__(self) -> Iterator[McapRecord]:
         try:
             with self.path.open("rb") as stream:
-                reader = StreamReader(stream, record_size_limit=RECORD_SIZE_LIMIT)
+                reader = StreamReader(stream, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT)
                 try:
+                    record_start = len(FILE_MAGIC)
                     for record in reader.records:
-                        if isinstance(record, Footer):
-                            self.complete = True
-                        yield record
+                        if isinstance(record, Chunk):
+                            yield from self._open_chunk(record, record_start)
+                        else:
+                            self.complete = self.complete or isinstance(record, Footer)
+                            yield record
+                        record_start = stream.tell()
                 except TRUNCATION_ERRORS as exc:
                     self.complete = False
                     self.cut = _describe(exc)
@@ -87,6 +145,14 @@ class McapRecords:
                         self.cut = "no footer"
         except OSError as exc:
             raise LogError(f"{self.path}: cannot read: {exc.strerror}") from None
+
+    def _open_chunk(self, chunk: Chunk, offset: int) -> list[McapRecord]:
+        try:
+            return breakup_chunk(chunk, validate_crc=True)
+        except TRUNCATION_ERRORS as exc:
+            why = f"{self.path}: chunk at byte {offset} is damaged ({_describe(exc)}): skipped"
+            self.skipped.append((offset, why))
+            return []
 
     def messages(self) -> Iterator[tuple[str, Message]]:
         """Every message with its channel's topic (``?`` for a channel not yet seen); the

@@ -17,7 +17,7 @@ import numpy.typing as npt
 from mcap.records import Channel, Message, Metadata
 
 from swarm.errors import LogError, MessageError, ScenarioError
-from swarm.logs.mcapfile import McapRecords, check_mcap
+from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
 from swarm.protocol import keys
 from swarm.protocol.messages import (
     FaultReport,
@@ -59,6 +59,8 @@ class RunLog:
     metadata: dict[str, dict[str, str]]
     malformed: int
     truncated: bool
+    skipped_chunks: list[tuple[int, str]] = field(default_factory=list)
+    """Damaged chunks left out: (byte offset in its file, one line naming file and offset)."""
 
     @property
     def n(self) -> int:
@@ -69,21 +71,10 @@ class RunLog:
         return {keys.relative(self.run, topic): s.count for topic, s in sorted(self.topics.items())}
 
 
-def run_parts(path: Path) -> list[Path]:
-    """``run.mcap`` and the parts a restarted recorder wrote beside it (``run.part2.mcap``...)."""
-    parts = [path]
-    k = 2
-    while (part := path.with_name(f"{path.stem}.part{k}{path.suffix}")).exists():
-        parts.append(part)
-        k += 1
-    return parts
-
-
 def read_run(paths: str | Path | list[Path]) -> RunLog:
-    """Read one MCAP file, or the parts of one run in order, as a single RunLog."""
-    path_list = (
-        run_parts(Path(paths)) if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
-    )
+    """Read one run as a single RunLog: its first file (the parts a restarted recorder wrote
+    beside it come along) or its files in order."""
+    path_list = run_files(paths)
     for path in path_list:
         check_mcap(path)
 
@@ -105,6 +96,7 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
     faults: dict[tuple[str, int], FaultReport] = {}
     malformed = 0
     truncated = False
+    skipped: list[tuple[int, str]] = []
     for path in path_list:
         channels = {}
         records = McapRecords(path)
@@ -144,6 +136,7 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
                 except MessageError:
                     malformed += 1
         truncated = truncated or records.truncated
+        skipped += records.skipped
 
     if "scenario" not in metadata or "json" not in metadata["scenario"]:
         raise LogError(f"{path_list[0]}: no scenario metadata (not a swarm run log?)")
@@ -176,4 +169,5 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
         metadata=metadata,
         malformed=malformed,
         truncated=truncated,
+        skipped_chunks=skipped,
     )

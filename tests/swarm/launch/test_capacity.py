@@ -1,0 +1,67 @@
+"""``-n`` is judged against the memory this machine has before anything starts."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import pytest
+from swarm.launch.capacity import (
+    ROBOT_RSS_MB,
+    check_memory,
+    mem_available_mb,
+    memory_needed_mb,
+)
+from typer.testing import CliRunner
+
+from swarm.cli import app
+from swarm.errors import LaunchError
+
+
+def test_the_need_grows_with_n_and_a_mesh_costs_more_per_robot() -> None:
+    assert memory_needed_mb(64, mesh=False) > memory_needed_mb(8, mesh=False)
+    assert memory_needed_mb(32, mesh=True) > memory_needed_mb(32, mesh=False)
+    assert memory_needed_mb(500, mesh=False) >= 500 * ROBOT_RSS_MB
+
+
+def test_a_run_that_fits_passes_and_one_that_does_not_is_refused_with_the_figures() -> None:
+    check_memory(8, mesh=True, available_mb=4_000.0)
+    with pytest.raises(LaunchError) as refused:
+        check_memory(500, mesh=False, available_mb=23 * 1024.0)
+    text = str(refused.value)
+    assert "\n" not in text
+    assert "-n 500" in text and f"{ROBOT_RSS_MB:g} MB" in text and "23.0 GB" in text
+    assert "--no-memory-check" in text
+
+
+def test_this_machine_reports_what_it_has() -> None:
+    available = mem_available_mb()
+    assert available is None or available > 0
+
+
+def test_n_500_is_refused_on_this_machine_with_the_figure_it_was_judged_by(
+    tmp_path: Path,
+) -> None:
+    available = mem_available_mb()
+    assert available is not None, "a Linux host has /proc/meminfo"
+    runs = tmp_path / "runs"
+    result = CliRunner().invoke(app, ["up", "-n", "500", "--quiet", "--runs-dir", str(runs)])
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.strip().splitlines() if line]
+    assert len(lines) == 1, result.output
+    assert "-n 500" in lines[0] and f"{available / 1024:.1f} GB" in lines[0]
+    assert not runs.exists()  # nothing started
+
+
+def test_the_override_lets_a_refused_n_through_the_check() -> None:
+    # Nothing starts: a later check (the Foxglove port is taken) refuses the run instead.
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = str(taken.getsockname()[1])
+        result = CliRunner().invoke(
+            app,
+            ["up", "-n", "500", "--no-memory-check", "--foxglove", "--foxglove-port", port, "-q"],
+        )
+    assert result.exit_code == 2
+    assert "memory" not in result.output and port in result.output
