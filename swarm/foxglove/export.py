@@ -462,10 +462,8 @@ def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
             out.writer.add_attachment(
                 record.create_time, record.log_time, record.name, record.media_type, record.data
             )
-    for _, line in records.skipped:
+    for line in records.losses():
         log.warning("%s", line)
-    if records.truncated:
-        log.warning("%s: cut short (%s); exported up to the cut", path, records.cut)
 
 
 def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:

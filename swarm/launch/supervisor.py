@@ -569,13 +569,19 @@ class Supervisor:
                 out.append(c)
         return out
 
-    def stop(self) -> list[Child]:
+    def stop(self) -> list[str]:
         """SIGTERM every child (world and robots before the recorder so it records to the
-        end), wait, then SIGKILL any group still there; returns the children killed so."""
+        end), wait, then SIGKILL any group still there. Returns what that lost: a line for
+        each child killed at the deadline and each recording left unfinished."""
         started = [c for c in self.children if c.process is not None]
         last = [c for c in started if c in (self.recorder, self.router)]
         first = [c for c in started if c not in last]
-        return stop_children(first) + stop_children(last)
+        killed = stop_children(first) + stop_children(last)
+        lines = [
+            f"{c.name} (pid {c.pid}) did not stop within {STOP_GRACE_S:g} s of SIGTERM: killed"
+            for c in killed
+        ]
+        return lines + self.unfinished_recordings()
 
     def unfinished_recordings(self) -> list[str]:
         """A line for each record part that lacks its footer, unless the plan cut it."""
@@ -699,13 +705,9 @@ def run_swarm(
     finally:
         restore()
         wall_s = time.monotonic() - started
-        killed = supervisor.stop()
+        lost_at_stop = supervisor.stop()
         supervisor.close()
-    failures += [
-        f"{c.name} (pid {c.pid}) did not stop within {STOP_GRACE_S:g} s of SIGTERM: killed"
-        for c in killed
-    ]
-    failures += supervisor.unfinished_recordings()
+    failures += lost_at_stop
     for c in supervisor.children:
         if any(f.startswith(c.name + " ") for f in failures):
             tail = c.log_tail()

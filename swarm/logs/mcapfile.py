@@ -154,6 +154,14 @@ class McapRecords:
             self.skipped.append((offset, why))
             return []
 
+    def losses(self) -> list[str]:
+        """After the iteration: one line per damaged chunk skipped, and one if the file was
+        cut short."""
+        lines = [line for _, line in self.skipped]
+        if self.truncated:
+            lines.append(f"{self.path}: cut short ({self.cut}); read up to the cut")
+        return lines
+
     def messages(self) -> Iterator[tuple[str, Message]]:
         """Every message with its channel's topic (``?`` for a channel not yet seen); the
         other records are only read through."""

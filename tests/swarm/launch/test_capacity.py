@@ -6,16 +6,16 @@ import socket
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
+
+from swarm.cli import app
+from swarm.errors import LaunchError
 from swarm.launch.capacity import (
     ROBOT_RSS_MB,
     check_memory,
     mem_available_mb,
     memory_needed_mb,
 )
-from typer.testing import CliRunner
-
-from swarm.cli import app
-from swarm.errors import LaunchError
 
 
 def test_the_need_grows_with_n_and_a_mesh_costs_more_per_robot() -> None:
