@@ -10,7 +10,7 @@ import zenoh
 
 from robot_agent.controller import Controller, RobotConfig
 from swarm.bus.args import ROBOT
-from swarm.bus.node import EXIT_GAVE_UP, Node, run_node, wait_or_give_up
+from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.process import RateLimitedLog
 from swarm.bus.session import LivelinessWatch, publisher
 from swarm.errors import MessageError
@@ -78,8 +78,9 @@ def _body(node: Node[RobotConfig]) -> int:
     args, session = node.args, node.session
     RobotAgent(session, args.run, args.id, node.prepared, node.log, args.watchdog_s)
     watch = LivelinessWatch(session, args.run)
-    if not wait_or_give_up(watch, args.await_roles, args.start_timeout, node.log):
-        return EXIT_GAVE_UP
+    exit_code = await_parts(node, watch, args.await_roles, stopped_exit=0)
+    if exit_code is not None:
+        return exit_code
     # Declared last: whoever sees this token can already reach our subscriber, and the
     # parts we awaited can already hear our publishers.
     token = session.liveliness().declare_token(keys.alive(args.run, keys.alive_robot(args.id)))

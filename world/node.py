@@ -23,7 +23,7 @@ import time
 import zenoh
 
 from swarm.bus.args import WORLD
-from swarm.bus.node import EXIT_GAVE_UP, Node, run_node, wait_or_give_up
+from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.process import RateLimitedLog
 from swarm.bus.session import LivelinessWatch, publisher
 from swarm.errors import MessageError
@@ -437,8 +437,9 @@ def _serve(node: Node[Scenario]) -> int:
     )
     token = session.liveliness().declare_token(keys.alive(args.run, "world"))
     wanted = {keys.alive_robot(i) for i in range(1, scenario.n + 1)} | set(args.await_roles)
-    if not wait_or_give_up(watch, wanted, args.start_timeout, log):
-        return EXIT_GAVE_UP
+    exit_code = await_parts(node, watch, wanted, stopped_exit=1)  # not completed
+    if exit_code is not None:
+        return exit_code
     started = time.monotonic()
     completed = world.run_scenario(watch, node.stop, args.start_timeout)
     wall_s = time.monotonic() - started

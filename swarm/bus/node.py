@@ -3,7 +3,7 @@ stop on SIGINT/SIGTERM or when its parent dies, check its run id, prepare what i
 the bus (scenario, config), open its one session, run, close the session.
 
 Exit codes: 0 done, 2 bad arguments or no bus (before anything ran), 3 the parts it waited for
-never came (:func:`wait_or_give_up`), anything else the process's own.
+never came (:func:`await_parts`), anything else the process's own.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Generic, TypeVar
@@ -25,6 +26,8 @@ from swarm.protocol import keys
 
 EXIT_BAD_START = 2
 EXIT_GAVE_UP = 3
+STOP_POLL_S = 0.1
+"""How often a wait for other parts looks at the stop signal."""
 
 Prepared = TypeVar("Prepared")
 
@@ -76,11 +79,24 @@ def nothing(_args: argparse.Namespace) -> None:
     """A ``prepare`` for a process that needs nothing before the bus."""
 
 
-def wait_or_give_up(
-    watch: LivelinessWatch, roles: Iterable[str], timeout_s: float, log: logging.Logger
-) -> bool:
-    """Wait for ``roles`` to be alive; False (and one line logged) if some never came."""
-    missing = watch.wait_for(roles, timeout_s)
-    if missing:
-        log.error("gave up after %.0f s waiting for %s", timeout_s, ", ".join(sorted(missing)))
-    return not missing
+def await_parts(
+    node: Node[Prepared], watch: LivelinessWatch, roles: Iterable[str], *, stopped_exit: int
+) -> int | None:
+    """Wait up to ``--start-timeout`` for ``roles`` to be alive. None once they all are; else
+    the exit code: EXIT_GAVE_UP (one line logged) at the timeout, ``stopped_exit`` if the stop
+    signal came first (a part restarted near a run's end may wait for a world that has
+    already gone, and must still stop when asked)."""
+    wanted = set(roles)
+    deadline = time.monotonic() + node.args.start_timeout
+    while not node.stop.is_set():
+        missing = watch.wait_for(wanted, min(STOP_POLL_S, max(0.0, deadline - time.monotonic())))
+        if not missing:
+            return None
+        if time.monotonic() >= deadline:
+            node.log.error(
+                "gave up after %.0f s waiting for %s",
+                node.args.start_timeout,
+                ", ".join(sorted(missing)),
+            )
+            return EXIT_GAVE_UP
+    return stopped_exit
