@@ -11,7 +11,7 @@ import zenoh
 from robot_agent.controller import Controller, RobotConfig
 from swarm.bus.args import ROBOT
 from swarm.bus.node import Node, await_parts, run_node
-from swarm.bus.process import RateLimitedLog
+from swarm.bus.process import RateLimitedLog, wait_until_stopped
 from swarm.bus.session import LivelinessWatch, publisher
 from swarm.errors import MessageError
 from swarm.protocol import keys
@@ -84,7 +84,7 @@ def _body(node: Node[RobotConfig]) -> int:
     # Declared last: whoever sees this token can already reach our subscriber, and the
     # parts we awaited can already hear our publishers.
     token = session.liveliness().declare_token(keys.alive(args.run, keys.alive_robot(args.id)))
-    node.stop.wait()
+    wait_until_stopped(node.stop)
     token.undeclare()
     return 0
 

@@ -9,6 +9,7 @@ import zenoh
 
 from swarm.bus.args import ECHO
 from swarm.bus.node import Node, nothing, run_node
+from swarm.bus.process import wait_until_stopped
 from swarm.bus.session import publisher
 
 
@@ -28,7 +29,7 @@ def _echo(node: Node[None]) -> int:
 
     node.session.declare_subscriber(ping_key(node.args.run), echo)
     token = node.session.liveliness().declare_token(f"swarm/{node.args.run}/alive/echo")
-    node.stop.wait()
+    wait_until_stopped(node.stop)
     token.undeclare()
     return 0
 

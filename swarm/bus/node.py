@@ -19,15 +19,13 @@ from typing import Generic, TypeVar
 import zenoh
 
 from swarm.bus.args import ProcessArgs
-from swarm.bus.process import bind_to_parent, setup_logging, stop_event
+from swarm.bus.process import STOP_POLL_S, bind_to_parent, setup_logging, stop_event
 from swarm.bus.session import BusConfig, LivelinessWatch, bus_config_from_args, open_session
 from swarm.errors import SwarmError
 from swarm.protocol import keys
 
 EXIT_BAD_START = 2
 EXIT_GAVE_UP = 3
-STOP_POLL_S = 0.1
-"""How often a wait for other parts looks at the stop signal."""
 
 Prepared = TypeVar("Prepared")
 

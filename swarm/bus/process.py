@@ -35,6 +35,18 @@ def stop_event() -> threading.Event:
     return event
 
 
+STOP_POLL_S = 0.1
+"""How often a main thread that waits for its stop signal wakes to look at it."""
+
+
+def wait_until_stopped(stop: threading.Event) -> None:
+    """Block until ``stop`` is set, in short waits: the kernel may hand SIGTERM to one of
+    Zenoh's threads, and then Python runs the handler (which sets ``stop``) only once the
+    main thread wakes; an untimed wait there never does (a robot ignored SIGTERM so)."""
+    while not stop.wait(STOP_POLL_S):
+        pass
+
+
 def bind_to_parent(stop: threading.Event) -> None:
     """When started by ``swarm up`` (which sets SWARM_PARENT_PID), stop when it dies, so no
     process of a run outlives its supervisor even after a SIGKILL: the kernel sends SIGTERM

@@ -13,6 +13,7 @@ import zenoh
 
 from swarm.bus.args import ROUTER
 from swarm.bus.node import Node, nothing, run_node
+from swarm.bus.process import wait_until_stopped
 from swarm.bus.session import BusConfig, open_session
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -58,7 +59,7 @@ def serve_on(
     listener = session.info.declare_transport_events_listener(on_transport)
     endpoints = ", ".join(config.listen) or f"the endpoints of {config.config_file}"
     log.info("router %s listening on %s", session.info.zid(), endpoints)
-    stop.wait()
+    wait_until_stopped(stop)
     listener.undeclare()
 
 
