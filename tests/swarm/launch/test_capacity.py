@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import socket
 from pathlib import Path
 
@@ -49,7 +50,11 @@ def test_n_500_is_refused_on_this_machine_with_the_figure_it_was_judged_by(
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.strip().splitlines() if line]
     assert len(lines) == 1, result.output
-    assert "-n 500" in lines[0] and f"{available / 1024:.1f} GB" in lines[0]
+    assert "-n 500" in lines[0] and f"{ROBOT_RSS_MB:g} MB measured" in lines[0]
+    judged = re.search(r"has ([0-9.]+) GB available", lines[0])
+    assert judged, lines[0]
+    # MemAvailable moves while other programs run: the figure is this machine's, give or take
+    assert abs(float(judged.group(1)) - available / 1024) < 1.0
     assert not runs.exists()  # nothing started
 
 
