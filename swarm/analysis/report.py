@@ -42,6 +42,7 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
         lines.append(f"faults injected: {report['faults_injected']}")
     if report.get("truncated"):
         lines.append("log truncated (its writer was killed): read up to the cut")
+    lines += report.get("skipped_chunks", [])
     return lines
 
 

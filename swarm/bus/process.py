@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import logging
 import os
@@ -34,6 +33,18 @@ def stop_event() -> threading.Event:
     signal.signal(signal.SIGINT, handle)
     signal.signal(signal.SIGTERM, handle)
     return event
+
+
+STOP_POLL_S = 0.1
+"""How often a main thread that waits for its stop signal wakes to look at it."""
+
+
+def wait_until_stopped(stop: threading.Event) -> None:
+    """Block until ``stop`` is set, in short waits: the kernel may hand SIGTERM to one of
+    Zenoh's threads, and then Python runs the handler (which sets ``stop``) only once the
+    main thread wakes; an untimed wait there never does (a robot ignored SIGTERM so)."""
+    while not stop.wait(STOP_POLL_S):
+        pass
 
 
 def bind_to_parent(stop: threading.Event) -> None:
@@ -76,19 +87,3 @@ class RateLimitedLog:
         self.logger.warning("%s%s", message, extra)
         self._last = now
         self._suppressed = 0
-
-
-def add_run_arguments(parser: argparse.ArgumentParser, await_help: str) -> None:
-    """The arguments every run process takes: which run, which scenario, which parts to await."""
-    parser.add_argument("--run", required=True, help="run id (the key prefix swarm/<run>/)")
-    parser.add_argument("--scenario", default="fig7", help="built-in name or TOML file")
-    parser.add_argument(
-        "--await", dest="await_roles", action="append", default=[], metavar="ROLE", help=await_help
-    )
-    parser.add_argument(
-        "--start-timeout",
-        type=float,
-        default=30.0,
-        metavar="S",
-        help="give up when the awaited parts are not up after S seconds",
-    )

@@ -11,8 +11,10 @@ import threading
 
 import zenoh
 
-from swarm.bus.process import bind_to_parent, setup_logging, stop_event
-from swarm.bus.session import BusConfig, BusError, open_session
+from swarm.bus.args import ROUTER
+from swarm.bus.node import Node, run_node
+from swarm.bus.process import wait_until_stopped
+from swarm.bus.session import BusConfig, open_session
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 REFUSALS_LOG = (
@@ -54,62 +56,62 @@ def router_config(
 
 def serve(config: BusConfig, stop: threading.Event, log: logging.Logger) -> None:
     """Run the router until ``stop`` is set, logging every session that joins or leaves."""
+    log_refusals()
     session = open_session(config)
+    try:
+        serve_on(session, config, stop, log)
+    finally:
+        session.close()
+
+
+def serve_on(
+    session: zenoh.Session, config: BusConfig, stop: threading.Event, log: logging.Logger
+) -> None:
+    """The router's work on its open ``session``, until ``stop`` is set."""
 
     def on_transport(event: zenoh.TransportEvent) -> None:
         verb = "joined" if event.kind == zenoh.SampleKind.PUT else "left"
         log.info("%s %s %s", event.transport.whatami, event.transport.zid, verb)
 
-    try:
-        listener = session.info.declare_transport_events_listener(on_transport)
-        endpoints = ", ".join(config.listen) or f"the endpoints of {config.config_file}"
-        log.info("router %s listening on %s", session.info.zid(), endpoints)
-        stop.wait()
-        listener.undeclare()
-    finally:
-        session.close()
+    listener = session.info.declare_transport_events_listener(on_transport)
+    endpoints = ", ".join(config.listen) or f"the endpoints of {config.config_file}"
+    log.info("router %s listening on %s", session.info.zid(), endpoints)
+    wait_until_stopped(stop)
+    listener.undeclare()
+
+
+def _config_from_args(args: argparse.Namespace, _identity: str) -> BusConfig:
+    return router_config(
+        tuple(args.listen),
+        tuple(args.connect),
+        args.zenoh_config,
+        args.lowlatency,
+        args.tls,
+        args.acl,
+        args.credentials,
+    )
+
+
+def log_refusals(_args: argparse.Namespace | None = None) -> None:
+    """Zenoh's log as REFUSALS_LOG says, unless RUST_LOG says otherwise; before the session
+    opens, since the first setting wins and open_session's default is quieter."""
+    zenoh.init_log_from_env_or(REFUSALS_LOG)
+
+
+def _serve(node: Node[None]) -> int:
+    serve_on(node.session, _config_from_args(node.args, "router"), node.stop, node.log)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m swarm.bus.router", description="A Zenoh router for a multi-host swarm."
+    return run_node(
+        ROUTER,
+        argv,
+        identity=lambda _args: "router",
+        prepare=log_refusals,
+        body=_serve,
+        bus=_config_from_args,
     )
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
-    parser.add_argument(
-        "--connect", action="append", default=[], metavar="ENDPOINT", help="other routers"
-    )
-    parser.add_argument("--zenoh-config", default=None, metavar="FILE")
-    parser.add_argument(
-        "--run", default=None, help="the run that started it (a label: it serves any run)"
-    )
-    parser.add_argument(
-        "--lowlatency", action="store_true", help="Zenoh's low-latency transport (QoS off)"
-    )
-    parser.add_argument(
-        "--tls", default=None, metavar="DIR", help="ca.pem and router.pem/.key (mutual TLS)"
-    )
-    parser.add_argument(
-        "--credentials", default=None, metavar="FILE", help="user:password lines it checks"
-    )
-    parser.add_argument(
-        "--acl", default=None, metavar="FILE", help="access control (JSON), with --tls or "
-        "--credentials"
-    )  # fmt: skip
-    args = parser.parse_args(argv)
-    log = setup_logging("router")
-    zenoh.init_log_from_env_or(REFUSALS_LOG)  # before open_session, whose default is quieter
-    stop = stop_event()
-    bind_to_parent(stop)
-    config = router_config(
-        tuple(args.listen), tuple(args.connect), args.zenoh_config, args.lowlatency,
-        args.tls, args.acl, args.credentials,
-    )  # fmt: skip
-    try:
-        serve(config, stop, log)
-    except BusError as exc:
-        log.error("%s", exc)
-        return 2
-    return 0
 
 
 if __name__ == "__main__":

@@ -87,7 +87,7 @@ def export(
 
 @app.command()
 def info(
-    path: Annotated[Path, typer.Argument(help="An MCAP file.")],
+    path: Annotated[Path, typer.Argument(help="An MCAP file (a run's parts come along).")],
     as_json: Annotated[
         bool, typer.Option("--json", help="Everything, as one JSON object.")
     ] = False,

@@ -65,6 +65,12 @@ def up(
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
+    no_memory_check: Annotated[
+        bool,
+        typer.Option(
+            "--no-memory-check", help="Start even when -n looks too large for this machine."
+        ),
+    ] = False,
     insecure: Annotated[
         bool,
         typer.Option(
@@ -198,6 +204,7 @@ def up(
             placement=placement,
             topology=topology,
             secure=not insecure,
+            memory_check=not no_memory_check,
             own_secrets=OwnSecrets(
                 credentials_file=str(credentials) if credentials else None,
                 tls_dir=str(tls) if tls else None,

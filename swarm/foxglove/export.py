@@ -39,13 +39,12 @@ from collections import Counter
 from pathlib import Path
 
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from swarm import __version__
 from swarm.errors import LogError, MessageError
 from swarm.foxglove.message_schemas import malformed_json, schema_bytes, to_json
-from swarm.logs.mcapfile import McapRecords, check_mcap
-from swarm.logs.runlog import run_parts
+from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
+from swarm.logs.writer import McapLog
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +60,7 @@ CHUNK_SIZE = 1 << 20
 class _Output:
     """The Foxglove file being written: schemas and channels registered once, by content."""
 
-    def __init__(self, writer: Writer) -> None:
+    def __init__(self, writer: McapLog) -> None:
         self.writer = writer
         self.schemas: dict[tuple[str, str, bytes], int] = {}
         self.swarm_schemas: dict[str, int] = {}
@@ -71,7 +70,7 @@ class _Output:
     def schema(self, name: str, encoding: str, data: bytes) -> int:
         key = (name, encoding, data)
         if key not in self.schemas:
-            self.schemas[key] = self.writer.register_schema(name, encoding, data)
+            self.schemas[key] = self.writer.add_schema(name, encoding, data)
         return self.schemas[key]
 
     def swarm_schema(self, name: str) -> int:
@@ -85,12 +84,12 @@ class _Output:
     def channel(self, topic: str, encoding: str, schema_id: int) -> int:
         key = (topic, encoding, schema_id)
         if key not in self.channels:
-            self.channels[key] = self.writer.register_channel(topic, encoding, schema_id)
+            self.channels[key] = self.writer.add_channel(topic, encoding, schema_id)
         return self.channels[key]
 
     def write(self, channel_id: int, topic: str, message: Message, data: bytes) -> None:
-        self.writer.add_message(
-            channel_id, message.log_time, data, message.publish_time, message.sequence
+        self.writer.write(
+            channel_id, message.log_time, message.publish_time, data, message.sequence
         )
         self.counts[topic] += 1
 
@@ -135,8 +134,8 @@ def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
             out.writer.add_attachment(
                 record.create_time, record.log_time, record.name, record.media_type, record.data
             )
-    if records.truncated:
-        log.warning("%s: cut short (%s); exported up to the cut", path, records.cut)
+    for line in records.losses():
+        log.warning("%s", line)
 
 
 def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
@@ -149,7 +148,7 @@ def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
     """
     if not paths:
         raise LogError("export: no input file")
-    inputs = run_parts(Path(paths[0])) if len(paths) == 1 else [Path(p) for p in paths]
+    inputs = run_files(paths)
     for path in inputs:
         check_mcap(path)
     out = Path(out)
@@ -157,21 +156,21 @@ def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
         raise LogError(f"{out}: is an input; write the export somewhere else")
     partial = out.with_name(out.name + ".partial")
     try:
-        with partial.open("wb") as stream:
-            writer = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-            writer.start(profile="", library=f"swarm export {__version__}; {LIBRARY_IDENTIFIER}")
-            output = _Output(writer)
-            metadata_seen: set[str] = set()
-            for path in inputs:
-                _export_file(path, output, metadata_seen)
-            writer.finish()
-        os.replace(partial, out)
+        mcap = McapLog(str(partial), library=f"swarm export {__version__}", chunk_size=CHUNK_SIZE)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            partial.unlink()
         raise LogError(f"{out}: cannot write: {exc.strerror or exc}") from None
-    except BaseException:
+    try:
+        output = _Output(mcap)
+        metadata_seen: set[str] = set()
+        for path in inputs:
+            _export_file(path, output, metadata_seen)
+        mcap.finish()
+        os.replace(partial, out)
+    except BaseException as exc:
+        mcap.close()
         with contextlib.suppress(OSError):
             partial.unlink()
+        if isinstance(exc, OSError):
+            raise LogError(f"{out}: cannot write: {exc.strerror or exc}") from None
         raise
     return dict(sorted(output.counts.items()))

@@ -26,6 +26,7 @@ from types import FrameType
 
 import zenoh
 
+from swarm.bus.args import RECORDER, ROBOT, ROUTER, WORLD, ProcessArgs
 from swarm.bus.process import PARENT_PID_ENV
 from swarm.bus.session import (
     BusConfig,
@@ -35,8 +36,10 @@ from swarm.bus.session import (
     query_scenario_toml,
 )
 from swarm.errors import LaunchError, MessageError, SwarmError
+from swarm.launch.capacity import check_memory, mem_available_mb
 from swarm.launch.deploy import RunSecrets, write_acl, write_run_secrets
 from swarm.launch.rundir import remove_run_bus, write_run_bus
+from swarm.logs.mcapfile import has_footer, part_path
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
@@ -85,13 +88,6 @@ def new_run_id(scenario_name: str) -> str:
     return keys.check_run_id(f"{scenario_name}-{stamp}-{secrets.token_hex(2)}")
 
 
-def part_path(record_path: Path, part: int) -> Path:
-    """Where a restarted recorder writes: ``run.mcap``, then ``run.part2.mcap``, ..."""
-    if part == 1:
-        return record_path
-    return record_path.with_name(f"{record_path.stem}.part{part}{record_path.suffix}")
-
-
 @dataclass
 class Child:
     name: str
@@ -136,6 +132,34 @@ class Child:
         except OSError:
             return ""
         return "\n".join(text[-lines:])
+
+
+def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a child that must not outlive this process (see bind_to_parent)."""
+    env = dict(os.environ)
+    env[PARENT_PID_ENV] = str(os.getpid())
+    env.update(extra or {})
+    return env
+
+
+def stop_children(children: list[Child], grace_s: float = STOP_GRACE_S) -> list[Child]:
+    """SIGTERM each child's group, give them ``grace_s`` together, then SIGKILL the groups
+    still there; returns the children that were still running at the deadline."""
+    for c in children:
+        c.expected_exit = True
+        c.signal_group(signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    killed = []
+    for c in children:
+        if c.process is None:
+            continue
+        try:
+            c.process.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            killed.append(c)
+        c.signal_group(signal.SIGKILL)
+        c.process.wait()
+    return killed
 
 
 @dataclass(frozen=True)
@@ -283,17 +307,18 @@ class Placement:
             lowlatency=self.lowlatency,
         )
 
-    def router_args(self) -> list[str]:
-        args = [a for e in self.router_listen for a in ("--listen", e)]
-        if self.router_config:
-            args += ["--zenoh-config", self.router_config]
-        if self.router_acl:  # a router of this host's own, checking this host's secrets
-            args += ["--acl", self.router_acl]
-            args += ["--tls", self.tls_dir] if self.tls_dir else []
-            args += ["--credentials", self.credentials_file] if self.credentials_file else []
-        if self.lowlatency:
-            args.append("--lowlatency")
-        return args
+    def router_arg_values(self) -> dict[str, object]:
+        """The flags (``swarm.bus.args.ROUTER``) of this host's router: a router of its own
+        checks this host's secrets with the access control it is given."""
+        own = self.router_acl is not None
+        return {
+            "listen": self.router_listen,
+            "zenoh_config": self.router_config,
+            "acl": self.router_acl,
+            "tls": self.tls_dir if own else None,
+            "credentials": self.credentials_file if own else None,
+            "lowlatency": self.lowlatency,
+        }
 
     def check(self) -> None:
         if not self.connect and not self.parts.router:
@@ -349,36 +374,44 @@ class Supervisor:
             spec.record_path.parent.mkdir(parents=True, exist_ok=True)
         self.scenario_file = spec.run_dir / "scenario.toml"
         self.scenario_file.write_text(spec.scenario.to_toml(), encoding="utf-8")
-        common = ["--run", spec.run, "--scenario", str(self.scenario_file), *spec.bus().to_args()]
+        bus = spec.bus().arg_values()
+        common = {"run": spec.run, "scenario": str(self.scenario_file), **bus}
         logs = spec.run_dir / "logs"
         logs.mkdir(exist_ok=True)
 
-        def child(name: str, module: str, *args: str, run_args: bool = True) -> Child:
-            return Child(
-                name,
-                [spec.python, "-m", module, *(common if run_args else []), *args],
-                logs / f"{name.replace(' ', '')}.log",
-            )
+        def child(name: str, process: ProcessArgs, **values: object) -> Child:
+            argv = process.command(spec.python, **values)
+            return Child(name, argv, logs / f"{name.replace(' ', '')}.log")
 
         self.record_parts = [spec.record_path] if here.recorder else []
+        self.cut_on_purpose: set[Path] = set()
+        """Record parts the fault plan cut short by killing their recorder."""
         self.router: Child | None = None
         if spec.placement is not None and here.router:
-            router_args = ["--run", spec.run, *spec.placement.router_args()]
-            self.router = child("router", "swarm.bus.router", *router_args, run_args=False)
+            self.router = child(
+                "router", ROUTER, run=spec.run, **spec.placement.router_arg_values()
+            )
         self.recorder: Child | None = None
         if here.recorder:
-            self.recorder = child("recorder", "recorder", "--output", str(spec.record_path))
-        awaited = ["--await", "recorder"] if spec.record else []
-        robot_args = ["--await", "world", *awaited]
-        if spec.realtime:
-            robot_args += ["--watchdog-s", str(spec.scenario.observation_timeout_s)]
+            self.recorder = child("recorder", RECORDER, **common, output=str(spec.record_path))
+        awaited = ["recorder"] if spec.record else []
+        watchdog_s = spec.scenario.observation_timeout_s if spec.realtime else None
         self.robots = {
-            i: child(f"robot {i}", "robot_agent", "--id", str(i), *robot_args) for i in here.robots
+            i: child(
+                f"robot {i}",
+                ROBOT,
+                **common,
+                id=i,
+                await_roles=["world", *awaited],
+                watchdog_s=watchdog_s,
+            )
+            for i in here.robots
         }
         self.world: Child | None = None
         if here.world:
-            world_args = [*awaited, *(["--realtime"] if spec.realtime else [])]
-            self.world = child("world", "world", *world_args)
+            self.world = child(
+                "world", WORLD, **common, await_roles=awaited, realtime=spec.realtime
+            )
         self.children = [
             c for c in [self.router, self.recorder, *self.robots.values(), self.world] if c
         ]
@@ -409,10 +442,7 @@ class Supervisor:
         return self._watch
 
     def _env(self) -> dict[str, str]:
-        env = dict(os.environ)
-        env[PARENT_PID_ENV] = str(os.getpid())
-        env.update(self.spec.extra_env)
-        return env
+        return child_env(self.spec.extra_env)
 
     def child_named(self, target: str) -> Child | None:
         """The child a fault plan's target names, or None if it runs on another host."""
@@ -492,6 +522,7 @@ class Supervisor:
         if child.process is not None:
             child.process.wait()
         if child is self.recorder:
+            self.cut_on_purpose.add(self.record_parts[-1])
             self._unrecorded_from = len(self._reports)
             self._wait_until_gone("recorder")
         self.report([FaultItem(_role(child), "kill", detail=why)])
@@ -574,23 +605,32 @@ class Supervisor:
                 out.append(c)
         return out
 
-    def stop(self) -> None:
+    def stop(self) -> list[str]:
         """SIGTERM every child (world and robots before the recorder so it records to the
-        end), wait, then SIGKILL any group still there."""
+        end), wait, then SIGKILL any group still there. Returns what that lost: a line for
+        each child killed at the deadline and each recording left unfinished."""
         started = [c for c in self.children if c.process is not None]
         last = [c for c in started if c in (self.recorder, self.router)]
-        for group in ([c for c in started if c not in last], last):
-            for c in group:
-                c.expected_exit = True
-                c.signal_group(signal.SIGTERM)
-            deadline = time.monotonic() + STOP_GRACE_S
-            for c in group:
-                if c.process is None:
-                    continue
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    c.process.wait(max(0.0, deadline - time.monotonic()))
-                c.signal_group(signal.SIGKILL)
-                c.process.wait()
+        first = [c for c in started if c not in last]
+        killed = stop_children(first) + stop_children(last)
+        lines = [
+            f"{c.name} (pid {c.pid}) did not stop within {STOP_GRACE_S:g} s of SIGTERM: killed"
+            for c in killed
+        ]
+        return lines + self.unfinished_recordings()
+
+    def unfinished_recordings(self) -> list[str]:
+        """A line for each record part that lacks its footer, unless the plan cut it."""
+        out = []
+        for part in self.record_parts:
+            if part in self.cut_on_purpose or has_footer(part):
+                continue
+            if part.exists():
+                why = "unfinished (no footer): what came after its last flush is lost"
+            else:
+                why = "never written"
+            out.append(f"recording {part} is {why}")
+        return out
 
     def close(self) -> None:
         remove_run_bus(self.spec.run_dir)
@@ -702,8 +742,9 @@ def run_swarm(
     finally:
         restore()
         wall_s = time.monotonic() - started
-        supervisor.stop()
+        lost_at_stop = supervisor.stop()
         supervisor.close()
+    failures += lost_at_stop
     for c in supervisor.children:
         if any(f.startswith(c.name + " ") for f in failures):
             tail = c.log_tail()
@@ -751,6 +792,7 @@ def make_spec(
     topology: str = "auto",
     secure: bool = True,
     own_secrets: OwnSecrets | None = None,
+    memory_check: bool = True,
 ) -> RunSpec:
     """``topology`` (one host): ``mesh`` makes every process a peer of every other; ``router``
     makes them clients of one local router; ``auto`` takes the router from ROUTER_FROM_N
@@ -760,7 +802,10 @@ def make_spec(
     and have every link signed and every message checked against its sender's role;
     without it the bus is open to anyone who reaches loopback. ``own_secrets`` (one host):
     the user's profile from ``swarm deploy`` instead, checked by a local router. A run split
-    over hosts brings its own (``swarm deploy``)."""
+    over hosts brings its own (``swarm deploy``).
+
+    ``memory_check``: refuse (LaunchError, with the figures) a share of robots this machine's
+    available memory cannot hold, before anything is written."""
     if restart not in RESTART_POLICIES:
         raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
     if topology not in TOPOLOGIES:
@@ -778,15 +823,22 @@ def make_spec(
     record_path = record if record is not None else run_dir / f"{scenario.name}.mcap"
     if record_path.exists() and record_path.is_dir():
         raise LaunchError(f"--record {record_path}: is a directory")
+    local_router = placement is None and (
+        own_secrets is not None
+        or topology == "router"
+        or (topology == "auto" and scenario.n >= ROUTER_FROM_N)
+    )
+    if memory_check:
+        robots_here = len(placement.parts.robots) if placement is not None else scenario.n
+        mesh = placement is None and not local_router
+        check_memory(robots_here, mesh=mesh, available_mb=mem_available_mb())
     secrets: RunSecrets | None = None
     if placement is None and own_secrets is not None:
         placement = own_secrets.local_router(scenario.n, record_log, run_dir / "secrets", run_id)
     elif placement is None and secure:
         secrets = write_run_secrets(run_dir / "secrets", scenario.n, run_id)
     link = "tls" if secrets else "tcp"
-    if placement is None and (
-        topology == "router" or (topology == "auto" and scenario.n >= ROUTER_FROM_N)
-    ):
+    if placement is None and local_router:
         placement = _local_router(scenario.n, record_log, link, secrets)
     return RunSpec(
         scenario=scenario,
