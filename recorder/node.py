@@ -128,7 +128,7 @@ def _finish(mcap: McapLog, inbox: Inbox, recording: Recording, log: logging.Logg
         log.error("writing %s failed: %s", mcap.path, exc)
         ok = False
     try:
-        mcap.finish()
+        recording.finish()
     except OSError as exc:
         log.error("finishing %s failed: %s", mcap.path, exc)
         ok = False

@@ -1,16 +1,18 @@
 """What the recorder writes for each received sample; no Zenoh here, so it is testable alone.
 
-Every payload goes unchanged to the channel named by its full key expression (``msgpack``,
-schemaless), malformed or not. A ``world/step`` frame is unpacked first: its ground truth goes
-to ``world/state``, each observation to ``robot/<i>/obs`` and each command to
-``robot/<i>/cmd``, byte for byte as they crossed the bus (a frame that does not decode is kept
-raw on ``world/step``). ``log_time`` is the receive wall time (of the frame, for what it
-carried) and ``publish_time`` the sender's ``wall_ns`` when the payload has a usable one, else
-``log_time``.
+Ground truth comes only from the world. A ``world/step`` frame that decodes and passes
+:class:`~recorder.verify.WorldGate` (the run's robot count, steps moving forward, t = step x dt)
+is unpacked: its ground truth goes to ``world/state``, each observation to ``robot/<i>/obs``
+and each command to ``robot/<i>/cmd``, byte for byte as they crossed the bus. World events that
+fit the run go to ``world/event`` and fault reports to ``faults``. Everything else heard under
+the run's keys (a put on ``world/state``, which the world never publishes; a forged or
+undecodable frame; an event out of sequence) goes unchanged to ``unverified/<key>``, counted per
+reason; the counts end up in the ``unverified`` metadata record when the file is finished.
 
-Every payload is peeked for its ``wall_ns`` (about 1.7 us); ``world/state`` is decoded in full
-instead (its ``wall_ns`` comes from that decode), which also feeds the ``/scene``
-downsampling.
+``log_time`` is the receive wall time (of the frame, for what it carried) and ``publish_time``
+the sender's ``wall_ns`` when the payload has a usable one, else ``log_time``. Every payload is
+peeked for its ``wall_ns`` (about 1.7 us); ``world/state`` is decoded in full instead, which
+also feeds the ``/scene`` downsampling.
 """
 
 from __future__ import annotations
@@ -19,13 +21,20 @@ import importlib.metadata
 import logging
 
 import swarm
+from recorder.verify import WorldGate
 from swarm.bus.process import RateLimitedLog
 from swarm.errors import MessageError
 from swarm.foxglove import scene_schema
 from swarm.foxglove.scene import encode_scene, scene_update
 from swarm.logs.writer import McapLog, valid_time_ns
 from swarm.protocol import keys
-from swarm.protocol.messages import decode_world_state, decode_world_step, peek_wall_ns
+from swarm.protocol.messages import (
+    WorldState,
+    decode_world_event,
+    decode_world_state,
+    decode_world_step,
+    peek_wall_ns,
+)
 from swarm.protocol.scenario import Scenario
 
 RAW_ENCODING = "msgpack"  # MCAP's registered message encoding for MessagePack
@@ -33,6 +42,8 @@ SCENE_TOPIC = "/scene"
 SCENE_PERIOD_S = 0.05  # at most 20 scene updates per simulated second
 _SCENE_EPS_S = 1e-9
 _SEQUENCE_MOD = 2**32
+UNVERIFIED_METADATA = "unverified"
+"""The metadata record of a finished file: samples kept on ``unverified/...``, per reason."""
 
 
 class SceneSampler:
@@ -106,10 +117,15 @@ class Recording:
         self.topics: dict[str, _Topic] = {}
         self.scene_updates = 0
         self.bad_world_states = 0
-        """World states and world steps that did not decode (their bytes are kept)."""
+        """World states that could not be drawn in ``/scene`` (their bytes are kept)."""
+        self.unverified: dict[str, int] = {}
+        """Samples written to ``unverified/...`` instead of the run's channels, per reason."""
         self.run = run
         self._world_state_key = keys.world_state(run)
         self._world_step_key = keys.world_step(run)
+        self._world_event_key = keys.world_event(run)
+        self._faults_key = keys.faults(run)
+        self._gate = WorldGate(scenario)
         self._sampler = SceneSampler()
         self._bad_input = RateLimitedLog(logger)
         mcap.add_metadata("scenario", scenario_metadata(scenario))
@@ -129,32 +145,56 @@ class Recording:
             recv_ns = 0
         if key == self._world_step_key:
             self._unpack_step(payload, recv_ns)
-        else:
+        elif key == self._world_event_key:
+            self._world_event(payload, recv_ns)
+        elif key == self._faults_key:
             self._write(key, payload, recv_ns)
+        else:
+            self._reject(key, payload, recv_ns, "not a key the world publishes on")
 
     def _unpack_step(self, payload: bytes, recv_ns: int) -> None:
         try:
             frame = decode_world_step(payload)
+            state = decode_world_state(frame.state)
+            reason = self._gate.frame(frame, state)
         except MessageError as exc:
-            self.bad_world_states += 1
-            self._bad_input.warning(
-                f"world/step #{self.bad_world_states} not decodable (raw bytes kept): {exc}"
-            )
-            self._write(self._world_step_key, payload, recv_ns)
+            reason = f"undecodable step frame ({exc})"
+        if reason is not None:
+            self._reject(self._world_step_key, payload, recv_ns, reason)
             return
-        self._write(self._world_state_key, frame.state, recv_ns)
+        self._world_state(frame.state, state, recv_ns)
         for robot_id, obs in frame.observations:
             self._write(keys.robot_obs(self.run, robot_id), obs, recv_ns)
         for robot_id, command in frame.commands:
             self._write(keys.robot_cmd(self.run, robot_id), command, recv_ns)
 
-    def _write(self, key: str, payload: bytes, recv_ns: int) -> None:
+    def _world_event(self, payload: bytes, recv_ns: int) -> None:
+        try:
+            reason = self._gate.event(decode_world_event(payload))
+        except MessageError as exc:
+            reason = f"undecodable event ({exc})"
+        if reason is None:
+            self._write(self._world_event_key, payload, recv_ns)
+        else:
+            self._reject(self._world_event_key, payload, recv_ns, reason)
+
+    def _reject(self, key: str, payload: bytes, recv_ns: int, reason: str) -> None:
+        """Keep a sample that is not the world's own on ``unverified/<key>``, counted."""
+        # the decoder's detail after "(" varies per payload: count by the phrase before it
+        kind = reason.split(" (", 1)[0]
+        self.unverified[kind] = self.unverified.get(kind, 0) + 1
+        self._bad_input.warning(
+            f"{keys.relative(self.run, key)}: {reason}; kept on unverified/ "
+            f"({sum(self.unverified.values())} so far)"
+        )
+        self._write(keys.unverified(self.run, key), payload, recv_ns)
+
+    def _write(self, key: str, payload: bytes, recv_ns: int, publish_ns: int | None = None) -> None:
+        """One record on the channel of ``key``; ``publish_ns`` None: peeked from the payload."""
         topic = self.topics.get(key)
         if topic is None:
             topic = self.topics[key] = _Topic(self.mcap.add_channel(key, RAW_ENCODING))
-        if key == self._world_state_key:
-            publish_ns = self._world_state(payload, recv_ns)
-        else:
+        if publish_ns is None:
             sent = peek_wall_ns(payload)
             publish_ns = sent if sent is not None and valid_time_ns(sent) else recv_ns
         self.mcap.write(
@@ -163,29 +203,22 @@ class Recording:
         topic.messages += 1
         topic.bytes += len(payload)
 
-    def _world_state(self, payload: bytes, recv_ns: int) -> int:
-        """Emit ``/scene`` when due; return the publish time for the raw record."""
-        try:
-            state = decode_world_state(payload)
-        except MessageError as exc:
-            self.bad_world_states += 1
-            self._bad_input.warning(
-                f"world/state #{self.bad_world_states} not decodable (raw bytes kept): {exc}"
-            )
-            return recv_ns
+    def _world_state(self, payload: bytes, state: WorldState, recv_ns: int) -> None:
+        """The ground truth of an accepted frame, and ``/scene`` when due."""
         publish_ns = state.wall_ns if valid_time_ns(state.wall_ns) else recv_ns
-        if self._sampler.due(state.t_s):
-            try:
-                data = encode_scene(scene_update(state, self.scenario))
-            except (ValueError, TypeError, OverflowError) as exc:
-                self.bad_world_states += 1
-                self._bad_input.warning(f"world/state at t={state.t_s}: no scene: {exc}")
-                return publish_ns
-            self.mcap.write(
-                self._scene_channel, recv_ns, publish_ns, data, self.scene_updates % _SEQUENCE_MOD
-            )
-            self.scene_updates += 1
-        return publish_ns
+        self._write(self._world_state_key, payload, recv_ns, publish_ns)
+        if not self._sampler.due(state.t_s):
+            return
+        try:
+            data = encode_scene(scene_update(state, self.scenario))
+        except (ValueError, TypeError, OverflowError) as exc:
+            self.bad_world_states += 1
+            self._bad_input.warning(f"world/state at t={state.t_s}: no scene: {exc}")
+            return
+        self.mcap.write(
+            self._scene_channel, recv_ns, publish_ns, data, self.scene_updates % _SEQUENCE_MOD
+        )
+        self.scene_updates += 1
 
     # -- totals ----------------------------------------------------------------------------
 
@@ -197,6 +230,14 @@ class Recording:
     def payload_bytes(self) -> int:
         return sum(t.bytes for t in self.topics.values())
 
+    def finish(self) -> None:
+        """Write the ``unverified`` counts as metadata (if any) and finish the file."""
+        if self.unverified:
+            self.mcap.add_metadata(
+                UNVERIFIED_METADATA, {k: str(v) for k, v in self.unverified.items()}
+            )
+        self.mcap.finish()
+
     def counts(self) -> dict[str, int]:
         """Messages recorded per key expression (``/scene`` not included)."""
         return {key: t.messages for key, t in self.topics.items()}
@@ -206,5 +247,6 @@ class Recording:
         return (
             f"{self.messages} messages, {self.payload_bytes} payload bytes, "
             f"{len(self.topics)} topics, {self.scene_updates} scene updates, "
-            f"{self.bad_world_states} bad world states"
+            f"{self.bad_world_states} bad world states, "
+            f"{sum(self.unverified.values())} unverified"
         )

@@ -38,10 +38,12 @@ shrinking oscillation slows the last approach (about 0.06 m/s at 30 s)."""
 
 
 def residual_speed_mps(log: RunLog, period_s: float) -> float:
-    """The largest mean |v~| of any robot over the last ``period_s`` of its telemetry."""
+    """The largest mean |v~| of any robot over the run's last ``period_s`` (by the world's
+    clock, so that no telemetry stamped with a later time can narrow the window)."""
     worst = 0.0
+    since_s = float(log.t_s[-1]) - period_s
     for series in log.telemetry.values():
-        last = [t for t in series if t.t_s >= series[-1].t_s - period_s] if series else []
+        last = [t for t in series if since_s <= t.t_s <= log.t_s[-1]]
         if last:
             speeds = [math.hypot(*t.v_desired) for t in last]
             worst = max(worst, sum(speeds) / len(speeds))
@@ -220,6 +222,10 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "messages": log.message_counts(),
         "missed_commands": log.held_commands,
         "malformed_in_log": log.malformed,
+        "skipped_states": log.skipped_states,
+        "ignored_telemetry": log.ignored_telemetry,
+        "ignored_events": log.ignored_events,
+        "unverified": log.unverified_counts(),
         "latency_ms": _latencies(log),
         "faults_injected": faults_injected(log),
         "world_counts": world_counts(log),
@@ -267,9 +273,12 @@ def faults_injected(log: RunLog) -> dict[str, dict[str, int]]:
 
 
 def world_counts(log: RunLog) -> dict[str, int]:
-    """The world's running totals at its last event: held, stale, duplicate and malformed
-    commands, missed real-time periods — what went wrong without being injected."""
-    return dict(log.events[-1].counts) if log.events else {}
+    """The world's own running totals: held, stale, duplicate and malformed commands, missed
+    real-time periods — what went wrong without being injected. From its ``finished`` event
+    (its final counts), else from its last event in the log."""
+    finished = [e for e in log.events if e.kind == "finished"]
+    last = finished[-1] if finished else (log.events[-1] if log.events else None)
+    return dict(last.counts) if last is not None else {}
 
 
 def _latencies(log: RunLog) -> dict[str, dict[str, float]]:

@@ -2,7 +2,9 @@
 
 One streaming pass over the records: world states become arrays, the telemetry in each robot's
 commands is kept per robot, everything else is counted per topic with its send-to-receive
-latency.
+latency. Only the run's own channels are read (``unverified/...`` is counted, never decoded),
+and what does not fit the run (a state with another robot count, telemetry of robot 99) is left
+out and counted, never raised.
 """
 
 from __future__ import annotations
@@ -59,10 +61,27 @@ class RunLog:
     metadata: dict[str, dict[str, str]]
     malformed: int
     truncated: bool
+    skipped_states: dict[str, int] = field(default_factory=dict)
+    """World states left out, per reason (``"7 robots"``): not states of this run's troop."""
+    ignored_telemetry: int = 0
+    """Telemetry left out: of robots the run does not have, of steps the world had not reached,
+    or a second one for a step already heard (a stale or repeated command)."""
+    ignored_events: int = 0
+    """World events left out: a seq not after the last one kept."""
 
     @property
     def n(self) -> int:
         return self.scenario.n
+
+    def unverified_counts(self) -> dict[str, int]:
+        """Samples the recorder kept aside, per reason (metadata of a finished file), else per
+        channel (``unverified/world/state``) for a file whose recorder was killed."""
+        recorded = self.metadata.get("unverified")
+        if recorded:
+            return {why: int(c) for why, c in recorded.items() if c.isdigit()}
+        return {
+            name: c for name, c in self.message_counts().items() if name.startswith("unverified/")
+        }
 
     def message_counts(self) -> dict[str, int]:
         """Messages per topic, named relative to the run (``robot/3/cmd``)."""
@@ -79,6 +98,145 @@ def run_parts(path: Path) -> list[Path]:
     return parts
 
 
+State = tuple[
+    float,
+    list[tuple[float, float, float]],
+    list[tuple[float, float]],
+    tuple[float, float],
+    int,
+]
+"""(t_s, poses, wheels, target, held_commands) of one world state."""
+
+
+def topic_kind(topic: str) -> str | None:
+    """What a recorded channel holds: ``state``, ``cmd``, ``event`` or ``faults``; None for
+    anything else (observations, ``unverified/...``, ``/scene``, keys the run does not have)."""
+    parts = topic.split("/")
+    if len(parts) < 3 or parts[0] != keys.ROOT:
+        return None
+    rest = parts[2:]
+    if rest == ["world", "state"]:
+        return "state"
+    if rest == ["world", "event"]:
+        return "event"
+    if rest == ["faults"]:
+        return "faults"
+    if len(rest) == 3 and rest[0] == "robot" and rest[2] == "cmd":
+        return "cmd"
+    return None
+
+
+class _Reader:
+    """One pass over the records of a run's parts, keeping only what the world said.
+
+    A state whose robots are not the scenario's n is skipped and counted; of several states of
+    one step the first counts. Telemetry is kept for robots 1..n only, the first heard for each
+    of its steps, and only for a step the world had reached when it carried the command (its
+    frame's state comes first); events must come in increasing seq.
+    """
+
+    def __init__(self, n: int | None) -> None:
+        self.n = n
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.topics: dict[str, TopicStats] = defaultdict(TopicStats)
+        self.states: dict[int, State] = {}
+        self.skipped_states: dict[str, int] = {}
+        self.telemetry: dict[int, dict[int, Telemetry]] = defaultdict(dict)
+        self.ignored_telemetry = 0
+        self.events: list[WorldEvent] = []
+        self.ignored_events = 0
+        self.faults: dict[tuple[str, int], FaultReport] = {}
+        self.malformed = 0
+        self.truncated = False
+        self._frame_step = -1
+
+    def read(self, path: Path) -> None:
+        channels: dict[int, str] = {}
+        records = McapRecords(path)
+        for record in records:
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Metadata):
+                self.metadata.setdefault(record.name, dict(record.metadata))
+            elif isinstance(record, Message):
+                self._message(channels.get(record.channel_id, "?"), record)
+        self.truncated = self.truncated or records.truncated
+
+    def _message(self, topic: str, record: Message) -> None:
+        stats = self.topics[topic]
+        stats.count += 1
+        if record.publish_time and record.publish_time != record.log_time:
+            stats.latencies_ns.append(record.log_time - record.publish_time)
+        kind = topic_kind(topic)
+        try:
+            if kind == "state":
+                self._state(record.data)
+            elif kind == "cmd":
+                self._command(keys.robot_id_of_key(topic), record.data)
+            elif kind == "event":
+                self._event(decode_world_event(record.data))
+            elif kind == "faults":
+                # the supervisor re-sends what a restarted recorder missed: keep one
+                fr = decode_fault_report(record.data)
+                self.faults.setdefault((fr.source, fr.seq), fr)
+        except MessageError:
+            self.malformed += 1
+
+    def _n(self) -> int:
+        """The run's robot count, from the scenario metadata (written before any message)."""
+        if self.n is None:
+            self.n = _scenario_n(self.metadata)
+        return 0 if self.n is None else self.n
+
+    def _state(self, payload: bytes) -> None:
+        s = decode_world_state(payload)
+        n = self._n()
+        if len(s.robots) != n or [r.id for r in s.robots] != list(range(1, n + 1)):
+            why = f"{len(s.robots)} robots" if len(s.robots) != n else "robots not 1..n"
+            self.skipped_states[why] = self.skipped_states.get(why, 0) + 1
+            return
+        self._frame_step = s.step
+        self.states.setdefault(
+            s.step,
+            (
+                s.t_s,
+                [(r.x, r.y, r.theta) for r in s.robots],
+                [(r.phi1_dot, r.phi2_dot) for r in s.robots],
+                s.target,
+                s.held_commands,
+            ),
+        )
+
+    def _command(self, robot_id: int | None, payload: bytes) -> None:
+        tm = decode_command(payload).telemetry
+        if tm is None:
+            return
+        if (
+            robot_id is None
+            or not 1 <= robot_id <= self._n()
+            or not 0 <= tm.step <= self._frame_step
+        ):
+            self.ignored_telemetry += 1
+            return
+        if tm.step in self.telemetry[robot_id]:
+            self.ignored_telemetry += 1  # a stale or repeated command of a step already heard
+            return
+        self.telemetry[robot_id][tm.step] = tm
+
+    def _event(self, event: WorldEvent) -> None:
+        if self.events and event.seq <= self.events[-1].seq:
+            self.ignored_events += 1
+            return
+        self.events.append(event)
+
+
+def _scenario_n(metadata: dict[str, dict[str, str]]) -> int | None:
+    try:
+        return scenario_from_dict(json.loads(metadata["scenario"]["json"]), "metadata").n
+    except (KeyError, ScenarioError, json.JSONDecodeError):
+        return None
+
+
 def read_run(paths: str | Path | list[Path]) -> RunLog:
     """Read one MCAP file, or the parts of one run in order, as a single RunLog."""
     path_list = (
@@ -86,65 +244,10 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
     )
     for path in path_list:
         check_mcap(path)
-
-    channels: dict[int, str] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    topics: dict[str, TopicStats] = defaultdict(TopicStats)
-    states: dict[
-        int,
-        tuple[
-            float,
-            list[tuple[float, float, float]],
-            list[tuple[float, float]],
-            tuple[float, float],
-            int,
-        ],
-    ] = {}
-    telemetry: dict[int, dict[int, Telemetry]] = defaultdict(dict)
-    events: dict[int, WorldEvent] = {}
-    faults: dict[tuple[str, int], FaultReport] = {}
-    malformed = 0
-    truncated = False
+    reader = _Reader(None)
     for path in path_list:
-        channels = {}
-        records = McapRecords(path)
-        for record in records:
-            if isinstance(record, Channel):
-                channels[record.id] = record.topic
-            elif isinstance(record, Metadata):
-                metadata.setdefault(record.name, dict(record.metadata))
-            elif isinstance(record, Message):
-                topic = channels.get(record.channel_id, "?")
-                stats = topics[topic]
-                stats.count += 1
-                if record.publish_time and record.publish_time != record.log_time:
-                    stats.latencies_ns.append(record.log_time - record.publish_time)
-                try:
-                    if topic.endswith("/world/state"):
-                        s = decode_world_state(record.data)
-                        states[s.step] = (
-                            s.t_s,
-                            [(r.x, r.y, r.theta) for r in s.robots],
-                            [(r.phi1_dot, r.phi2_dot) for r in s.robots],
-                            s.target,
-                            s.held_commands,
-                        )
-                    elif topic.endswith("/cmd"):
-                        robot_id = keys.robot_id_of_key(topic)
-                        tm = decode_command(record.data).telemetry
-                        if robot_id is not None and tm is not None:
-                            telemetry[robot_id][tm.step] = tm
-                    elif topic.endswith("/world/event"):
-                        ev = decode_world_event(record.data)
-                        events[ev.seq] = ev
-                    elif topic.endswith("/faults"):
-                        # the supervisor re-sends what a restarted recorder missed: keep one
-                        fr = decode_fault_report(record.data)
-                        faults[(fr.source, fr.seq)] = fr
-                except MessageError:
-                    malformed += 1
-        truncated = truncated or records.truncated
-
+        reader.read(path)
+    metadata = reader.metadata
     if "scenario" not in metadata or "json" not in metadata["scenario"]:
         raise LogError(f"{path_list[0]}: no scenario metadata (not a swarm run log?)")
     try:
@@ -153,27 +256,32 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
         )
     except (ScenarioError, json.JSONDecodeError) as exc:
         raise LogError(f"{path_list[0]}: bad scenario metadata: {exc}") from None
+    states = reader.states
     if not states:
-        raise LogError(f"{path_list[0]}: no world/state messages")
+        skipped = ", ".join(f"{c} with {why}" for why, c in reader.skipped_states.items())
+        raise LogError(
+            f"{path_list[0]}: no world/state messages of the run's {scenario.n} robots"
+            + (f" ({skipped} skipped)" if skipped else "")
+        )
     ordered = [states[k] for k in sorted(states)]
-    n = scenario.n
-    poses = np.array([s[1] for s in ordered if len(s[1]) == n]).transpose(1, 0, 2)
-    wheels = np.array([s[2] for s in ordered if len(s[2]) == n]).transpose(1, 0, 2)
     return RunLog(
         paths=path_list,
         scenario=scenario,
         run=metadata.get("run", {}).get("run", ""),
         t_s=np.array([s[0] for s in ordered]),
         steps=np.array(sorted(states), dtype=np.int64),
-        poses=poses,
-        wheels=wheels,
+        poses=np.array([s[1] for s in ordered]).transpose(1, 0, 2),
+        wheels=np.array([s[2] for s in ordered]).transpose(1, 0, 2),
         target=np.array([s[3] for s in ordered]),
         held_commands=max(s[4] for s in ordered),
-        telemetry={i: [tm[k] for k in sorted(tm)] for i, tm in sorted(telemetry.items())},
-        events=[events[k] for k in sorted(events)],
-        faults=sorted(faults.values(), key=lambda f: (f.step, f.source, f.seq)),
-        topics=dict(topics),
+        telemetry={i: [tm[k] for k in sorted(tm)] for i, tm in sorted(reader.telemetry.items())},
+        events=reader.events,
+        faults=sorted(reader.faults.values(), key=lambda f: (f.step, f.source, f.seq)),
+        topics=dict(reader.topics),
         metadata=metadata,
-        malformed=malformed,
-        truncated=truncated,
+        malformed=reader.malformed,
+        truncated=reader.truncated,
+        skipped_states=reader.skipped_states,
+        ignored_telemetry=reader.ignored_telemetry,
+        ignored_events=reader.ignored_events,
     )

@@ -43,6 +43,13 @@ def world_state(run: str) -> str:
     return f"{ROOT}/{run}/world/state"
 
 
+def unverified(run: str, key: str) -> str:
+    """The recorder's channel for ``key`` heard under the run but not from the world's own step
+    frames and events (a put on ``world/state``, a forged frame): ``swarm/<run>/unverified/...``.
+    No process publishes on it."""
+    return f"{ROOT}/{run}/unverified/{relative(run, key)}"
+
+
 def world_event(run: str) -> str:
     return f"{ROOT}/{run}/world/event"
 

@@ -19,6 +19,8 @@ from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import Channel, Message, Schema
 
 from swarm.protocol.messages import RobotPose, WorldState
+from swarm.protocol.scenario import Scenario
+from world.sim import WorldSim
 
 # What mcap's readers raise on a file cut short: a missing record (EndOfFile, an McapError),
 # a record cut inside a fixed-size field (struct.error) or a chunk cut inside its zstd frame.
@@ -70,6 +72,20 @@ def world_state(step: int, n: int = 8, dt_s: float = 0.005, live: bool = True) -
         held_commands=0,
         wall_ns=time.time_ns(),
     )
+
+
+def simulated_states(scenario: Scenario, steps: int) -> list[WorldState]:
+    """The ground truth of ``steps`` steps of the world's own simulation, robot i's wheels held
+    at (1 + i, 2 - i) rad/s: states that pass the recorder's checks, as the world's do."""
+    sim = WorldSim(scenario)
+    live = set(range(1, scenario.n + 1))
+    for i in live:
+        sim.set_wheels(i, 1.0 + i, 2.0 - i)
+    states = []
+    for _ in range(steps):
+        states.append(sim.world_state(sim.step + 1, live, 0))
+        sim.integrate()
+    return states
 
 
 @dataclass

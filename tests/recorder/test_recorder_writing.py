@@ -19,14 +19,14 @@ from recorder.node import Inbox, drain, pump
 from recorder.recording import SCENE_TOPIC, Recording
 from swarm.logs.writer import McapLog, close_chunk_and_flush
 from swarm.protocol import keys
-from swarm.protocol.messages import Command
+from swarm.protocol.messages import Command, WorldState, WorldStep
 from swarm.protocol.scenario import BUILTIN, scenario_from_dict
 from tests.recorder.recorder_testlib import (
     TRUNCATION_ERRORS,
     read_finished,
     read_streaming,
+    simulated_states,
     streaming_metadata,
-    world_state,
 )
 
 RUN = "unit-run"
@@ -103,14 +103,16 @@ def test_raw_payloads_times_and_channels(tmp_path: Path) -> None:
     path = tmp_path / "r.mcap"
     recording = _recording(path)
     command = Command(seq=1, step=0, t_s=0.0, phi1_dot=1.0, phi2_dot=2.0, wall_ns=1_000)
-    cmd_key = keys.robot_cmd(RUN, 2)
-    event_key = keys.world_event(RUN)
+    # fault reports are recorded as they come; what fails the world's checks goes to unverified/
+    cmd_key = keys.faults(RUN)
+    event_key = keys.unverified(RUN, keys.world_event(RUN))
     recording.add(cmd_key, command.encode(), 5_000)
     recording.add(cmd_key, b"\xc1garbage", 6_000)
-    recording.add(event_key, msgpack.packb({"v": 1}), 7_000)  # no wall_ns
-    recording.add(event_key, msgpack.packb({"wall_ns": -5}), 8_000)  # not a uint64
-    recording.add(event_key, msgpack.packb({"wall_ns": True}), 9_000)
-    recording.add(event_key, b"", -1)  # empty payload, impossible receive time
+    heard_on = keys.world_event(RUN)
+    recording.add(heard_on, msgpack.packb({"v": 1}), 7_000)  # no wall_ns
+    recording.add(heard_on, msgpack.packb({"wall_ns": -5}), 8_000)  # not a uint64
+    recording.add(heard_on, msgpack.packb({"wall_ns": True}), 9_000)
+    recording.add(heard_on, b"", -1)  # empty payload, impossible receive time
     recording.mcap.finish()
 
     rec = read_finished(path)
@@ -133,24 +135,25 @@ def test_raw_payloads_times_and_channels(tmp_path: Path) -> None:
     assert "6 messages" in recording.summary() and "2 topics" in recording.summary()
 
 
+def _frame(state: WorldState) -> bytes:
+    return WorldStep(state.seq, state.step, state.t_s, state.encode(), [], []).encode()
+
+
 def test_world_state_feeds_a_downsampled_scene(tmp_path: Path) -> None:
     path = tmp_path / "s.mcap"
     recording = _recording(path)
     key = keys.world_state(RUN)
-    states = [world_state(step) for step in range(25)]
+    states = simulated_states(BUILTIN["fig13"], 25)
     for k, state in enumerate(states):
-        recording.add(key, state.encode(), 10_000 + k)
-    recording.add(key, b"\xc1garbage", 20_000)
-    recording.add(key, msgpack.packb({"v": 1, "robots": "no"}), 20_001)
+        recording.add(keys.world_step(RUN), _frame(state), 10_000 + k)
     recording.mcap.finish()
 
-    assert recording.bad_world_states == 2
+    assert recording.bad_world_states == 0
     assert recording.scene_updates == 3  # t = 0, 0.05, 0.10
     rec = read_finished(path)
     raw = rec.on(key)
-    assert [m.data for m in raw[:25]] == [s.encode() for s in states]
-    assert [m.publish_time for m in raw[:25]] == [s.wall_ns for s in states]
-    assert [m.data for m in raw[25:]] == [b"\xc1garbage", msgpack.packb({"v": 1, "robots": "no"})]
+    assert [m.data for m in raw] == [s.encode() for s in states]
+    assert [m.publish_time for m in raw] == [s.wall_ns for s in states]
     scenes = rec.on(SCENE_TOPIC)
     assert [m.log_time for m in scenes] == [10_000, 10_010, 10_020]
     assert [m.publish_time for m in scenes] == [states[k].wall_ns for k in (0, 10, 20)]
@@ -184,7 +187,7 @@ def test_pump_flushes_while_running_and_drain_empties_the_queue(tmp_path: Path) 
     recording = _recording(path)
     inbox: Inbox = queue.SimpleQueue()
     stop = threading.Event()
-    key = keys.world_event(RUN)
+    key = keys.faults(RUN)
     loop = threading.Thread(target=pump, args=(inbox, recording, stop, LOG, 0.05))
     loop.start()
     try:

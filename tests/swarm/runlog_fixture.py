@@ -10,12 +10,15 @@ recorded run). Nothing here needs a network.
     log = read_run(path)
 
 ``extra`` adds a world event (``started``/``finished``), a fault report and, with
-``malformed=True``, one payload that is not msgpack at all on ``robot/1/cmd``.
+``malformed=True``, one payload that is not msgpack at all on ``robot/1/cmd``. ``raw`` are
+records written straight to the file halfway through, past the recorder's checks, as a recorder
+that trusted every sample wrote them (``(key, payload)``, on the channel of that key).
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,6 +58,7 @@ def write_run_log(
     observations: bool = True,
     extra: bool = True,
     malformed: bool = False,
+    raw: Sequence[tuple[str, bytes]] = (),
 ) -> FixtureRun:
     """Simulate ``steps`` lockstep steps of ``scenario`` and record them to ``path``.
 
@@ -80,12 +84,16 @@ def write_run_log(
     if extra:
         event(1, "started", f"{sc.name}: n={sc.n}, {steps} steps, lockstep")
 
-    def frame(seq: int, sent: list[Carried], heard: list[Carried]) -> None:
-        state = sim.world_state(seq=seq, live=live, held_commands=0).encode()
+    def ground_truth(seq: int) -> bytes:
+        """Taken before the step's commands are applied, as the world does."""
+        return sim.world_state(seq=seq, live=live, held_commands=0).encode()
+
+    def frame(seq: int, state: bytes, sent: list[Carried], heard: list[Carried]) -> None:
         step = WorldStep(seq, sim.step, sim.t_s, state, sent, heard, wall_ns=now_ns())
         recording.add(keys.world_step(run), step.encode(), now_ns())
 
     for k in range(steps):
+        state = ground_truth(k + 1)
         sent: list[Carried] = []
         heard: list[Carried] = []
         for robot_id, obs in enumerate(sim.observations(), start=1):
@@ -97,7 +105,11 @@ def write_run_log(
             sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
         if malformed and k == steps // 3:
             heard.append((1, MALFORMED_PAYLOAD))
-        frame(k + 1, sent, heard)
+        frame(k + 1, state, sent, heard)
+        if raw and k == steps // 2:
+            for key, payload in raw:
+                channel = mcap.add_channel(key, "msgpack")
+                mcap.write(channel, now_ns(), now_ns(), payload, 0)
         if extra and k == steps // 2:
             report = FaultReport(
                 seq=1,
@@ -108,12 +120,12 @@ def write_run_log(
             )
             recording.add(keys.faults(run), report.encode(), now_ns())
         sim.integrate()
-    frame(steps + 1, [], [])
+    frame(steps + 1, ground_truth(steps + 1), [], [])
     if extra:
         event(2, "finished", f"completed {steps} steps")
     counts = dict(recording.counts())
     counts["/scene"] = recording.scene_updates
-    mcap.finish()
+    recording.finish()
     return FixtureRun(path=path, scenario=sc, run=run, steps=steps, counts=counts)
 
 

@@ -1,0 +1,135 @@
+"""Which of the samples heard under a run's keys are the world's own; no Zenoh, no I/O.
+
+Zenoh 1.10 does not tell a subscriber which session published a sample: ``Sample.source_info``
+is whatever the publisher chose to attach (None by default, any id it likes otherwise), so it
+proves nothing. What the recorder can check instead is that a sample came on a key the world
+declared (``world/step`` and ``world/event``) and that it is consistent with the run: the
+scenario's robot count, steps that move forward, t = step x dt, TARGET where the scenario puts
+it, and every robot where its wheels can have taken it since the last frame (a forged frame of
+the next step can reach the recorder before the world's own, over another link). A forger who
+computes the true next state passes these checks, and so does one who moves a robot less than
+it can move in a step; only a secured bus, on which no session but the world's may publish
+``world/**``, keeps such a forger out.
+"""
+
+from __future__ import annotations
+
+import math
+
+from swarm.protocol.messages import WorldEvent, WorldState, WorldStep
+from swarm.protocol.scenario import Scenario
+
+STEP_GAP_S = 1.0
+"""A step frame may skip at most this much simulated time past the last one accepted (a lossy
+real-time publisher drops frames; a forged frame far in the future must not hide every real
+frame behind it). Events may lie this far either side of the last frame accepted."""
+
+EVENT_SEQ_GAP = 64
+"""An event's seq may jump at most this far past the last one accepted."""
+
+MOTION_SLACK = 1e-6
+"""Relative slack on how far a robot may move and turn in one step (float rounding)."""
+
+
+def _is_step_time(t_s: float, step: int, dt_s: float) -> bool:
+    return math.isclose(t_s, step * dt_s, rel_tol=1e-9, abs_tol=1e-9)
+
+
+class WorldGate:
+    """Judges step frames and events of one run in the order they arrive (one thread).
+
+    Each judge returns None when the sample is accepted (and remembers it), else the reason it
+    was not, as a short phrase for the counts.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.n = scenario.n
+        self.dt_s = scenario.dt_s
+        self.steps = scenario.steps
+        self.step_gap = max(1, round(STEP_GAP_S / scenario.dt_s))
+        self.last_state: WorldState | None = None
+        self.last_event_seq: int | None = None
+
+    @property
+    def last_step(self) -> int | None:
+        return None if self.last_state is None else self.last_state.step
+
+    def frame(self, frame: WorldStep, state: WorldState) -> str | None:
+        """Whether ``frame`` (whose ``state`` is decoded) is a step of this run's world."""
+        reason = self._frame_shape(frame, state) or self._frame_order(frame.step)
+        if reason is None:
+            reason = self._target(state) or self._motion(state)
+        if reason is None:
+            self.last_state = state
+        return reason
+
+    def _target(self, state: WorldState) -> str | None:
+        tg = self.scenario.target
+        x, y = state.target
+        expected = (tg.x + tg.vx_mps * state.t_s, tg.y + tg.vy_mps * state.t_s)
+        if not all(math.isclose(a, b, abs_tol=1e-9) for a, b in zip((x, y), expected, strict=True)):
+            return "step frame whose TARGET is not where the scenario puts it"
+        return None
+
+    def _motion(self, state: WorldState) -> str | None:
+        """From the last frame to a consecutive one, each robot moves at most |v| dt and turns
+        by its wheels' rate x dt, with the wheels this state reports (those it moved with;
+        except for a robot lost at this step, whose wheels the world has just stopped)."""
+        last = self.last_state
+        if last is None or state.step != last.step + 1:
+            return None  # frames lost in between: the wheels of the missing steps are unknown
+        body = self.scenario.body
+        turn_per_wheel = body.wheel_radius_m / (2.0 * body.half_wheelbase_m)
+        for before, after in zip(last.robots, state.robots, strict=True):
+            if before.live and not after.live:
+                continue  # lost at this step: the world zeroed its wheels after it moved
+            speed = 0.5 * body.wheel_radius_m * abs(after.phi1_dot + after.phi2_dot)
+            moved = math.hypot(after.x - before.x, after.y - before.y)
+            if moved > speed * self.dt_s * (1 + MOTION_SLACK) + 1e-9:
+                return "step frame moving a robot further than its wheels can"
+            turned = after.theta - before.theta
+            expected = turn_per_wheel * (after.phi1_dot - after.phi2_dot) * self.dt_s
+            if not math.isclose(turned, expected, rel_tol=MOTION_SLACK, abs_tol=1e-9):
+                return "step frame turning a robot other than its wheels do"
+        return None
+
+    def _frame_shape(self, frame: WorldStep, state: WorldState) -> str | None:
+        if len(state.robots) != self.n:
+            return f"step frame with {len(state.robots)} robots, not {self.n}"
+        if [r.id for r in state.robots] != list(range(1, self.n + 1)):
+            return "step frame whose robots are not 1..n in order"
+        if state.step != frame.step or state.t_s != frame.t_s:
+            return "step frame whose state is of another step"
+        if not _is_step_time(frame.t_s, frame.step, self.dt_s):
+            return "step frame whose t is not step x dt"
+        if not 0 <= frame.step <= self.steps:
+            return "step frame outside the run's steps"
+        return None
+
+    def _frame_order(self, step: int) -> str | None:
+        last = self.last_step
+        if last is None:
+            return None
+        if step == last:
+            return "step frame repeating a step"
+        if step < last:
+            return "step frame going back"
+        if step > last + self.step_gap:
+            return "step frame skipping too far ahead"
+        return None
+
+    def event(self, event: WorldEvent) -> str | None:
+        """Whether ``event`` fits this run's world: its time, its step, its sequence."""
+        if not _is_step_time(event.t_s, event.step, self.dt_s):
+            return "event whose t is not step x dt"
+        if not 0 <= event.step <= self.steps:
+            return "event outside the run's steps"
+        last = self.last_step
+        if last is not None and not last - self.step_gap <= event.step <= last + self.step_gap:
+            return "event far from the current step"
+        seq = self.last_event_seq
+        if seq is not None and not seq < event.seq <= seq + EVENT_SEQ_GAP:
+            return "event out of sequence"
+        self.last_event_seq = event.seq
+        return None
