@@ -67,7 +67,7 @@ class RunLog:
     """Telemetry left out: of robots the run does not have, of steps the world had not reached,
     or a second one for a step already heard (a stale or repeated command)."""
     ignored_events: int = 0
-    """World events left out: a seq not after the last one kept."""
+    """World events left out: a seq already heard."""
 
     @property
     def n(self) -> int:
@@ -132,7 +132,7 @@ class _Reader:
     A state whose robots are not the scenario's n is skipped and counted; of several states of
     one step the first counts. Telemetry is kept for robots 1..n only, the first heard for each
     of its steps, and only for a step the world had reached when it carried the command (its
-    frame's state comes first); events must come in increasing seq.
+    frame's state comes first); events are kept in the order recorded, one per seq.
     """
 
     def __init__(self, n: int | None) -> None:
@@ -145,6 +145,7 @@ class _Reader:
         self.ignored_telemetry = 0
         self.events: list[WorldEvent] = []
         self.ignored_events = 0
+        self._event_seqs: set[int] = set()
         self.faults: dict[tuple[str, int], FaultReport] = {}
         self.malformed = 0
         self.truncated = False
@@ -224,9 +225,10 @@ class _Reader:
         self.telemetry[robot_id][tm.step] = tm
 
     def _event(self, event: WorldEvent) -> None:
-        if self.events and event.seq <= self.events[-1].seq:
+        if event.seq in self._event_seqs:
             self.ignored_events += 1
             return
+        self._event_seqs.add(event.seq)
         self.events.append(event)
 
 
