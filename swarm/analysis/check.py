@@ -26,7 +26,20 @@ from swarm.protocol.scenario import (
 )
 
 SETTLE_M = 0.02
-"""Converged: the troop's shape stays this close (m) to its final values."""
+"""Settled: every distance of the troop (period-averaged) stays this close (m) to its final
+value."""
+
+SAMPLES_PER_PERIOD = 50
+"""Distances are judged on this many samples per heading period (every 0.05 s in fig7)."""
+
+
+def drift_tolerance_mps(period_s: float) -> float:
+    """The fastest a period-averaged distance may still change in a settled troop: SETTLE_M
+    per heading period, i.e. at that rate no distance would leave the settle band within one
+    more averaging window. fig7 (2.5 s): 0.008 m/s. Measured over the last 30 s period of fig7:
+    0.0018 m/s at n = 8, 0.0022 at 9, 0.0031 at 10, 0.0058 at 12, 0.0129 at 16 (the arc still
+    bending: R1-R16 0.648, 0.546, 0.475 m at 20, 25, 30 s), 0.20 at 5."""
+    return SETTLE_M / period_s
 
 
 RESIDUAL_MPS = 0.1
@@ -57,12 +70,33 @@ def moving_average(series: FloatArray, window: int) -> FloatArray:
     return np.asarray((c[window:] - c[:-window]) / window, dtype=np.float64)
 
 
-def shape_of(relative: FloatArray) -> FloatArray:
-    """Rotation-invariant shape per sample (steps x (2n-1)): every robot's distance to TARGET
-    and every chain link's length."""
-    to_target = np.hypot(relative[..., 0], relative[..., 1]).T
-    links = relative[1:] - relative[:-1]
-    return np.concatenate([to_target, np.hypot(links[..., 0], links[..., 1]).T], axis=1)
+def troop_distances(averaged: FloatArray) -> FloatArray:
+    """Rotation-invariant shape per sample (samples x (n(n-1)/2 + n)) of period-averaged
+    positions relative to TARGET (samples x n x 2): every pairwise distance (R1-R2, R1-R3 ...
+    R(n-1)-Rn), then every robot's distance to TARGET."""
+    i, j = np.triu_indices(averaged.shape[1], 1)
+    pairs = np.hypot(*(averaged[:, i] - averaged[:, j]).transpose(2, 0, 1))
+    to_target = np.hypot(averaged[..., 0], averaged[..., 1])
+    return np.concatenate([pairs, to_target], axis=1)
+
+
+def distance_names(n: int) -> list[str]:
+    """The column names of :func:`troop_distances` for n robots."""
+    i, j = np.triu_indices(n, 1)
+    return [f"R{a + 1}-R{b + 1}" for a, b in zip(i, j, strict=True)] + [
+        f"R{k + 1}-TARGET" for k in range(n)
+    ]
+
+
+def drift_rates_mps(t_s: FloatArray, distances: FloatArray, span_s: float) -> FloatArray:
+    """Each distance's least-squares slope (m/s) over the last ``span_s``; zeros with fewer
+    than two samples in it."""
+    k = int(np.searchsorted(t_s, t_s[-1] - span_s - 1e-9))
+    if len(t_s) - k < 2:
+        return np.zeros(distances.shape[1])
+    t = t_s[k:] - t_s[k:].mean()
+    d = distances[k:] - distances[k:].mean(axis=0)
+    return np.asarray(t @ d / float(t @ t), dtype=np.float64)
 
 
 def settle_time_s(t_s: FloatArray, deviation: FloatArray) -> float | None:
@@ -165,6 +199,104 @@ def paper_reference(log: RunLog) -> FloatArray | None:
     return np.column_stack((PAPER_FIG7_RELATIVE_X, PAPER_FIG7_RELATIVE_Y))
 
 
+def convergence(
+    log: RunLog, averaged_t: FloatArray, averaged: FloatArray, period_s: float
+) -> dict[str, Any]:
+    """Whether the troop has settled and the law is at rest, and how fast it still changes.
+
+    Settled: every pairwise distance and every distance to TARGET (of period-averaged
+    positions) changes by at most :func:`drift_tolerance_mps` over the last heading period,
+    and has stayed within SETTLE_M of its final value for at least that period. A settle time
+    is given only for a settled troop."""
+    s = log.scenario
+    stride = max(1, round(period_s / s.dt_s / SAMPLES_PER_PERIOD))
+    t = averaged_t[::-1][::stride][::-1]  # decimated, the last sample kept
+    distances = troop_distances(averaged[::-1][::stride][::-1])
+    rates = drift_rates_mps(t, distances, period_s)
+    worst = int(np.argmax(np.abs(rates)))
+    drift = float(abs(rates[worst]))
+    tolerance = drift_tolerance_mps(period_s)
+    t_conv = settle_time_s(t, np.max(np.abs(distances - distances[-1]), axis=1))
+    t_still = settle_time_s(
+        averaged_t, np.max(np.hypot(*(averaged - averaged[-1]).transpose(2, 0, 1)), axis=1)
+    )
+    settled = drift <= tolerance and t_conv is not None and t_conv <= float(t[-1]) - period_s
+    residual = residual_speed_mps(log, period_s)
+    # A robot keeping pace with TARGET needs |v~| of about 2 |v_T| (averaged M = I/2).
+    residual_limit = RESIDUAL_MPS + 2.5 * math.hypot(s.target.vx_mps, s.target.vy_mps)
+    det_series = det_m_hat_series(log)
+    stalled = constant_heading_robots(det_series) if det_series.size else []
+    return {
+        "converged": settled and residual <= residual_limit and not stalled,
+        "shape_settled": settled,
+        "drift": {
+            "max_mps": round(drift, 5),
+            "distance": distance_names(s.n)[worst],
+            "signed_mps": round(float(rates[worst]), 5),
+            "tolerance_mps": round(tolerance, 5),
+            "over_s": round(period_s, 4),
+        },
+        "residual_speed_mps": round(residual, 4),
+        "residual_limit_mps": round(residual_limit, 4),
+        "det_m_hat": {
+            f"R{i + 1}": round(float(np.mean(row)), 4) if row.size else None
+            for i, row in enumerate(det_series)
+        },
+        "cannot_converge": [f"R{i}" for i in stalled],
+        "convergence_time_s": round(t_conv, 3) if settled and t_conv is not None else None,
+        "settled_time_s": round(t_still, 3) if settled and t_still is not None else None,
+    }
+
+
+def moving_target(log: RunLog, final: FloatArray, predicted: FloatArray) -> dict[str, Any]:
+    """Section 5: a troop chasing TARGET sits where eq. (20) puts it for a static TARGET (the
+    arc's static offset), shifted by a lag that grows with TARGET's velocity. The lag is the
+    centroid of (final - eq. 20); ``lag_per_speed_s`` its trailing part over the speed.
+
+    Theory: shifting every robot by the same c leaves the chain terms unchanged, so keeping
+    pace needs tau_target M^ c = v_T; turning robots average M^ to I/2, so c = 2 v_T /
+    tau_target: 1.0 s x the speed at tau_target = 2 (``lag_per_speed_theory_s``). Measured in
+    fig11 (lockstep, 30 s): 1.034 s at its speed, 1.052 s at twice it (0.681 s at half of it,
+    where the lag, 0.04 m, is of the order of the troop's remaining drift), while the whole
+    troop offset over the speed, which this report used to call the lag, is 7.42 s and 4.69 s."""
+    s = log.scenario
+    velocity = np.array([s.target.vx_mps, s.target.vy_mps])
+    speed = float(np.hypot(*velocity))
+    centroid = final.mean(axis=0)
+    static = predicted.mean(axis=0)
+    lag = centroid - static
+    trailing = -float(np.dot(lag, velocity)) / speed
+    return {
+        "velocity_mps": [s.target.vx_mps, s.target.vy_mps],
+        "troop_offset_m": [round(float(c), 4) for c in centroid],
+        "static_offset_m": [round(float(c), 4) for c in static],
+        "lag_m": [round(float(c), 4) for c in lag],
+        "lag_behind_m": round(trailing, 4),
+        "lag_per_speed_s": round(trailing / speed, 3),
+        "lag_per_speed_theory_s": round(2.0 / s.control.tau_target, 3),
+    }
+
+
+def convergence_line(report: dict[str, Any]) -> str:
+    """One line on convergence that says no more than the data: a settle time only for a
+    settled troop, and always how fast its distances still change."""
+    drift = report["drift"]
+    rate = f"{drift['distance']} changing {drift['max_mps']} m/s"
+    limit = f"tolerance {drift['tolerance_mps']} m/s over {drift['over_s']} s"
+    residual = f"residual |v~| {report['residual_speed_mps']} m/s"
+    if not report["shape_settled"]:
+        return f"converged: False (not settled: {rate}, {limit}; {residual})"
+    settled = f"settled at {report['convergence_time_s']} s, at most {rate}, {limit}"
+    if report["converged"]:
+        return f"converged: True ({settled}; {residual})"
+    why = (
+        f"det M^ near zero for {', '.join(report['cannot_converge'])}"
+        if report["cannot_converge"]
+        else f"{residual} over {report['residual_limit_mps']} m/s"
+    )
+    return f"converged: False ({settled}; but {why})"
+
+
 def analyze(log: RunLog) -> dict[str, Any]:
     """The report behind ``swarm analyze --json``."""
     s = log.scenario
@@ -174,22 +306,9 @@ def analyze(log: RunLog) -> dict[str, Any]:
     averaged_t = log.t_s[window - 1 :] if len(log.t_s) >= window else log.t_s[-1:]
     averaged = moving_average(relative.transpose(1, 0, 2), window)  # steps x n x 2
     final = averaged[-1]
-    shape = moving_average(shape_of(relative), window)
-    t_conv = settle_time_s(averaged_t, np.max(np.abs(shape - shape[-1]), axis=1))
-    t_still = settle_time_s(
-        averaged_t, np.max(np.hypot(*(averaged - final).transpose(2, 0, 1)), axis=1)
-    )
     formation = final_formation_vectors(log)
     predicted = predicted_relative_positions(formation, s.control.tau_chain, s.control.tau_target)
     pair_m, pair_t, pair = min_pair_distance(log)
-    end_s = float(log.t_s[-1])
-    residual = residual_speed_mps(log, period_s)
-    target_speed = math.hypot(s.target.vx_mps, s.target.vy_mps)
-    # A robot keeping pace with TARGET needs |v~| of about 2 |v_T| (averaged M = I/2).
-    residual_ok = residual <= RESIDUAL_MPS + 2.5 * target_speed
-    det_series = det_m_hat_series(log)
-    stalled = constant_heading_robots(det_series) if det_series.size else []
-    shape_settled = t_conv is not None and t_conv <= end_s - period_s
     report: dict[str, Any] = {
         "scenario": s.name,
         "run": log.run,
@@ -205,16 +324,7 @@ def analyze(log: RunLog) -> dict[str, Any]:
             "relative_positions": _labelled(predicted),
             "max_error_m": round(max_coordinate_error(final, predicted), 4),
         },
-        "converged": shape_settled and residual_ok and not stalled,
-        "shape_settled": shape_settled,
-        "residual_speed_mps": round(residual, 4),
-        "det_m_hat": {
-            f"R{i + 1}": round(float(np.mean(row)), 4) if row.size else None
-            for i, row in enumerate(det_series)
-        },
-        "cannot_converge": [f"R{i}" for i in stalled],
-        "convergence_time_s": None if t_conv is None else round(t_conv, 3),
-        "settled_time_s": None if t_still is None else round(t_still, 3),
+        **convergence(log, averaged_t, averaged, period_s),
         "rotation_drift_deg_per_s": round(rotation_drift_deg_per_s(averaged, averaged_t), 4),
         "averaging_period_s": round(period_s, 4),
         "min_pair_distance_m": round(pair_m, 4),
@@ -230,17 +340,8 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "faults_injected": faults_injected(log),
         "world_counts": world_counts(log),
     }
-    if target_speed > 0:
-        # Section 5: a troop chasing TARGET trails it by an offset proportional to its velocity
-        centroid = final.mean(axis=0)
-        report["moving_target"] = {
-            "velocity_mps": [s.target.vx_mps, s.target.vy_mps],
-            "troop_offset_m": [round(float(c), 4) for c in centroid],
-            "offset_along_velocity_m": round(
-                float(np.dot(centroid, (s.target.vx_mps, s.target.vy_mps)) / target_speed), 4
-            ),
-            "offset_per_speed_s": round(float(np.hypot(*centroid)) / target_speed, 3),
-        }
+    if s.target.vx_mps or s.target.vy_mps:
+        report["moving_target"] = moving_target(log, final, predicted)
     obstacle = min_obstacle_distance(log)
     if obstacle is not None:
         report["min_obstacle_distance_m"] = round(obstacle[0], 4)

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm import __version__
-from swarm.analysis.check import analyze
+from swarm.analysis.check import analyze, convergence_line
 from swarm.bus.session import BusConfig, open_session
 from swarm.errors import LaunchError, SwarmError
 from swarm.launch.supervisor import (
@@ -419,8 +419,7 @@ def _summary_lines(report: dict[str, Any]) -> list[str]:
     predicted, paper = report["predicted"], report.get("paper")
     lines = [
         f"error against eq. (20): {predicted['max_error_m']} m",
-        f"converged: {report['converged']} (shape settled at {report['convergence_time_s']} s, "
-        f"residual |v~| {report['residual_speed_mps']} m/s)",
+        convergence_line(report),
         f"min pair distance: {report['min_pair_distance_m']} m "
         f"(R{report['min_pair']['robots'][0]}-R{report['min_pair']['robots'][1]} "
         f"at {report['min_pair']['t_s']} s)",
@@ -443,8 +442,9 @@ def _summary_lines(report: dict[str, Any]) -> list[str]:
     if "moving_target" in report:
         moving = report["moving_target"]
         lines.append(
-            f"trailing a moving TARGET: offset {moving['troop_offset_m']} m, "
-            f"{moving['offset_per_speed_s']} s x its speed"
+            f"chasing a moving TARGET: troop offset {moving['troop_offset_m']} m = the arc's "
+            f"static offset {moving['static_offset_m']} m (eq. 20) + a lag of "
+            f"{moving['lag_m']} m ({moving['lag_per_speed_s']} s x its speed behind it)"
         )
     if report.get("faults_injected"):
         lines.append(f"faults injected: {report['faults_injected']}")

@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
-from swarm.analysis.check import analyze
+from swarm.analysis.check import (
+    analyze,
+    convergence_line,
+    distance_names,
+    drift_rates_mps,
+    drift_tolerance_mps,
+    troop_distances,
+)
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import Command, RobotPose, Telemetry, WorldEvent, WorldState
@@ -82,3 +91,64 @@ def test_world_counts_come_from_the_worlds_finished_event(tmp_path: Path) -> Non
     path = write_run_log(tmp_path / "events.mcap", steps=STEPS, raw=raw).path
     report = analyze(read_run(path))
     assert report["world_counts"] == {}  # the fixture's finished event counts nothing
+
+
+# -- the convergence judgement ---------------------------------------------------------------
+
+
+def test_troop_distances_are_every_pair_then_every_robot_to_target() -> None:
+    averaged = np.array([[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0]]])  # one sample, 3 robots
+    assert distance_names(3) == ["R1-R2", "R1-R3", "R2-R3", "R1-TARGET", "R2-TARGET", "R3-TARGET"]
+    np.testing.assert_allclose(
+        troop_distances(averaged), [[1.0, math.sqrt(2), 1.0, 1.0, math.sqrt(2), 1.0]]
+    )
+
+
+def test_drift_is_the_slope_over_the_last_span_only() -> None:
+    t = np.arange(0.0, 10.0, 0.05)
+    shrinking_late = np.where(t < 7.0, 1.0, 1.0 - 0.01 * (t - 7.0))
+    distances = np.column_stack((np.full_like(t, 2.0), shrinking_late))
+    np.testing.assert_allclose(drift_rates_mps(t, distances, 2.5), [0.0, -0.01], atol=1e-12)
+    assert drift_rates_mps(t[:1], distances[:1], 2.5).tolist() == [0.0, 0.0]
+
+
+def test_drift_tolerance_is_the_settle_band_per_heading_period() -> None:
+    assert drift_tolerance_mps(2.5) == pytest.approx(0.008)
+
+
+def _report(**changes: Any) -> dict[str, Any]:
+    report: dict[str, Any] = {
+        "converged": True,
+        "shape_settled": True,
+        "convergence_time_s": 22.6,
+        "drift": {"distance": "R1-R8", "max_mps": 0.0018, "tolerance_mps": 0.008, "over_s": 2.5},
+        "residual_speed_mps": 0.0042,
+        "residual_limit_mps": 0.1,
+        "cannot_converge": [],
+    }
+    return report | changes
+
+
+def test_convergence_line_gives_a_settle_time_only_when_settled() -> None:
+    assert convergence_line(_report()) == (
+        "converged: True (settled at 22.6 s, at most R1-R8 changing 0.0018 m/s, "
+        "tolerance 0.008 m/s over 2.5 s; residual |v~| 0.0042 m/s)"
+    )
+    unsettled = convergence_line(
+        _report(converged=False, shape_settled=False, convergence_time_s=None)
+    )
+    assert unsettled.startswith("converged: False (not settled: R1-R8 changing 0.0018 m/s")
+    assert "settled at" not in unsettled
+    stalled = convergence_line(_report(converged=False, cannot_converge=["R1", "R2"]))
+    assert stalled.endswith("but det M^ near zero for R1, R2)")
+    restless = convergence_line(_report(converged=False, residual_speed_mps=0.5))
+    assert restless.endswith("but residual |v~| 0.5 m/s over 0.1 m/s)")
+
+
+def test_an_unsettled_fixture_run_reports_its_drift(clean: dict[str, Any]) -> None:
+    drift = clean["drift"]
+    assert set(drift) == {"max_mps", "distance", "signed_mps", "tolerance_mps", "over_s"}
+    assert drift["over_s"] == clean["averaging_period_s"]
+    # 3 s of fig7 is far from settled: no settle time, and the text says by how much per second
+    assert not clean["shape_settled"] and clean["convergence_time_s"] is None
+    assert drift["max_mps"] > drift["tolerance_mps"]
