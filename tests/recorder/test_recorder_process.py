@@ -31,8 +31,8 @@ from tests.recorder.recorder_testlib import (
     read_finished,
     read_streaming,
     schema_errors,
+    simulated_states,
     streaming_metadata,
-    world_state,
 )
 
 MALFORMED = b"\xc1garbage"
@@ -69,15 +69,17 @@ def test_round_trip(
         session.put(key, payload, congestion_control=BLOCK)
         published[key].append(payload)
 
+    steps = 31  # t = 0 .. 0.150 s: scene updates at 0, 0.05, 0.10, 0.15
+    states = simulated_states(BUILTIN["fig13"], steps + 1)
+
     def put_step(step: int, commands: list[tuple[int, bytes]]) -> None:
-        state = world_state(step)
+        state = states[step]
         frame = WorldStep(step + 1, step, state.t_s, state.encode(), [], commands, time.time_ns())
         session.put(keys.world_step(run_id), frame.encode(), congestion_control=BLOCK)
         published[keys.world_state(run_id)].append(frame.state)
         for i, payload in commands:
             published[keys.robot_cmd(run_id, i)].append(payload)
 
-    steps = 31  # t = 0 .. 0.150 s: scene updates at 0, 0.05, 0.10, 0.15
     for step in range(steps):
         commands = [
             Command(step + 1, step, step * 0.005, 0.1 * i, -0.1 * i, time.time_ns()).encode()
@@ -85,9 +87,14 @@ def test_round_trip(
         ]
         put_step(step, list(enumerate(commands, start=1)))
     put_step(steps, [(3, MALFORMED)])  # a command the world heard but could not read
-    put(keys.world_step(run_id), MALFORMED)  # kept raw on world/step
-    put(keys.world_state(run_id), MALFORMED)
-    put(keys.world_event(run_id), msgpack.packb({"note": "no wall_ns here"}))
+    # what is not the world's own is kept aside, raw, on unverified/<key>
+    for key, payload in (
+        (keys.world_step(run_id), MALFORMED),
+        (keys.world_state(run_id), MALFORMED),
+        (keys.world_event(run_id), msgpack.packb({"note": "no wall_ns here"})),
+    ):
+        session.put(key, payload, congestion_control=BLOCK)
+        published[keys.unverified(run_id, key)].append(payload)
     # Robots' own keys reach the recorder only inside world/step: this one is not recorded.
     session.put(keys.robot_cmd(run_id, 1), MALFORMED, congestion_control=BLOCK)
     total = sum(len(v) for v in published.values())
@@ -109,7 +116,7 @@ def test_round_trip(
         assert began_ns <= message.log_time <= ended_ns
         if channel.topic == "/scene":
             continue
-        if message.data == MALFORMED or channel.topic == keys.world_event(run_id):
+        if message.data == MALFORMED or "/unverified/" in channel.topic:
             assert message.publish_time == message.log_time
         elif channel.topic == keys.world_state(run_id):
             assert message.publish_time == decode_world_state(message.data).wall_ns
