@@ -38,7 +38,7 @@ from swarm.protocol.messages import (
     WorldState,
     WorldStep,
 )
-from swarm.protocol.scenario import load_scenario
+from swarm.protocol.scenario import Scenario, load_scenario
 
 Report = Callable[[str], None]
 
@@ -68,19 +68,22 @@ def _typical_command() -> bytes:
     return Command(1, 1, 0.005, 12.5, -3.25, telemetry.wall_ns, telemetry).encode()
 
 
-def _typical_step(n: int, step: int, observation: bytes, command: bytes) -> bytes:
-    """The world's frame of one step at ``n`` robots: state, n observations, n commands."""
+def _typical_step(scenario: Scenario, step: int, observation: bytes, command: bytes) -> bytes:
+    """The world's frame of one step of ``scenario`` (its n robots standing still, TARGET where
+    the scenario puts it, so that the recorder takes it for the world's): state, n
+    observations, n commands."""
+    n, t_s = scenario.n, step * scenario.dt_s
     state = WorldState(
         seq=step + 1,
         step=step,
-        t_s=step * 0.005,
-        robots=[RobotPose(i, 0.5 * i, 5.0, -1.57, 10.0, 10.0, True) for i in range(1, n + 1)],
-        target=(0.0, 0.0),
+        t_s=t_s,
+        robots=[RobotPose(i, 0.5 * i, 5.0, -1.57, 0.0, 0.0, True) for i in range(1, n + 1)],
+        target=(scenario.target.x, scenario.target.y),
         target_velocity=(0.0, 0.0),
         held_commands=0,
     ).encode()
     carried = [(i, observation) for i in range(1, n + 1)], [(i, command) for i in range(1, n + 1)]
-    return WorldStep(step + 1, step, step * 0.005, state, *carried, time.time_ns()).encode()
+    return WorldStep(step + 1, step, t_s, state, *carried, time.time_ns()).encode()
 
 
 def _typical_observation() -> bytes:
@@ -309,6 +312,11 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
     run = f"benchrec{os.getpid()}"
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     output = workdir / "recorder-bench.mcap"
+    count = max(1, messages // (2 * n + 1))
+    scenario = load_scenario("fig7").with_n(n)
+    scenario = scenario.with_duration(count * scenario.dt_s)
+    scenario_file = workdir / "recorder-bench.toml"
+    scenario_file.write_text(scenario.to_toml(), encoding="utf-8")
     session = open_session(BusConfig(listen=(endpoint,)))
     recorder = _child(
         [
@@ -317,6 +325,8 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
             "recorder",
             "--run",
             run,
+            "--scenario",
+            str(scenario_file),
             "--output",
             str(output),
             *BusConfig(connect=(endpoint,)).to_args(),
@@ -329,10 +339,7 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
         time.sleep(0.3)
         steps = publisher(session, keys.world_step(run))
         observation, command = _typical_observation(), _typical_command()
-        frames = [
-            _typical_step(n, k, observation, command)
-            for k in range(max(1, messages // (2 * n + 1)))
-        ]
+        frames = [_typical_step(scenario, k, observation, command) for k in range(count)]
         messages = len(frames) * (2 * n + 1)
         cpu_before_s = _cpu_s(recorder.pid)
         started = time.perf_counter()
