@@ -80,17 +80,16 @@ class WorldGate:
         if last is None or state.step != last.step + 1:
             return None  # frames lost in between: the wheels of the missing steps are unknown
         body = self.scenario.body
-        turn_per_wheel = body.wheel_radius_m / (2.0 * body.half_wheelbase_m)
+        reach = 0.5 * body.wheel_radius_m * self.dt_s * (1 + MOTION_SLACK)
+        turn = body.wheel_radius_m / (2.0 * body.half_wheelbase_m) * self.dt_s
         for before, after in zip(last.robots, state.robots, strict=True):
             if before.live and not after.live:
                 continue  # lost at this step: the world zeroed its wheels after it moved
-            speed = 0.5 * body.wheel_radius_m * abs(after.phi1_dot + after.phi2_dot)
             moved = math.hypot(after.x - before.x, after.y - before.y)
-            if moved > speed * self.dt_s * (1 + MOTION_SLACK) + 1e-9:
+            if moved > reach * abs(after.phi1_dot + after.phi2_dot) + 1e-9:
                 return "step frame moving a robot further than its wheels can"
-            turned = after.theta - before.theta
-            expected = turn_per_wheel * (after.phi1_dot - after.phi2_dot) * self.dt_s
-            if not math.isclose(turned, expected, rel_tol=MOTION_SLACK, abs_tol=1e-9):
+            expected = turn * (after.phi1_dot - after.phi2_dot)
+            if abs(after.theta - before.theta - expected) > MOTION_SLACK * abs(expected) + 1e-9:
                 return "step frame turning a robot other than its wheels do"
         return None
 
