@@ -1,13 +1,14 @@
 """What the recorder writes for each received sample; no Zenoh here, so it is testable alone.
 
 Ground truth comes only from the world. A ``world/step`` frame that decodes and passes
-:class:`~recorder.verify.WorldGate` (the run's robot count, steps moving forward, t = step x dt)
-is unpacked: its ground truth goes to ``world/state``, each observation to ``robot/<i>/obs``
-and each command to ``robot/<i>/cmd``, byte for byte as they crossed the bus. World events that
-fit the run go to ``world/event`` and fault reports to ``faults``. Everything else heard under
-the run's keys (a put on ``world/state``, which the world never publishes; a forged or
-undecodable frame; an event out of sequence) goes unchanged to ``unverified/<key>``, counted per
-reason; the counts end up in the ``unverified`` metadata record when the file is finished.
+:class:`~recorder.verify.WorldGate` (the run's robot count, steps moving forward,
+t = step x dt, TARGET in place, no robot moved further than its wheels take it) is unpacked:
+its ground truth goes to ``world/state``, each observation to ``robot/<i>/obs`` and each
+command to ``robot/<i>/cmd``, byte for byte as they crossed the bus. World events that fit the
+run go to ``world/event`` and fault reports to ``faults``. Everything else heard under the
+run's keys (a put on ``world/state``, which the world never publishes; a forged or undecodable
+frame; an event out of sequence) goes unchanged to ``unverified/<key>``, counted per reason;
+the counts end up in the ``unverified`` metadata record when the file is finished.
 
 ``log_time`` is the receive wall time (of the frame, for what it carried) and ``publish_time``
 the sender's ``wall_ns`` when the payload has a usable one, else ``log_time``. Every payload is
