@@ -297,6 +297,26 @@ def convergence_line(report: dict[str, Any]) -> str:
     return f"converged: False ({settled}; but {why})"
 
 
+def surprise_lines(report: dict[str, Any]) -> list[str]:
+    """What the analysis found in the log and left out, one line each (none for a clean log)."""
+    lines = [
+        f"skipped: {count} states with {why} (not this run's {report['n']} robots)"
+        for why, count in report.get("skipped_states", {}).items()
+    ]
+    if report.get("ignored_telemetry"):
+        lines.append(
+            f"ignored: {report['ignored_telemetry']} telemetry of robots the run does not have, "
+            "of steps the world had not reached, or repeating a step"
+        )
+    if report.get("ignored_events"):
+        lines.append(f"ignored: {report['ignored_events']} world events repeating a seq")
+    unverified = report.get("unverified") or {}
+    if unverified:
+        listed = ", ".join(f"{count} {why}" for why, count in unverified.items())
+        lines.append(f"not the world's, kept aside on unverified/ by the recorder: {listed}")
+    return lines
+
+
 def analyze(log: RunLog) -> dict[str, Any]:
     """The report behind ``swarm analyze --json``."""
     s = log.scenario

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from swarm import __version__
-from swarm.analysis.check import analyze, convergence_line
+from swarm.analysis.check import analyze, convergence_line, surprise_lines
 from swarm.bus.session import BusConfig, open_session
 from swarm.errors import LaunchError, SwarmError
 from swarm.launch.supervisor import (
@@ -450,7 +450,7 @@ def _summary_lines(report: dict[str, Any]) -> list[str]:
         lines.append(f"faults injected: {report['faults_injected']}")
     if report.get("truncated"):
         lines.append("log truncated (its writer was killed): read up to the cut")
-    return lines
+    return lines + surprise_lines(report)
 
 
 def _markdown_report(report: dict[str, Any]) -> str:

@@ -16,6 +16,7 @@ from swarm.analysis.check import (
     distance_names,
     drift_rates_mps,
     drift_tolerance_mps,
+    surprise_lines,
     troop_distances,
 )
 from swarm.logs.runlog import read_run
@@ -152,3 +153,20 @@ def test_an_unsettled_fixture_run_reports_its_drift(clean: dict[str, Any]) -> No
     # 3 s of fig7 is far from settled: no settle time, and the text says by how much per second
     assert not clean["shape_settled"] and clean["convergence_time_s"] is None
     assert drift["max_mps"] > drift["tolerance_mps"]
+
+
+def test_surprises_are_one_line_each() -> None:
+    report = {
+        "n": 8,
+        "skipped_states": {"7 robots": 3},
+        "ignored_telemetry": 4,
+        "ignored_events": 0,
+        "unverified": {"step frame going back": 2},
+    }
+    assert surprise_lines(report) == [
+        "skipped: 3 states with 7 robots (not this run's 8 robots)",
+        "ignored: 4 telemetry of robots the run does not have, of steps the world had not "
+        "reached, or repeating a step",
+        "not the world's, kept aside on unverified/ by the recorder: 2 step frame going back",
+    ]
+    assert surprise_lines({"n": 8}) == []
