@@ -31,6 +31,7 @@ from swarm.logs.writer import McapLog, valid_time_ns
 from swarm.protocol import keys
 from swarm.protocol.messages import (
     WorldState,
+    WorldStep,
     decode_world_event,
     decode_world_state,
     decode_world_step,
@@ -43,6 +44,8 @@ SCENE_TOPIC = "/scene"
 SCENE_PERIOD_S = 0.05  # at most 20 scene updates per simulated second
 _SCENE_EPS_S = 1e-9
 _SEQUENCE_MOD = 2**32
+_Offered = tuple[WorldStep, WorldState, bytes, int]
+"""A frame offered to the gate: decoded, its state decoded, its bytes, its receive time."""
 UNVERIFIED_METADATA = "unverified"
 """The metadata record of a finished file: samples kept on ``unverified/...``, per reason."""
 
@@ -126,7 +129,7 @@ class Recording:
         self._world_step_key = keys.world_step(run)
         self._world_event_key = keys.world_event(run)
         self._faults_key = keys.faults(run)
-        self._gate = WorldGate(scenario)
+        self._gate: WorldGate[_Offered] = WorldGate(scenario)
         self._sampler = SceneSampler()
         self._bad_input = RateLimitedLog(logger)
         mcap.add_metadata("scenario", scenario_metadata(scenario))
@@ -157,17 +160,21 @@ class Recording:
         try:
             frame = decode_world_step(payload)
             state = decode_world_state(frame.state)
-            reason = self._gate.frame(frame, state)
         except MessageError as exc:
-            reason = f"undecodable step frame ({exc})"
-        if reason is not None:
-            self._reject(self._world_step_key, payload, recv_ns, reason)
+            self._reject(self._world_step_key, payload, recv_ns, f"undecodable step frame ({exc})")
             return
-        self._world_state(frame.state, state, recv_ns)
-        for robot_id, obs in frame.observations:
-            self._write(keys.robot_obs(self.run, robot_id), obs, recv_ns)
-        for robot_id, command in frame.commands:
-            self._write(keys.robot_cmd(self.run, robot_id), command, recv_ns)
+        self._record_frames(self._gate.frame(frame, state, (frame, state, payload, recv_ns)))
+
+    def _record_frames(self, decided: list[tuple[_Offered, str | None]]) -> None:
+        for (frame, state, payload, recv_ns), reason in decided:
+            if reason is not None:
+                self._reject(self._world_step_key, payload, recv_ns, reason)
+                continue
+            self._world_state(frame.state, state, recv_ns)
+            for robot_id, obs in frame.observations:
+                self._write(keys.robot_obs(self.run, robot_id), obs, recv_ns)
+            for robot_id, command in frame.commands:
+                self._write(keys.robot_cmd(self.run, robot_id), command, recv_ns)
 
     def _world_event(self, payload: bytes, recv_ns: int) -> None:
         try:
@@ -232,7 +239,9 @@ class Recording:
         return sum(t.bytes for t in self.topics.values())
 
     def finish(self) -> None:
-        """Write the ``unverified`` counts as metadata (if any) and finish the file."""
+        """Record the frames still held, write the ``unverified`` counts as metadata (if any)
+        and finish the file."""
+        self._record_frames(self._gate.finish())
         if self.unverified:
             self.mcap.add_metadata(
                 UNVERIFIED_METADATA, {k: str(v) for k, v in self.unverified.items()}

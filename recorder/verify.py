@@ -15,6 +15,7 @@ it can move in a step; only a secured bus, on which no session but the world's m
 from __future__ import annotations
 
 import math
+from typing import Generic, TypeVar
 
 from swarm.protocol.messages import WorldEvent, WorldState, WorldStep
 from swarm.protocol.scenario import Scenario
@@ -27,6 +28,9 @@ frame behind it). Events may lie this far either side of the last frame accepted
 EVENT_SEQ_GAP = 64
 """An event's seq may jump at most this far past the last one accepted."""
 
+HELD_STEPS = 8
+"""Frames of this many later steps held give up waiting for a missing step."""
+
 MOTION_SLACK = 1e-6
 """Relative slack on how far a robot may move and turn in one step (float rounding)."""
 
@@ -35,11 +39,18 @@ def _is_step_time(t_s: float, step: int, dt_s: float) -> bool:
     return math.isclose(t_s, step * dt_s, rel_tol=1e-9, abs_tol=1e-9)
 
 
-class WorldGate:
+Held = TypeVar("Held")
+
+
+class WorldGate(Generic[Held]):
     """Judges step frames and events of one run in the order they arrive (one thread).
 
-    Each judge returns None when the sample is accepted (and remembers it), else the reason it
-    was not, as a short phrase for the counts.
+    A frame that skips a step is held until the step before it comes (the world's own frames
+    come in order, but a forger's can overtake them on another link), or until frames of
+    HELD_STEPS later steps are held (a real-time world drops frames): then the earliest held
+    step is taken without the motion check. ``frame`` returns the frames decided by this one,
+    in the order to record them, as (what was offered with it, None if accepted else the
+    reason, a short phrase for the counts); :meth:`finish` decides what is still held.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -50,16 +61,62 @@ class WorldGate:
         self.step_gap = max(1, round(STEP_GAP_S / scenario.dt_s))
         self.last_state: WorldState | None = None
         self.last_event_seq: int | None = None
+        self._held: list[tuple[WorldState, Held]] = []
 
     @property
     def last_step(self) -> int | None:
         return None if self.last_state is None else self.last_state.step
 
-    def frame(self, frame: WorldStep, state: WorldState) -> str | None:
-        """Whether ``frame`` (whose ``state`` is decoded) is a step of this run's world."""
-        reason = self._frame_shape(frame, state) or self._frame_order(frame.step)
-        if reason is None:
-            reason = self._target(state) or self._motion(state)
+    def frame(
+        self, frame: WorldStep, state: WorldState, item: Held
+    ) -> list[tuple[Held, str | None]]:
+        """Offer ``frame`` (whose ``state`` is decoded), with ``item`` to hand back."""
+        reason = (
+            self._frame_shape(frame, state)
+            or self._target(state)
+            or self._start(state)
+            or self._too_far(state)
+        )
+        if reason is not None:
+            return [(item, reason)]
+        self._held.append((state, item))
+        return self._release(final=False)
+
+    def finish(self) -> list[tuple[Held, str | None]]:
+        """Decide every frame still held, in step order."""
+        return self._release(final=True)
+
+    def _too_far(self, state: WorldState) -> str | None:
+        last = self.last_step
+        if last is not None and state.step > last + self.step_gap:
+            return "step frame skipping too far ahead"
+        return None
+
+    def _release(self, final: bool) -> list[tuple[Held, str | None]]:
+        out: list[tuple[Held, str | None]] = []
+        while self._held:
+            last = self.last_step
+            if last is not None:
+                behind = [h for h in self._held if h[0].step <= last]
+                out.extend((item, _behind(state.step, last)) for state, item in behind)
+            ahead = [h for h in self._held if last is None or h[0].step > last]
+            steps = {h[0].step for h in ahead}
+            gap = last is None or last + 1 not in steps
+            if not ahead or (gap and last is not None and not final and len(steps) < HELD_STEPS):
+                self._held = ahead
+                break
+            step = min(steps)
+            self._held = [h for h in ahead if h[0].step != step]
+            for state, item in (h for h in ahead if h[0].step == step):
+                out.append((item, self._take(state, gap)))
+        return out
+
+    def _take(self, state: WorldState, gap: bool) -> str | None:
+        """Accept ``state`` as the next step unless one of its step was taken already or (right
+        after the last one) it moves a robot as its wheels cannot."""
+        if self.last_step == state.step:
+            return "step frame repeating a step"
+        reason = None if gap else self._motion(state)
         if reason is None:
             self.last_state = state
         return reason
@@ -72,13 +129,23 @@ class WorldGate:
             return "step frame whose TARGET is not where the scenario puts it"
         return None
 
+    def _start(self, state: WorldState) -> str | None:
+        """Step 0 has every robot where the scenario starts it (the first frame has no frame
+        before it to be checked against)."""
+        if state.step != 0:
+            return None
+        for robot, start in zip(state.robots, self.scenario.robots, strict=True):
+            if (robot.x, robot.y, robot.theta) != (start.x, start.y, start.theta):
+                return "step frame of step 0 with robots off their start"
+        return None
+
     def _motion(self, state: WorldState) -> str | None:
         """From the last frame to a consecutive one, each robot moves at most |v| dt and turns
         by its wheels' rate x dt, with the wheels this state reports (those it moved with;
         except for a robot lost at this step, whose wheels the world has just stopped)."""
         last = self.last_state
-        if last is None or state.step != last.step + 1:
-            return None  # frames lost in between: the wheels of the missing steps are unknown
+        if last is None:
+            return None
         body = self.scenario.body
         reach = 0.5 * body.wheel_radius_m * self.dt_s * (1 + MOTION_SLACK)
         turn = body.wheel_radius_m / (2.0 * body.half_wheelbase_m) * self.dt_s
@@ -106,18 +173,6 @@ class WorldGate:
             return "step frame outside the run's steps"
         return None
 
-    def _frame_order(self, step: int) -> str | None:
-        last = self.last_step
-        if last is None:
-            return None
-        if step == last:
-            return "step frame repeating a step"
-        if step < last:
-            return "step frame going back"
-        if step > last + self.step_gap:
-            return "step frame skipping too far ahead"
-        return None
-
     def event(self, event: WorldEvent) -> str | None:
         """Whether ``event`` fits this run's world: its time, its step, its sequence."""
         if not _is_step_time(event.t_s, event.step, self.dt_s):
@@ -132,3 +187,7 @@ class WorldGate:
             return "event out of sequence"
         self.last_event_seq = event.seq
         return None
+
+
+def _behind(step: int, last: int) -> str:
+    return "step frame repeating a step" if step == last else "step frame going back"

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from recorder.recording import UNVERIFIED_METADATA, Recording
-from recorder.verify import WorldGate
+from recorder.verify import HELD_STEPS, WorldGate
 from swarm.logs.writer import McapLog
 from swarm.protocol import keys
 from swarm.protocol.messages import WorldEvent, WorldState, WorldStep
@@ -44,6 +44,16 @@ def frame(step: int, n: int = N, t_s: float | None = None, dx_m: float = 0.0) ->
     )
 
 
+HELD = "held"
+
+
+def judge(gate: WorldGate[object], step_frame: WorldStep, state: WorldState) -> str | None:
+    """The gate's decision on this frame now: None (accepted), a reason, or HELD."""
+    token = object()
+    decided = {id(item): reason for item, reason in gate.frame(step_frame, state, token)}
+    return decided.get(id(token), HELD)
+
+
 def event(seq: int, step: int, kind: str = "held_command") -> WorldEvent:
     return WorldEvent(seq=seq, step=step, t_s=step * DT_S, kind=kind, robot=1)
 
@@ -51,7 +61,7 @@ def event(seq: int, step: int, kind: str = "held_command") -> WorldEvent:
 def test_gate_accepts_a_world_that_steps_forward() -> None:
     gate = WorldGate(SCENARIO)
     for step in range(5):
-        assert gate.frame(frame(step), state_of(step)) is None
+        assert judge(gate, frame(step), state_of(step)) is None
     assert gate.event(event(1, 4)) is None
     assert gate.event(event(2, 5)) is None
 
@@ -73,27 +83,52 @@ def test_gate_rejects_frames_that_do_not_fit(
 ) -> None:
     gate = WorldGate(SCENARIO)
     for k in range(3):
-        assert gate.frame(frame(k), state_of(k)) is None
-    assert gate.frame(frame(step, n, t_s, dx_m), state_of(step, n, t_s, dx_m)) == reason
-    assert gate.frame(frame(3), state_of(3)) is None  # the real one still is
+        assert judge(gate, frame(k), state_of(k)) is None
+    assert judge(gate, frame(step, n, t_s, dx_m), state_of(step, n, t_s, dx_m)) == reason
+    assert judge(gate, frame(3), state_of(3)) is None  # the real one still is
 
 
 def test_gate_checks_turning_and_target() -> None:
     gate = WorldGate(SCENARIO)
-    assert gate.frame(frame(0), state_of(0)) is None
+    assert judge(gate, frame(0), state_of(0)) is None
     turned = replace(STATES[1], robots=[replace(r, theta=r.theta + 0.01) for r in STATES[1].robots])
-    assert gate.frame(frame(1), turned) == "step frame turning a robot other than its wheels do"
+    assert judge(gate, frame(1), turned) == "step frame turning a robot other than its wheels do"
     moved_target = replace(STATES[1], target=(9.0, 9.0))
     assert (
-        gate.frame(frame(1), moved_target)
+        judge(gate, frame(1), moved_target)
         == "step frame whose TARGET is not where the scenario puts it"
     )
-    assert gate.frame(frame(1), state_of(1)) is None
+    assert judge(gate, frame(1), state_of(1)) is None
+
+
+def test_a_frame_skipping_a_step_waits_for_it_and_is_checked_against_it() -> None:
+    gate: WorldGate[object] = WorldGate(SCENARIO)
+    assert judge(gate, frame(0), state_of(0)) is None
+    # a forger's frame of step 2 overtakes the world's step 1 on another link
+    forged = state_of(2, dx_m=5.0)
+    held = gate.frame(frame(2, dx_m=5.0), forged, "forged")
+    assert held == []
+    assert gate.frame(frame(1), state_of(1), "real 1") == [
+        ("real 1", None),
+        ("forged", "step frame moving a robot further than its wheels can"),
+    ]
+    assert judge(gate, frame(2), state_of(2)) is None
+
+
+def test_frames_lost_for_good_are_given_up_after_held_steps() -> None:
+    gate: WorldGate[object] = WorldGate(SCENARIO)
+    states = simulated_states(SCENARIO, HELD_STEPS + 3)
+    assert gate.frame(frame(0), states[0], 0) == [(0, None)]
+    decided = []
+    for k in range(2, HELD_STEPS + 2):  # step 1 never comes
+        decided += gate.frame(frame(k), states[k], k)
+    assert decided == [(k, None) for k in range(2, HELD_STEPS + 2)]
+    assert gate.finish() == []
 
 
 def test_gate_rejects_events_out_of_sequence_or_time() -> None:
     gate = WorldGate(SCENARIO)
-    assert gate.frame(frame(0), state_of(0)) is None
+    assert judge(gate, frame(0), state_of(0)) is None
     assert gate.event(event(1, 0, "started")) is None
     assert gate.event(event(10**9, 1)) == "event out of sequence"
     assert gate.event(event(1, 1)) == "event out of sequence"
@@ -139,3 +174,12 @@ def test_forged_samples_go_to_unverified_and_are_counted(tmp_path: Path) -> None
         "event out of sequence": "1",
     }
     assert "7 unverified" in recording.summary()
+
+
+def test_the_first_frame_of_a_run_has_the_robots_at_their_start() -> None:
+    gate: WorldGate[object] = WorldGate(SCENARIO)
+    # a forger's step 0 that reaches the recorder before the world's own
+    assert judge(gate, frame(0, dx_m=5.0), state_of(0, dx_m=5.0)) == (
+        "step frame of step 0 with robots off their start"
+    )
+    assert judge(gate, frame(0), state_of(0)) is None
