@@ -1,0 +1,156 @@
+"""world.stepping without a bus: who is sent what, what is applied, held, stopped and framed."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from swarm.protocol.faults import FaultPlan, plan_from_dict
+from swarm.protocol.messages import Command, decode_observation, decode_world_state
+from swarm.protocol.scenario import BUILTIN, Scenario
+from world.stepping import WorldRules, pace
+
+ALL = {f"robot/{i}" for i in range(1, 9)}
+
+
+def _scenario(plan: FaultPlan | None = None) -> Scenario:
+    scenario = BUILTIN["fig7"]
+    return dataclasses.replace(scenario, faults=plan) if plan is not None else scenario
+
+
+def _rules(plan: FaultPlan | None = None, alive: set[str] = ALL) -> WorldRules:
+    rules = WorldRules(_scenario(plan), realtime=False)
+    rules.update_live(alive)
+    return rules
+
+
+def _command(seq: int, step: int, phi: float = 1.0) -> Command:
+    return Command(seq=seq, step=step, t_s=step * 0.005, phi1_dot=phi, phi2_dot=-phi)
+
+
+def _step(rules: WorldRules, received: list[tuple[int, Command]]) -> None:
+    now = float(rules.sim.step)
+    rules.send_observations(now)
+    rules.apply_commands(now, received)
+    rules.enforce_hold_limit()
+    rules.step_frame(rules.ground_truth(), [])
+    rules.sim.integrate()
+
+
+def test_every_live_robot_is_sent_its_observation_and_awaited():
+    rules = _rules(alive=ALL - {"robot/3"})
+    sends = rules.send_observations(0.0)
+    assert [robot for robot, _ in sends.observations] == [1, 2, 4, 5, 6, 7, 8]
+    assert sends.answers == {i: {0} for i in (1, 2, 4, 5, 6, 7, 8)}
+    assert decode_observation(sends.observations[0][1]).step == 0
+
+
+def test_a_delayed_observation_is_sent_its_delay_in_steps_later_and_awaited_then():
+    rules = _rules(plan_from_dict({"rules": [{"on": "robot/2/obs", "delay_ms": 20.0}]}, "t"))
+    for step in range(4):  # 20 ms is 4 steps of 5 ms
+        assert 2 not in rules.send_observations(float(step)).answers
+        rules.sim.integrate()
+    sends = rules.send_observations(4.0)
+    assert sends.answers[2] == {0}
+    assert [robot for robot, _ in sends.observations].count(2) == 1
+    assert rules.fault_report() is not None
+
+
+def test_an_older_observation_is_sent_but_not_awaited():
+    rules = _rules()
+    rules.last_sent_step[1] = 5
+    sends = rules.send_observations(0.0)
+    assert 1 in [robot for robot, _ in sends.observations]
+    assert 1 not in sends.answers
+
+
+def test_commands_set_the_wheels_and_a_repeated_seq_is_a_duplicate():
+    rules = _rules()
+    rules.apply_commands(0.0, [(1, _command(1, 0, 2.0)), (1, _command(1, 0, 9.0))])
+    assert rules.sim.wheels[0].tolist() == [2.0, -2.0]
+    assert rules.duplicates == 1
+    assert rules.last_applied_seq[1] == 1
+
+
+def test_a_command_of_a_robot_not_live_is_not_applied():
+    rules = _rules(alive=ALL - {"robot/4"})
+    rules.apply_commands(0.0, [(4, _command(1, 0))])
+    assert rules.sim.wheels[3].tolist() == [0.0, 0.0]
+
+
+def test_a_dropped_command_is_reported_and_not_applied():
+    rules = _rules(plan_from_dict({"rules": [{"on": "robot/1/cmd", "drop": 1.0}]}, "t"))
+    rules.apply_commands(0.0, [(1, _command(1, 0))])
+    assert rules.sim.wheels[0].tolist() == [0.0, 0.0]
+    report = rules.fault_report()
+    assert report is not None and [(i.key, i.action) for i in report.items] == [
+        ("robot/1/cmd", "drop")
+    ]
+    assert rules.fault_report() is None  # taken
+
+
+def test_missing_answers_are_held_for_live_robots_only():
+    rules = _rules(alive=ALL - {"robot/2"})
+    happenings = rules.hold_missing({1, 2}, 1.0)
+    assert [(h.kind, h.robot) for h in happenings] == [("held_command", 1)]
+    assert rules.held_commands == 1
+    assert rules.counts()["held_commands"] == 1
+
+
+def test_a_robot_without_commands_is_stopped_after_the_hold_limit():
+    rules = _rules()
+    rules.apply_commands(0.0, [(i, _command(1, 0)) for i in range(1, 9)])
+    hold_steps = round(rules.sim.scenario.command_hold_s / rules.sim.scenario.dt_s)
+    for step in range(1, hold_steps + 3):
+        _step(rules, [(i, _command(step + 1, step)) for i in range(2, 9)])
+    assert 1 in rules.stopped and 2 not in rules.stopped
+    assert rules.sim.wheels[0].tolist() == [0.0, 0.0]
+    assert rules.enforce_hold_limit() == []  # once
+
+
+def test_a_robot_lost_is_stopped_and_one_back_counts_afresh():
+    rules = _rules()
+    rules.apply_commands(0.0, [(3, _command(7, 0))])
+    rules.sim.integrate()
+    lost, happenings = rules.update_live(ALL - {"robot/3"})
+    assert lost == [3] and [(h.kind, h.robot) for h in happenings] == [("robot_lost", 3)]
+    assert rules.sim.wheels[2].tolist() == [0.0, 0.0] and 3 in rules.stopped
+    lost, happenings = rules.update_live(ALL)
+    assert lost == [] and [(h.kind, h.robot) for h in happenings] == [("robot_joined", 3)]
+    assert rules.last_applied_seq[3] == 0 and rules.last_sent_step[3] == -1
+
+
+def test_the_step_frame_carries_ground_truth_observations_sent_and_commands_heard():
+    rules = _rules(alive=ALL - {"robot/8"})
+    state = rules.ground_truth()
+    rules.send_observations(0.0)
+    frame = rules.step_frame(state, [(1, b"heard")])
+    assert (frame.seq, frame.step) == (1, 0)
+    assert [robot for robot, _ in frame.observations] == list(range(1, 8))
+    assert frame.commands == [(1, b"heard")]
+    truth = decode_world_state(frame.state)
+    assert [r.live for r in truth.robots] == [True] * 7 + [False]
+    assert rules.step_frame(state, []).observations == []  # taken
+
+
+def test_events_carry_the_running_counts():
+    rules = _rules()
+    rules.hold_missing({1}, 1.0)
+    event = rules.event(rules.started(), {"stale_commands": 2})
+    assert event.seq == 1 and event.kind == "started"
+    assert event.counts["held_commands"] == 1 and event.counts["stale_commands"] == 2
+    finished = rules.event(rules.finished(1234), {})
+    assert finished.seq == 2 and finished.counts["stepping_us"] == 1234
+
+
+@pytest.mark.parametrize(
+    ("tick", "now", "expected"),
+    [
+        (0.0, 0.004, (0.01, pytest.approx(0.006), False)),  # on time: sleep to the next tick
+        (0.0, 0.015, (0.01, 0.0, True)),  # late, less than a period: keep the beat
+        (0.0, 0.05, (0.05, 0.0, True)),  # far behind: start again from now
+    ],
+)
+def test_pace(tick, now, expected):
+    assert pace(tick, now, 0.01) == expected

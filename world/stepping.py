@@ -1,0 +1,289 @@
+"""The world's per-step rules without I/O: the fault plan on the control loop, who is waited
+for, holds and stops, and what goes into the step frame.
+
+Lockstep (the default), each step k: take the ground truth; pass every live robot's
+observation through the fault plan and send those now due; wait for each robot's command
+answering each fresh observation it was sent (or hold its last one after
+``command_timeout_s``, counted and recorded); pass the commands through the fault plan and
+apply those now due; stop a robot whose last applied command is older than
+``command_hold_s``; publish ``world/step`` (the ground truth, the observations sent and the
+commands heard, for the recorder and live views); integrate. Fault delays are counted in
+steps, every decision comes from the plan's seed, so a run is reproducible bit for bit.
+
+Real time: the same, on the wall clock at the scenario's step, without waiting: robots act
+on the newest observation and the world applies the newest command.
+
+The edge (``world/node.py``) does the waiting and the sending; :class:`WorldRules` decides.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Set as AbstractSet
+from dataclasses import dataclass, field
+
+from swarm.protocol import keys
+from swarm.protocol.messages import (
+    Carried,
+    Command,
+    FaultItem,
+    FaultReport,
+    WorldEvent,
+    WorldStep,
+    wall_ns,
+)
+from swarm.protocol.scenario import Scenario
+from world.delayline import DelayLine
+from world.linkfaults import Decision, LinkFaults
+from world.sim import WorldSim
+
+Received = tuple[int, Command]
+
+
+@dataclass(frozen=True)
+class Happening:
+    """Something the world reports on ``world/event``."""
+
+    kind: str
+    robot: int = 0
+    detail: str = ""
+    extra: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Sends:
+    """Observations due now, (robot, payload) in the order to put them, and per robot the
+    fresh steps it will answer (the answers lockstep waits for)."""
+
+    observations: list[Carried]
+    answers: dict[int, set[int]]
+
+
+def pace(tick_s: float, now_s: float, period_s: float) -> tuple[float, float, bool]:
+    """Real time, after the step of tick ``tick_s``: (the next tick, how long to sleep until it,
+    whether the period was missed). Fallen more than a period behind, the next tick is now:
+    the world does not try to catch up."""
+    next_tick_s = tick_s + period_s
+    lag_s = now_s - next_tick_s
+    if lag_s <= 0:
+        return next_tick_s, -lag_s, False
+    return (now_s if lag_s > period_s else next_tick_s), 0.0, True
+
+
+class WorldRules:
+    """The world's state between steps and the rules that move it on.
+
+    ``now`` is the clock fault delays count on: the step in lockstep, wall seconds in real
+    time; the edge supplies it.
+    """
+
+    def __init__(self, scenario: Scenario, realtime: bool) -> None:
+        self.sim = WorldSim(scenario)
+        self.realtime = realtime
+        self.held_commands = 0
+        self.duplicates = 0
+        self.missed_periods = 0
+        self._event_seq = 0
+        self._fault_seq = 0
+        self.robots = robots = range(1, scenario.n + 1)
+        plan = scenario.faults
+        seed = plan.seed if plan.seed is not None else 0
+        self.obs_faults = {i: LinkFaults(plan, i, "obs", seed, scenario.dt_s) for i in robots}
+        self.cmd_faults = {i: LinkFaults(plan, i, "cmd", seed, scenario.dt_s) for i in robots}
+        self.obs_line: DelayLine[tuple[int, int, bytes]] = DelayLine()
+        self.cmd_line: DelayLine[Received] = DelayLine()
+        self.last_sent_step = dict.fromkeys(robots, -1)
+        self.last_applied_seq = dict.fromkeys(robots, 0)
+        self.last_applied_t = dict.fromkeys(robots, 0.0)
+        self.stopped: set[int] = set()
+        self.live: set[int] = set()
+        self._faults: list[FaultItem] = []
+        self._sent: list[Carried] = []
+
+    # -- records ------------------------------------------------------------------------------
+
+    def counts(self) -> dict[str, int]:
+        return {
+            "held_commands": self.held_commands,
+            "duplicate_commands": self.duplicates,
+            "missed_periods": self.missed_periods,
+        }
+
+    def started(self) -> Happening:
+        scenario = self.sim.scenario
+        mode = "real time" if self.realtime else "lockstep"
+        detail = f"{scenario.name}: n={scenario.n}, {scenario.steps} steps, {mode}"
+        return Happening("started", detail=detail)
+
+    def finished(self, stepping_us: int) -> Happening:
+        """The run completed its steps in ``stepping_us`` of wall time."""
+        steps = self.sim.scenario.steps
+        extra = {"steps": steps, "stepping_us": stepping_us}
+        return Happening("finished", detail=f"completed {steps} steps", extra=extra)
+
+    def resumed(self, held_s: float, roles: AbstractSet[str]) -> Happening:
+        """The simulation went on after ``held_s`` of wall time waiting for ``roles``."""
+        down = ", ".join(sorted(roles))
+        return Happening(
+            "resumed", detail=f"held the simulation {held_s:.3f} s while {down} was down"
+        )
+
+    def event(self, happening: Happening, intake_counts: dict[str, int]) -> WorldEvent:
+        """The next ``world/event``, with the running counts (the intake's among them)."""
+        self._event_seq += 1
+        counts = happening.extra | self.counts() | intake_counts
+        return WorldEvent(
+            seq=self._event_seq,
+            step=self.sim.step,
+            t_s=self.sim.t_s,
+            kind=happening.kind,
+            robot=happening.robot,
+            detail=happening.detail,
+            counts=counts,
+            wall_ns=wall_ns(),
+        )
+
+    def _note(self, key: str, decision: Decision) -> None:
+        if decision.dropped:
+            self._faults.append(FaultItem(key, decision.reasons[0] if decision.reasons else "drop"))
+            return
+        for reason in decision.reasons:
+            self._faults.append(FaultItem(key, reason, decision.delays_s[0]))
+
+    def fault_report(self) -> FaultReport | None:
+        """The faults injected this step, if any (taken: the next call starts afresh)."""
+        if not self._faults:
+            return None
+        self._fault_seq += 1
+        report = FaultReport(
+            seq=self._fault_seq,
+            step=self.sim.step,
+            t_s=self.sim.t_s,
+            source="world",
+            items=self._faults,
+            wall_ns=wall_ns(),
+        )
+        self._faults = []
+        return report
+
+    def ground_truth(self) -> bytes:
+        """The encoded state of this step, taken before anything of the step happens; one a
+        step, so seq = step + 1 (as for observations)."""
+        return self.sim.world_state(self.sim.step + 1, self.live, self.held_commands).encode()
+
+    def step_frame(self, state: bytes, heard: list[Carried]) -> WorldStep:
+        """The step frame: ground truth, observations sent since the last frame, commands heard."""
+        frame = WorldStep(
+            seq=self.sim.step + 1,
+            step=self.sim.step,
+            t_s=self.sim.t_s,
+            state=state,
+            observations=self._sent,
+            commands=heard,
+            wall_ns=wall_ns(),
+        )
+        self._sent = []
+        return frame
+
+    # -- the control loop through the fault plan ------------------------------------------------
+
+    def _due(self, now: float, delay_s: float) -> float:
+        return now + delay_s if self.realtime else now + round(delay_s / self.sim.scenario.dt_s)
+
+    def update_live(self, alive_roles: set[str]) -> tuple[list[int], list[Happening]]:
+        """Follow the liveliness tokens: a robot gone is stopped and no longer waited for, one
+        back is waited for again. Returns the robots lost (the edge forgets their answers)."""
+        alive = {i for i in self.obs_faults if keys.alive_robot(i) in alive_roles}
+        lost = sorted(self.live - alive)
+        happenings = []
+        for robot_id in lost:
+            self.sim.set_wheels(robot_id, 0.0, 0.0)
+            self.stopped.add(robot_id)
+            happenings.append(
+                Happening("robot_lost", robot_id, "liveliness token gone; body stays, stopped")
+            )
+        for robot_id in sorted(alive - self.live):
+            # A restarted robot counts its steps and sequence numbers afresh.
+            self.last_sent_step[robot_id] = -1
+            self.last_applied_seq[robot_id] = 0
+            self.last_applied_t[robot_id] = self.sim.t_s
+            if self.sim.step > 0:
+                happenings.append(
+                    Happening("robot_joined", robot_id, "liveliness token back; waited for again")
+                )
+        self.live = alive
+        return lost, happenings
+
+    def send_observations(self, now: float) -> Sends:
+        """Pass this step's observations through the fault plan; return those due now."""
+        t_s = self.sim.t_s
+        for robot_id, obs in enumerate(self.sim.observations(), start=1):
+            if robot_id not in self.live:
+                continue
+            decision = self.obs_faults[robot_id].decide(t_s)
+            if decision.reasons:
+                self._note(f"robot/{robot_id}/obs", decision)
+            payload = obs.encode()
+            for delay_s in decision.delays_s:
+                self.obs_line.push(self._due(now, delay_s), (robot_id, obs.step, payload))
+        due = [item for item in self.obs_line.pop_due(now) if item[0] in self.live]
+        answers: dict[int, set[int]] = {}
+        for robot_id, step, _ in due:
+            if step > self.last_sent_step[robot_id]:  # the robot discards anything older
+                self.last_sent_step[robot_id] = step
+                answers.setdefault(robot_id, set()).add(step)
+        sends = [(robot_id, payload) for robot_id, _, payload in due]
+        self._sent.extend(sends)
+        return Sends(sends, answers)
+
+    def apply_commands(self, now: float, received: list[Received]) -> None:
+        """Pass the commands received through the fault plan; apply those due now."""
+        t_s = self.sim.t_s
+        for robot_id, command in sorted(received, key=lambda rc: (rc[0], rc[1].seq)):
+            if robot_id not in self.cmd_faults:
+                continue
+            decision = self.cmd_faults[robot_id].decide(t_s)
+            if decision.reasons:
+                self._note(f"robot/{robot_id}/cmd", decision)
+            for delay_s in decision.delays_s:
+                self.cmd_line.push(self._due(now, delay_s), (robot_id, command))
+        for robot_id, command in self.cmd_line.pop_due(now):
+            if robot_id not in self.live:
+                continue
+            if command.seq <= self.last_applied_seq[robot_id]:
+                self.duplicates += 1  # a duplicate, or overtaken by a newer command
+                continue
+            self.last_applied_seq[robot_id] = command.seq
+            self.last_applied_t[robot_id] = t_s
+            self.sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
+            self.stopped.discard(robot_id)
+
+    def hold_missing(self, missing: set[int], timeout_s: float) -> list[Happening]:
+        """Lockstep: the robots that owed a command at the timeout keep their last one."""
+        happenings = []
+        for robot_id in sorted(missing & self.live):
+            self.held_commands += 1
+            happenings.append(
+                Happening(
+                    "held_command",
+                    robot_id,
+                    f"no command for step {self.sim.step} within {timeout_s} s; holding the last",
+                )
+            )
+        return happenings
+
+    def enforce_hold_limit(self) -> list[Happening]:
+        """Stop every robot whose last applied command is older than ``command_hold_s``."""
+        hold_s = self.sim.scenario.command_hold_s
+        happenings = []
+        for robot_id in sorted(self.live - self.stopped):
+            if self.sim.t_s - self.last_applied_t[robot_id] > hold_s:
+                self.sim.set_wheels(robot_id, 0.0, 0.0)
+                self.stopped.add(robot_id)
+                happenings.append(
+                    Happening(
+                        "robot_stopped",
+                        robot_id,
+                        f"no command applied for {hold_s} s; wheels stopped",
+                    )
+                )
+        return happenings
