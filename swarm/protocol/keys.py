@@ -9,6 +9,9 @@ import re
 
 ROOT = "swarm"
 _RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+# A robot id as a key segment: ASCII decimal, no sign, no leading zero, at most nine digits
+# (int() alone would also take "03", "+3", "3_0", " 3" and non-ASCII digits such as "\u0663").
+_ROBOT_ID = re.compile(r"[1-9][0-9]{0,8}", re.ASCII)
 
 
 def check_run_id(run: str) -> str:
@@ -96,14 +99,12 @@ def role_of_alive_key(key: str) -> str | None:
 
 
 def robot_id_of_key(key: str) -> int | None:
-    """The robot id in ``swarm/<run>/robot/<i>/...``, or None."""
-    parts = key.split("/")
-    if len(parts) >= 4 and parts[0] == ROOT and parts[2] == "robot":
-        try:
-            return int(parts[3])
-        except ValueError:
-            return None
-    return None
+    """The robot id in ``swarm/<run>/robot/<i>/...``, or None unless ``<i>`` is the canonical
+    decimal name of an id >= 1 (whether the run has that robot is for the caller to check)."""
+    parts = key.split("/", 4)
+    if len(parts) < 4 or parts[0] != ROOT or parts[2] != "robot":
+        return None
+    return int(parts[3]) if _ROBOT_ID.fullmatch(parts[3]) else None
 
 
 def relative(run: str, key: str) -> str:
