@@ -39,7 +39,7 @@ class WorldNode:
         self.rules = WorldRules(scenario, realtime)
         self.sim = self.rules.sim
         self.log, self.await_roles = log, await_roles
-        self.inbox = CommandInbox(log, lockstep=not realtime)
+        self.inbox = CommandInbox(log, scenario, lockstep=not realtime)
         lossy = realtime  # events and fault reports are rare and the log needs every one
         self._step_pub = publisher(session, keys.world_step(run), lossy=lossy)
         self._event_pub = publisher(session, keys.world_event(run), express=False)
@@ -62,28 +62,29 @@ class WorldNode:
             self._fault_pub.put(report.encode())
         self._step_pub.put(self.rules.step_frame(state, self.inbox.take_heard()).encode())
 
-    def _wait_for_awaited(self, watch: LivelinessWatch, timeout_s: float) -> bool:
-        """Lockstep holds the simulation while an awaited part (the recorder) is down."""
+    def _wait_for_awaited(
+        self, watch: LivelinessWatch, stop: threading.Event, timeout_s: float
+    ) -> bool:
+        """Lockstep holds the simulation while an awaited part (the recorder) is down, until
+        it is back, the timeout, or the stop signal."""
         missing = self.await_roles - watch.alive()
         if not missing:
             return True
         started = time.monotonic()
         self.log.warning("paused: waiting for %s", ", ".join(sorted(missing)))
-        still = watch.wait_for(self.await_roles, timeout_s)
-        if still:
-            self.log.error(
-                "gave up after %.0f s waiting for %s", timeout_s, ", ".join(sorted(still))
-            )
-            return False
-        self.report(self.rules.resumed(time.monotonic() - started, missing))
-        return True
+        still = watch.wait_for(self.await_roles, timeout_s, stop)
+        if not still:
+            self.report(self.rules.resumed(time.monotonic() - started, missing))
+        elif not stop.is_set():
+            self.log.error("gave up after %.0f s waiting for %s", timeout_s, ", ".join(still))
+        return not still
 
     def _update_live(self, watch: LivelinessWatch) -> None:
-        lost, happenings = self.rules.update_live(watch.alive())
-        for robot_id in lost:
+        change = self.rules.update_live(watch.alive())
+        for robot_id in change.lost:
             self.log.warning("robot %d lost its liveliness token: no longer waited for", robot_id)
-            self.inbox.forget(robot_id)
-        self.report(*happenings)
+        self.inbox.follow(change.lost, change.joined, self.sim.step)
+        self.report(*change.happenings)
 
     def step(self, watch: LivelinessWatch, timeout_s: float) -> None:
         """One step; in lockstep, waiting up to ``timeout_s`` for the answers."""
@@ -91,8 +92,7 @@ class WorldNode:
         state = self.rules.ground_truth()
         now = time.monotonic() if self.rules.realtime else float(self.sim.step)
         sends = self.rules.send_observations(now)
-        if not self.rules.realtime:  # before sending: an answer can come back before put() returns
-            self.inbox.expect(sends.answers)
+        self.inbox.expect(sends.answers)  # before sending: an answer can come before put() returns
         for robot_id, payload in sends.observations:
             self._obs_pubs[robot_id].put(payload)
         if self.rules.realtime:
@@ -122,9 +122,9 @@ class WorldNode:
                 next_tick, sleep_s, missed = pace(next_tick, time.monotonic(), scenario.dt_s)
                 self.rules.missed_periods += missed
                 time.sleep(sleep_s)
-            elif self._wait_for_awaited(watch, pause_timeout_s):
+            elif self._wait_for_awaited(watch, stop, pause_timeout_s):
                 self.step(watch, scenario.command_timeout_s)
-            else:
+            elif not stop.is_set():  # stopped while paused: reported at the loop's top
                 self.report(Happening("finished", detail=f"gave up at step {self.sim.step}"))
                 return False
         self.publish_step(self.rules.ground_truth())

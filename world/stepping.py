@@ -50,6 +50,15 @@ class Happening:
 
 
 @dataclass(frozen=True)
+class Membership:
+    """What changed in who is live: robots lost, robots (re)joined, and the events to report."""
+
+    lost: list[int]
+    joined: list[int]
+    happenings: list[Happening]
+
+
+@dataclass(frozen=True)
 class Sends:
     """Observations due now, (robot, payload) in the order to put them, and per robot the
     fresh steps it will answer (the answers lockstep waits for)."""
@@ -189,9 +198,9 @@ class WorldRules:
     def _due(self, now: float, delay_s: float) -> float:
         return now + delay_s if self.realtime else now + round(delay_s / self.sim.scenario.dt_s)
 
-    def update_live(self, alive_roles: set[str]) -> tuple[list[int], list[Happening]]:
+    def update_live(self, alive_roles: set[str]) -> Membership:
         """Follow the liveliness tokens: a robot gone is stopped and no longer waited for, one
-        back is waited for again. Returns the robots lost (the edge forgets their answers)."""
+        back is waited for again."""
         alive = {i for i in self.obs_faults if keys.alive_robot(i) in alive_roles}
         lost = sorted(self.live - alive)
         happenings = []
@@ -201,7 +210,8 @@ class WorldRules:
             happenings.append(
                 Happening("robot_lost", robot_id, "liveliness token gone; body stays, stopped")
             )
-        for robot_id in sorted(alive - self.live):
+        joined = sorted(alive - self.live)
+        for robot_id in joined:
             # A restarted robot counts its steps and sequence numbers afresh.
             self.last_sent_step[robot_id] = -1
             self.last_applied_seq[robot_id] = 0
@@ -211,7 +221,7 @@ class WorldRules:
                     Happening("robot_joined", robot_id, "liveliness token back; waited for again")
                 )
         self.live = alive
-        return lost, happenings
+        return Membership(lost, joined, happenings)
 
     def send_observations(self, now: float) -> Sends:
         """Pass this step's observations through the fault plan; return those due now."""

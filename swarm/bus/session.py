@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import threading
 import time
 from collections.abc import Iterable
@@ -236,6 +237,9 @@ def publisher(
     return session.declare_publisher(key, congestion_control=congestion, express=express)
 
 
+STOP_POLL_S = 0.1
+
+
 class LivelinessWatch:
     """The roles (``world``, ``recorder``, ``robot/3`` ...) whose tokens are alive in a run."""
 
@@ -261,16 +265,21 @@ class LivelinessWatch:
         with self._changed:
             return set(self._alive)
 
-    def wait_for(self, roles: Iterable[str], timeout_s: float) -> set[str]:
-        """Block until every role is alive; return the ones still missing at the timeout."""
+    def wait_for(
+        self, roles: Iterable[str], timeout_s: float, stop: threading.Event | None = None
+    ) -> set[str]:
+        """Block until every role is alive (or ``stop`` is set); return the ones still missing
+        at the timeout."""
         wanted = set(roles)
         deadline = time.monotonic() + timeout_s
+        # A token's change notifies the condition, a stop signal cannot: look at it this often.
+        slice_s = STOP_POLL_S if stop is not None else math.inf
         with self._changed:
-            while not wanted <= self._alive:
+            while not wanted <= self._alive and not (stop is not None and stop.is_set()):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
-                self._changed.wait(remaining)
+                self._changed.wait(min(remaining, slice_s))
             return wanted - self._alive
 
     def undeclare(self) -> None:

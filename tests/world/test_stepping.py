@@ -113,11 +113,13 @@ def test_a_robot_lost_is_stopped_and_one_back_counts_afresh():
     rules = _rules()
     rules.apply_commands(0.0, [(3, _command(7, 0))])
     rules.sim.integrate()
-    lost, happenings = rules.update_live(ALL - {"robot/3"})
-    assert lost == [3] and [(h.kind, h.robot) for h in happenings] == [("robot_lost", 3)]
+    change = rules.update_live(ALL - {"robot/3"})
+    assert (change.lost, change.joined) == ([3], [])
+    assert [(h.kind, h.robot) for h in change.happenings] == [("robot_lost", 3)]
     assert rules.sim.wheels[2].tolist() == [0.0, 0.0] and 3 in rules.stopped
-    lost, happenings = rules.update_live(ALL)
-    assert lost == [] and [(h.kind, h.robot) for h in happenings] == [("robot_joined", 3)]
+    change = rules.update_live(ALL)
+    assert (change.lost, change.joined) == ([], [3])
+    assert [(h.kind, h.robot) for h in change.happenings] == [("robot_joined", 3)]
     assert rules.last_applied_seq[3] == 0 and rules.last_sent_step[3] == -1
 
 
