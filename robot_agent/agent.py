@@ -26,6 +26,7 @@ from swarm.bus.session import (
 )
 from swarm.errors import MessageError, SwarmError
 from swarm.protocol import keys
+from swarm.protocol.limits import MAX_OBSERVATION_BYTES
 from swarm.protocol.messages import decode_observation
 from swarm.protocol.scenario import load_scenario
 
@@ -57,6 +58,8 @@ class RobotAgent:
         payload = sample.payload.to_bytes()
         with self._lock:
             try:
+                if len(payload) > MAX_OBSERVATION_BYTES:
+                    raise MessageError(f"{len(payload)} bytes > {MAX_OBSERVATION_BYTES}")
                 obs = decode_observation(payload)
             except MessageError as exc:
                 self.controller.rx_malformed += 1
@@ -64,7 +67,13 @@ class RobotAgent:
                     f"ignored malformed observation #{self.controller.rx_malformed}: {exc}"
                 )
                 return
+            far = self.controller.rx_far
             command = self.controller.step(obs)
+            if self.controller.rx_far > far:
+                self._bad_input.warning(
+                    f"far observation #{self.controller.rx_far}: step {obs.step}, "
+                    f"last used {self.controller.last_step}"
+                )
             if command is None:
                 return
             self._last_fresh = time.monotonic()

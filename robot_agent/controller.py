@@ -14,8 +14,12 @@ from robot_agent.control import (
     wheel_speeds,
 )
 from robot_agent.heading import HeadingPolicy, odometry_heading
+from swarm.protocol.limits import OBSERVATION_RESYNC_COUNT, OBSERVATION_STEP_WINDOW_S
 from swarm.protocol.messages import Command, Observation, Telemetry, Vec2, wall_ns
 from swarm.protocol.scenario import Scenario
+
+# OBSERVATION_STEP_WINDOW_S at the default step of 5 ms
+DEFAULT_STEP_WINDOW = 12_000
 
 
 @dataclass(frozen=True)
@@ -32,6 +36,7 @@ class RobotConfig:
     wheel_radius_m: float
     half_wheelbase_m: float
     theta0_rad: float
+    step_window: int = DEFAULT_STEP_WINDOW
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, robot_id: int) -> RobotConfig:
@@ -55,11 +60,18 @@ class RobotConfig:
             wheel_radius_m=scenario.body.wheel_radius_m,
             half_wheelbase_m=scenario.body.half_wheelbase_m,
             theta0_rad=scenario.robots[robot_id - 1].theta,
+            step_window=round(OBSERVATION_STEP_WINDOW_S / scenario.dt_s),
         )
 
 
 class Controller:
-    """Turns each fresh observation into a command; older or repeated ones are counted, not used."""
+    """Turns each fresh observation into a command; older or repeated ones are counted, not used.
+
+    An observation whose step is more than ``step_window`` away from the last one used is far
+    (a forgery, or a world the robot lost track of): counted, and used only when it is the
+    last of ``OBSERVATION_RESYNC_COUNT`` far ones in a row, each a little after the one before;
+    so one forged step of 10**9 never makes the real observations look stale.
+    """
 
     def __init__(self, config: RobotConfig) -> None:
         self.config = config
@@ -68,16 +80,15 @@ class Controller:
         self.rx_stale = 0
         self.rx_duplicate = 0
         self.rx_malformed = 0
+        self.rx_far = 0
+        self._far_run = 0
+        self._far_step = 0
         self._seq = 0
 
     def step(self, obs: Observation) -> Command | None:
         """The command (with its telemetry) for a fresh observation; None (counted) for a
         repeated or older one."""
-        if obs.seq == self.last_seq:
-            self.rx_duplicate += 1
-            return None
-        if obs.step <= self.last_step:
-            self.rx_stale += 1
+        if not self._fresh(obs):
             return None
         self.last_step = obs.step
         self.last_seq = obs.seq
@@ -120,6 +131,28 @@ class Controller:
             wall_ns=now,
             telemetry=telemetry,
         )
+
+    def _fresh(self, obs: Observation) -> bool:
+        if obs.seq == self.last_seq:
+            self.rx_duplicate += 1
+            return False
+        if self.last_step >= 0 and abs(obs.step - self.last_step) > self.config.step_window:
+            return self._far(obs)
+        if obs.step <= self.last_step:
+            self.rx_stale += 1
+            return False
+        self._far_run = 0
+        return True
+
+    def _far(self, obs: Observation) -> bool:
+        self.rx_far += 1
+        follows = 0 < obs.step - self._far_step <= self.config.step_window
+        self._far_run = self._far_run + 1 if self._far_run and follows else 1
+        self._far_step = obs.step
+        if self._far_run < OBSERVATION_RESYNC_COUNT:
+            return False
+        self._far_run = 0
+        return True
 
     def stop_command(self) -> Command:
         """Zero wheel speed, for when observations stopped coming (a real robot's watchdog)."""

@@ -144,3 +144,42 @@ def test_config_from_scenario():
         RobotConfig.from_scenario(fig14, 9)
     with pytest.raises(ValueError):
         RobotConfig.from_scenario(fig14, 0)
+
+
+def test_one_far_future_observation_does_not_make_the_real_ones_stale():
+    c = Controller(config())
+    decide(c, obs(0))
+    assert c.step(obs(10**9)) is None
+    assert c.rx_far == 1 and c.last_step == 0
+    for step in range(1, 5):
+        decide(c, obs(step))  # the real stream goes on
+    assert c.rx_stale == 0
+
+
+def test_a_far_step_in_the_past_is_far_too():
+    c = Controller(config())
+    decide(c, obs(20_000))
+    assert c.step(obs(0)) is None and c.rx_far == 1
+
+
+def test_a_stream_far_from_the_last_step_is_taken_after_a_few_in_a_row():
+    c = Controller(config())
+    decide(c, obs(10**9))  # the first observation is taken whatever its step
+    assert c.step(obs(0)) is None
+    assert c.step(obs(1)) is None
+    decide(c, obs(2))  # three far ones in a row, each just after the one before: re-anchored
+    assert c.last_step == 2 and c.rx_far == 3
+    decide(c, obs(3))
+
+
+def test_far_ones_that_do_not_follow_each_other_never_re_anchor():
+    c = Controller(config())
+    decide(c, obs(0))
+    for step in (10**9, 5 * 10**8, 10**9 - 1, 3 * 10**8):
+        assert c.step(obs(step)) is None
+    assert c.last_step == 0
+
+
+def test_the_step_window_comes_from_the_scenarios_step():
+    cfg = RobotConfig.from_scenario(BUILTIN["fig7"], 1)
+    assert cfg.step_window == round(60.0 / BUILTIN["fig7"].dt_s)
