@@ -67,14 +67,9 @@ class LinkFaults:
         ):
             if not rule.active(t_s):
                 continue
-            if rule.burst is not None:
-                bad = self._burst_bad.get(k, False)
-                bad = (u_state >= rule.burst.p_exit) if bad else (u_state < rule.burst.p_enter)
-                self._burst_bad[k] = bad
-                if dropped_by is None and u_burst < (
-                    rule.burst.loss_bad if bad else rule.burst.loss_good
-                ):
-                    dropped_by = "burst"
+            burst_lost = self._burst_loses(k, rule, u_state, u_burst)
+            if dropped_by is None and burst_lost:
+                dropped_by = "burst"
             if dropped_by is None and u_drop < rule.drop:
                 dropped_by = "drop"
             if rule.delay_s or rule.jitter_s:
@@ -86,9 +81,17 @@ class LinkFaults:
             if u_dup < rule.duplicate:
                 copies += 1
                 reasons.append("duplicate")
-        for part in self.plan.partitions:
-            if part.cuts(self.robot_id, t_s):
-                return Decision((), ("partition",))
+        if any(part.cuts(self.robot_id, t_s) for part in self.plan.partitions):
+            return Decision((), ("partition",))
         if dropped_by is not None:
             return Decision((), (dropped_by,))
         return Decision((delay,) * copies, tuple(reasons))
+
+    def _burst_loses(self, k: int, rule: Rule, u_state: float, u_loss: float) -> bool:
+        """Rule k's Gilbert-Elliott chain takes its step; whether it loses this message."""
+        if rule.burst is None:
+            return False
+        bad = self._burst_bad.get(k, False)
+        bad = (u_state >= rule.burst.p_exit) if bad else (u_state < rule.burst.p_enter)
+        self._burst_bad[k] = bad
+        return u_loss < (rule.burst.loss_bad if bad else rule.burst.loss_good)
