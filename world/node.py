@@ -62,9 +62,7 @@ class WorldNode:
             self._fault_pub.put(report.encode())
         self._step_pub.put(self.rules.step_frame(state, self.inbox.take_heard()).encode())
 
-    def _wait_for_awaited(
-        self, watch: LivelinessWatch, stop: threading.Event, timeout_s: float
-    ) -> bool:
+    def _await_parts(self, watch: LivelinessWatch, stop: threading.Event, timeout_s: float) -> bool:
         """Lockstep holds the simulation while an awaited part (the recorder) is down, until
         it is back, the timeout, or the stop signal."""
         missing = self.await_roles - watch.alive()
@@ -122,13 +120,14 @@ class WorldNode:
                 next_tick, sleep_s, missed = pace(next_tick, time.monotonic(), scenario.dt_s)
                 self.rules.missed_periods += missed
                 time.sleep(sleep_s)
-            elif self._wait_for_awaited(watch, stop, pause_timeout_s):
+            elif self._await_parts(watch, stop, pause_timeout_s):
                 self.step(watch, scenario.command_timeout_s)
             elif not stop.is_set():  # stopped while paused: reported at the loop's top
                 self.report(Happening("finished", detail=f"gave up at step {self.sim.step}"))
                 return False
         self.publish_step(self.rules.ground_truth())
-        self.report(self.rules.finished(round((time.monotonic() - started) * 1e6)))
+        stepping_us = round((time.monotonic() - started) * 1e6)
+        self.report(self.rules.finished(stepping_us, self.inbox.rejected()))
         return True
 
 

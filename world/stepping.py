@@ -78,6 +78,20 @@ def pace(tick_s: float, now_s: float, period_s: float) -> tuple[float, float, bo
     return (now_s if lag_s > period_s else next_tick_s), 0.0, True
 
 
+SUMMARY_SENDERS = 10  # (kind, sender) pairs named in the finished event; the rest counted
+
+
+def rejections_summary(rejected: dict[tuple[str, str], int]) -> str:
+    """``; rejected 5 seq_jump from robot/3, 1 bad_key from robot/'03'``, the most first;
+    empty when nothing was rejected."""
+    if not rejected:
+        return ""
+    top = sorted(rejected.items(), key=lambda item: (-item[1], item[0]))[:SUMMARY_SENDERS]
+    named = ", ".join(f"{count} {kind} from {sender}" for (kind, sender), count in top)
+    more = len(rejected) - len(top)
+    return f"; rejected {named}" + (f" and {more} more kinds or senders" if more else "")
+
+
 class WorldRules:
     """The world's state between steps and the rules that move it on.
 
@@ -123,11 +137,13 @@ class WorldRules:
         detail = f"{scenario.name}: n={scenario.n}, {scenario.steps} steps, {mode}"
         return Happening("started", detail=detail)
 
-    def finished(self, stepping_us: int) -> Happening:
-        """The run completed its steps in ``stepping_us`` of wall time."""
+    def finished(self, stepping_us: int, rejected: dict[tuple[str, str], int]) -> Happening:
+        """The run completed its steps in ``stepping_us`` of wall time; ``rejected`` counts
+        the commands rejected by (kind, sender)."""
         steps = self.sim.scenario.steps
         extra = {"steps": steps, "stepping_us": stepping_us}
-        return Happening("finished", detail=f"completed {steps} steps", extra=extra)
+        detail = f"completed {steps} steps{rejections_summary(rejected)}"
+        return Happening("finished", detail=detail, extra=extra)
 
     def resumed(self, held_s: float, roles: AbstractSet[str]) -> Happening:
         """The simulation went on after ``held_s`` of wall time waiting for ``roles``."""

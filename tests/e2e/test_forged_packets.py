@@ -22,7 +22,7 @@ from swarm.bus.session import BusConfig, LivelinessWatch, open_session
 from swarm.launch.supervisor import RunResult, RunSpec, free_tcp_port, make_spec, run_swarm
 from swarm.logs.runlog import RunLog, read_run
 from swarm.protocol import keys
-from swarm.protocol.messages import Command, Observation
+from swarm.protocol.messages import Command, Observation, WorldEvent
 from swarm.protocol.scenario import load_scenario
 
 N = 8
@@ -81,8 +81,12 @@ def _spray(attacker: Attacker, seconds: float, forge: Callable[[int], None]) -> 
         time.sleep(0.002)
 
 
+def _finished(log: RunLog) -> WorldEvent:
+    return [e for e in log.events if e.kind == "finished"][-1]
+
+
 def _finished_counts(log: RunLog) -> dict[str, int]:
-    return [e for e in log.events if e.kind == "finished"][-1].counts
+    return _finished(log).counts
 
 
 def _applied_after(log: RunLog, robot_id: int, step: int) -> int:
@@ -110,6 +114,7 @@ def test_forged_commands_neither_poison_nor_steer(
     log = read_run(tmp_path / "run.mcap")
     counts = _finished_counts(log)
     assert counts["seq_jump_commands"] > 0
+    assert "seq_jump from robot/3" in _finished(log).detail  # counted by sender too
     assert counts["future_step_commands"] + counts.get("stale_commands", 0) > 0
     assert counts["out_of_range_commands"] + counts["seq_jump_commands"] > 0
     # robot 3's real commands were applied all along, as often as an unattacked robot's
@@ -152,6 +157,7 @@ def test_commands_on_keys_of_no_robot_of_the_run_are_rejected(tmp_path: Path, ru
     assert results and results[0].completed, results  # the world is alive to the end
     log = read_run(tmp_path / "run.mcap")
     assert _finished_counts(log)["bad_key_commands"] == len(BAD_KEYS)
+    assert "1 bad_key from robot/'03'" in _finished(log).detail
     assert set(log.telemetry) <= set(range(1, N + 1))
 
 

@@ -142,8 +142,18 @@ def test_events_carry_the_running_counts():
     event = rules.event(rules.started(), {"stale_commands": 2})
     assert event.seq == 1 and event.kind == "started"
     assert event.counts["held_commands"] == 1 and event.counts["stale_commands"] == 2
-    finished = rules.event(rules.finished(1234), {})
+    finished = rules.event(rules.finished(1234, {}), {})
     assert finished.seq == 2 and finished.counts["stepping_us"] == 1234
+    assert finished.detail == "completed 6000 steps"
+
+
+def test_the_finished_event_names_who_sent_what_was_rejected():
+    rules = _rules()
+    rejected = {("seq_jump", "robot/3"): 5, ("bad_key", "robot/'03'"): 1}
+    detail = rules.finished(1, rejected).detail
+    assert detail.endswith("; rejected 5 seq_jump from robot/3, 1 bad_key from robot/'03'")
+    many = {("bad_key", f"robot/'x{k}'"): 1 for k in range(12)}
+    assert rules.finished(1, many).detail.endswith(" and 2 more kinds or senders")
 
 
 @pytest.mark.parametrize(
