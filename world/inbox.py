@@ -14,6 +14,7 @@ import threading
 import time
 
 from swarm.bus.process import RateLimitedLog
+from swarm.protocol.digest import PayloadDigest
 from swarm.protocol.limits import MAX_COMMAND_BYTES
 from swarm.protocol.messages import Carried
 from swarm.protocol.scenario import Scenario
@@ -44,8 +45,11 @@ class CommandInbox:
 
     def on_command(self, key: str, payload: bytes) -> None:
         """One sample on ``robot/*/cmd`` (called on the bus's thread)."""
+        # The frame carries a digest of a payload too large to carry, hashed outside the lock.
+        small = len(payload) <= MAX_COMMAND_BYTES
+        carried = payload if small else PayloadDigest.of(payload).encode()
         with self._cond:
-            rejection = self._take(key, payload)
+            rejection = self._take(key, payload, carried)
             if rejection is None:
                 return
             count = self._screen.rejected[(rejection.kind, rejection.sender)]
@@ -54,11 +58,11 @@ class CommandInbox:
             f"{rejection.detail}"
         )
 
-    def _take(self, key: str, payload: bytes) -> Rejection | None:
+    def _take(self, key: str, payload: bytes, carried: bytes) -> Rejection | None:
         verdict = self._screen.read(key, payload)
         robot_id = verdict[0] if isinstance(verdict, tuple) else self._screen.robot_of(key)
-        if robot_id is not None and len(payload) <= MAX_COMMAND_BYTES:
-            self._heard.append((robot_id, payload))
+        if robot_id is not None:
+            self._heard.append((robot_id, carried))
         if isinstance(verdict, Rejection):
             return verdict
         robot_id, command = verdict

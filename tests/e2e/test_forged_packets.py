@@ -17,11 +17,13 @@ import msgpack
 import numpy as np
 import pytest
 import zenoh
+from mcap.reader import make_reader
 
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session
 from swarm.launch.supervisor import RunResult, RunSpec, free_tcp_port, make_spec, run_swarm
 from swarm.logs.runlog import RunLog, read_run
 from swarm.protocol import keys
+from swarm.protocol.digest import PayloadDigest, decode_digest
 from swarm.protocol.messages import Command, Observation, WorldEvent
 from swarm.protocol.scenario import load_scenario
 
@@ -166,11 +168,21 @@ def test_a_10_mb_payload_on_a_command_key_is_not_recorded_in_full(
 ) -> None:
     garbage = os.urandom(10 * 1024 * 1024)
     with attacked_run(tmp_path, run_id, 4.0) as (attacker, results):
-        attacker.session.put(keys.robot_cmd(attacker.run, 2), garbage)
+        # blocking: a put drops a message its queue cannot take at once, and 10 MB is big
+        block = zenoh.CongestionControl.BLOCK
+        attacker.session.put(keys.robot_cmd(attacker.run, 2), garbage, congestion_control=block)
     assert results and results[0].completed, results
     log = read_run(tmp_path / "run.mcap")
     assert _finished_counts(log)["oversized_commands"] == 1
     assert (tmp_path / "run.mcap").stat().st_size < 5 * 1024 * 1024
+    with (tmp_path / "run.mcap").open("rb") as stream:
+        heard = [
+            decode_digest(message.data)
+            for _, channel, message in make_reader(stream).iter_messages()
+            if channel.topic.endswith("/robot/2/cmd")
+        ]
+    digests = [d for d in heard if d is not None]
+    assert digests == [PayloadDigest.of(garbage)]  # size, hash, first bytes; not the payload
 
 
 def _read_until(stream: subprocess.Popen[str], needle: str) -> None:
