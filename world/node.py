@@ -113,7 +113,7 @@ class WorldNode:
         started = next_tick = time.monotonic()
         while self.sim.step < scenario.steps:
             if stop.is_set():
-                self.report(Happening("finished", detail=f"stopped at step {self.sim.step}"))
+                self.report(self.rules.ended_early("stopped"))
                 return False
             if self.rules.realtime:
                 self.step(watch, 0.0)
@@ -123,7 +123,7 @@ class WorldNode:
             elif self._await_parts(watch, stop, pause_timeout_s):
                 self.step(watch, scenario.command_timeout_s)
             elif not stop.is_set():  # stopped while paused: reported at the loop's top
-                self.report(Happening("finished", detail=f"gave up at step {self.sim.step}"))
+                self.report(self.rules.ended_early("gave up"))
                 return False
         self.publish_step(self.rules.ground_truth())
         stepping_us = round((time.monotonic() - started) * 1e6)

@@ -25,6 +25,7 @@ from swarm.protocol import keys
 from swarm.protocol.messages import (
     Carried,
     Command,
+    EventKind,
     FaultItem,
     FaultReport,
     WorldEvent,
@@ -43,7 +44,7 @@ Received = tuple[int, Command]
 class Happening:
     """Something the world reports on ``world/event``."""
 
-    kind: str
+    kind: EventKind
     robot: int = 0
     detail: str = ""
     extra: dict[str, int] = field(default_factory=dict)
@@ -135,7 +136,11 @@ class WorldRules:
         scenario = self.sim.scenario
         mode = "real time" if self.realtime else "lockstep"
         detail = f"{scenario.name}: n={scenario.n}, {scenario.steps} steps, {mode}"
-        return Happening("started", detail=detail)
+        return Happening(EventKind.STARTED, detail=detail)
+
+    def ended_early(self, why: str) -> Happening:
+        """The run ended before its last step: ``why`` is ``stopped`` or ``gave up``."""
+        return Happening(EventKind.FINISHED, detail=f"{why} at step {self.sim.step}")
 
     def finished(self, stepping_us: int, rejected: dict[tuple[str, str], int]) -> Happening:
         """The run completed its steps in ``stepping_us`` of wall time; ``rejected`` counts
@@ -143,13 +148,13 @@ class WorldRules:
         steps = self.sim.scenario.steps
         extra = {"steps": steps, "stepping_us": stepping_us}
         detail = f"completed {steps} steps{rejections_summary(rejected)}"
-        return Happening("finished", detail=detail, extra=extra)
+        return Happening(EventKind.FINISHED, detail=detail, extra=extra)
 
     def resumed(self, held_s: float, roles: AbstractSet[str]) -> Happening:
         """The simulation went on after ``held_s`` of wall time waiting for ``roles``."""
         down = ", ".join(sorted(roles))
         return Happening(
-            "resumed", detail=f"held the simulation {held_s:.3f} s while {down} was down"
+            EventKind.RESUMED, detail=f"held the simulation {held_s:.3f} s while {down} was down"
         )
 
     def event(self, happening: Happening, intake_counts: dict[str, int]) -> WorldEvent:
@@ -224,7 +229,9 @@ class WorldRules:
             self.sim.set_wheels(robot_id, 0.0, 0.0)
             self.stopped.add(robot_id)
             happenings.append(
-                Happening("robot_lost", robot_id, "liveliness token gone; body stays, stopped")
+                Happening(
+                    EventKind.ROBOT_LOST, robot_id, "liveliness token gone; body stays, stopped"
+                )
             )
         joined = sorted(alive - self.live)
         for robot_id in joined:
@@ -234,7 +241,9 @@ class WorldRules:
             self.last_applied_t[robot_id] = self.sim.t_s
             if self.sim.step > 0:
                 happenings.append(
-                    Happening("robot_joined", robot_id, "liveliness token back; waited for again")
+                    Happening(
+                        EventKind.ROBOT_JOINED, robot_id, "liveliness token back; waited for again"
+                    )
                 )
         self.live = alive
         return Membership(lost, joined, happenings)
@@ -290,7 +299,7 @@ class WorldRules:
             self.held_commands += 1
             happenings.append(
                 Happening(
-                    "held_command",
+                    EventKind.HELD_COMMAND,
                     robot_id,
                     f"no command for step {self.sim.step} within {timeout_s} s; holding the last",
                 )
@@ -307,7 +316,7 @@ class WorldRules:
                 self.stopped.add(robot_id)
                 happenings.append(
                     Happening(
-                        "robot_stopped",
+                        EventKind.ROBOT_STOPPED,
                         robot_id,
                         f"no command applied for {hold_s} s; wheels stopped",
                     )

@@ -123,3 +123,9 @@ def test_senders_are_counted_one_by_one_up_to_a_limit():
     senders = {sender for _, sender in screen.rejected}
     assert len(senders) == MAX_SENDERS + 1 and OTHER_SENDERS in senders
     assert screen.counts()["bad_key_commands"] == MAX_SENDERS + 10
+
+
+def test_every_count_the_screen_keeps_is_declared_in_the_protocol():
+    from swarm.protocol.messages import Count
+
+    assert set(_screen().counts()) <= {str(c) for c in Count}

@@ -10,13 +10,8 @@ import pytest
 from swarm.errors import MessageError
 from swarm.protocol.messages import (
     Command,
-    Observation,
-    RobotPose,
-    Telemetry,
-    WorldEvent,
-    WorldState,
-    WorldStep,
     decode_command,
+    decode_fault_report,
     decode_observation,
     decode_world_event,
     decode_world_state,
@@ -24,79 +19,15 @@ from swarm.protocol.messages import (
     peek_wall_ns,
     readable,
 )
-
-OBS = Observation(
-    seq=3,
-    step=2,
-    t_s=0.01,
-    encoders_rad=(1.5, -0.25),
-    neighbors=[(0.0, 0.5), (0.1, -0.5)],
-    others=[(1.0, 0.0)],
-    obstacles=[(-1.2, 0.0), (2.0, 3.0)],
-    target=(3.0, 1.75),
-    wall_ns=123,
-)
-OBS_NO_TARGET = Observation(
-    seq=1,
-    step=0,
-    t_s=0.0,
-    encoders_rad=(0.0, 0.0),
-    neighbors=[(0.0, 1.0)],
-    others=[],
-    obstacles=[],
-    target=None,
-    wall_ns=0,
-)
-CMD = Command(seq=9, step=8, t_s=0.04, phi1_dot=20.5, phi2_dot=-10.25, wall_ns=456)
-TEL = Telemetry(
-    seq=9,
-    step=8,
-    t_s=0.04,
-    v_desired=(1.0, -2.0),
-    formation=(-2.683, 1.342),
-    role="end",
-    target_seen=True,
-    theta_odom_rad=-1.5,
-    theta_dot_rad_s=2.5,
-    rx_malformed=1,
-    rx_stale=2,
-    wall_ns=456,
-)
-CMD_TEL = Command(
-    seq=9, step=8, t_s=0.04, phi1_dot=20.5, phi2_dot=-10.25, wall_ns=456, telemetry=TEL
-)
-STATE = WorldState(
-    seq=5,
-    step=4,
-    t_s=0.02,
-    robots=[
-        RobotPose(1, 1.25, 5.0, -1.57, 1.0, 2.0, True),
-        RobotPose(2, 1.75, 5.0, -1.57, 0.0, 0.0, False),
-    ],
-    target=(3.0, 2.0),
-    target_velocity=(-0.1, -0.05),
-    held_commands=1,
-    wall_ns=111,
-)
-EVENT = WorldEvent(
-    seq=2,
-    step=10,
-    t_s=0.05,
-    kind="held_command",
-    robot=3,
-    detail="late",
-    counts={"held_commands": 1, "malformed_commands": 0},
-    wall_ns=222,
-)
-
-STEP = WorldStep(
-    seq=5,
-    step=4,
-    t_s=0.02,
-    state=STATE.encode(),
-    observations=[(1, OBS.encode()), (2, OBS_NO_TARGET.encode())],
-    commands=[(2, CMD_TEL.encode()), (1, b"\xc1 malformed, carried as heard")],
-    wall_ns=333,
+from tests.swarm.protocol.samples import (
+    CMD,
+    CMD_TEL,
+    EVENT,
+    FAULTS,
+    OBS,
+    OBS_NO_TARGET,
+    STATE,
+    STEP,
 )
 
 CASES = [
@@ -107,6 +38,7 @@ CASES = [
     (STATE, decode_world_state),
     (STEP, decode_world_step),
     (EVENT, decode_world_event),
+    (FAULTS, decode_fault_report),
 ]
 DECODERS = [
     decode_observation,
@@ -114,6 +46,7 @@ DECODERS = [
     decode_world_state,
     decode_world_step,
     decode_world_event,
+    decode_fault_report,
 ]
 
 
@@ -246,6 +179,10 @@ def test_missing_field_is_named(message, decode, field):
         (STATE, decode_world_state, "robots", "none"),
         (EVENT, decode_world_event, "kind", "exploded"),
         (EVENT, decode_world_event, "counts", {"held_commands": "1"}),
+        (EVENT, decode_world_event, "counts", {"held_commands": True}),
+        (EVENT, decode_world_event, "counts", None),
+        (FAULTS, decode_fault_report, "items", [{"key": "robot/1/obs"}]),
+        (FAULTS, decode_fault_report, "source", 3),
     ],
 )
 def test_wrong_type_is_named(message, decode, field, value):
@@ -328,3 +265,44 @@ def test_readable_unpacks_what_a_world_step_carries():
     assert shown["obs"][0] == [1, msgpack.unpackb(OBS.encode())]
     assert shown["cmd"][1] == [1, {"undecodable_hex": b"\xc1 malformed, carried as heard".hex()}]
     assert readable(CMD.encode()) == msgpack.unpackb(CMD.encode())
+
+
+@pytest.mark.parametrize(
+    "message, decode, field, value",
+    [
+        (EVENT, decode_world_event, "robot", -1),
+        (STATE, decode_world_state, "held_commands", -1),
+        (CMD_TEL, decode_command, "telemetry__rx_stale", -2),
+        (
+            FAULTS,
+            decode_fault_report,
+            "items",
+            [{"key": "k", "action": "delay", "delay_s": -0.1, "detail": ""}],
+        ),
+        (
+            FAULTS,
+            decode_fault_report,
+            "items",
+            [{"key": "k", "action": "melt", "delay_s": 0.0, "detail": ""}],
+        ),
+    ],
+)
+def test_out_of_a_declared_range_is_named(message, decode, field, value):
+    with pytest.raises(MessageError, match=field.split("__")[-1]):
+        decode(tamper(message, **{field: value}))
+
+
+def test_robot_ids_in_the_state_start_at_1():
+    obj = msgpack.unpackb(STATE.encode(), raw=False)
+    obj["robots"][0]["id"] = 0
+    with pytest.raises(MessageError, match=r"robots\[0\]\.id"):
+        decode_world_state(msgpack.packb(obj))
+
+
+def test_an_event_without_counts_reads_as_none_counted():
+    assert decode_world_event(tamper(EVENT, counts=DELETE)).counts == {}
+
+
+def test_a_watchdog_stop_before_any_observation_says_step_minus_1():
+    stop = Command(seq=1, step=-1, t_s=0.0, phi1_dot=0.0, phi2_dot=0.0)
+    assert decode_command(stop.encode()) == stop
