@@ -249,8 +249,9 @@ class WorldStep(Message):
     commands: list[Carried] = field(
         metadata=wire(
             CARRIED,
-            "the payloads it heard on robot/<i>/cmd since the last frame, as received, "
-            "malformed ones included",
+            "the payloads it heard on robot/<i>/cmd (i in 1..n) since the last frame, as "
+            "received, rejected ones included; one over the size limit as its digest (see "
+            "Validation)",
             key="cmd",
         )
     )
@@ -310,6 +311,27 @@ class Count(Named):
         "commands whose seq was not newer than the last applied",
     )
     MISSED_PERIODS = "missed_periods", "real time: steps that started late"
+    BAD_KEY_COMMANDS = (
+        "bad_key_commands",
+        "commands on a key naming no robot 1..n of the run, so far (see Validation)",
+    )
+    OVERSIZED_COMMANDS = "oversized_commands", "commands over the size limit, so far"
+    OUT_OF_RANGE_COMMANDS = (
+        "out_of_range_commands",
+        "commands asking for a wheel speed beyond the limit, so far",
+    )
+    FUTURE_STEP_COMMANDS = (
+        "future_step_commands",
+        "commands for a step not yet sent to that robot, so far",
+    )
+    OLD_SEQ_COMMANDS = (
+        "old_seq_commands",
+        "commands whose seq was not past the robot's high-water mark, so far",
+    )
+    SEQ_JUMP_COMMANDS = (
+        "seq_jump_commands",
+        "commands whose seq jumped further than a real robot's can, so far",
+    )
     STEPS = "steps", "the scenario's steps; only in the finished event of a completed run"
     STEPPING_US = "stepping_us", "wall time of the stepping, µs; as steps, only when completed"
 
