@@ -703,32 +703,7 @@ def run_swarm(
         except SwarmError as exc:  # this host's own session: e.g. the router is not there
             failures.append(str(exc))
         while not failures:
-            t = supervisor.poll_sim_time()
-            if t is not None and on_progress:
-                on_progress(t)
-            if monitor is not None:
-                monitor(supervisor)
-            for event in events.due(supervisor):
-                child = supervisor.child_named(event.target)
-                assert child is not None  # due() keeps only this host's events
-                if event.action == "kill":
-                    supervisor.kill(child, f"fault plan: kill at t = {event.at_s} s")
-                elif not child.running():
-                    supervisor.restart(child, f"fault plan: restart at t = {event.at_s} s")
-            for child in supervisor.unexpected_exits():
-                code = describe_exit(child.poll() or 0)
-                if spec.restart == "on-failure" and child is not supervisor.world:
-                    supervisor.report([FaultItem(_role(child), "down", detail=f"exited: {code}")])
-                    supervisor.restart(child, f"--restart on-failure after {code}")
-                else:
-                    failures.append(f"{child.name} (pid {child.pid}) exited with {code}")
-            if failures:
-                break
-            mismatch = supervisor.check_scenario()
-            if mismatch:
-                failures.append(mismatch)
-                break
-            world_done = supervisor.world_done()
+            failures, world_done = _look_once(supervisor, events, on_progress, monitor)
             if world_done is not None:
                 completed = world_done
                 if not completed:
@@ -744,12 +719,7 @@ def run_swarm(
         wall_s = time.monotonic() - started
         lost_at_stop = supervisor.stop()
         supervisor.close()
-    failures += lost_at_stop
-    for c in supervisor.children:
-        if any(f.startswith(c.name + " ") for f in failures):
-            tail = c.log_tail()
-            if tail:
-                failures.append(f"last lines of {c.log_path}:\n{tail}")
+    failures = _with_log_tails(supervisor, failures + lost_at_stop)
     return RunResult(
         run=spec.run,
         record_paths=supervisor.record_parts,
@@ -761,6 +731,60 @@ def run_swarm(
         interrupted=interrupted,
         stepping_s=supervisor.stepping_s,
     )
+
+
+def _look_once(
+    supervisor: Supervisor,
+    events: _Events,
+    on_progress: ProgressFn | None,
+    monitor: Callable[[Supervisor], None] | None,
+) -> tuple[list[str], bool | None]:
+    """One look at the run: progress, the plan's due events, exits. Returns what failed and
+    whether the world has finished (True: every step; False: stopped early; None: running)."""
+    t = supervisor.poll_sim_time()
+    if t is not None and on_progress:
+        on_progress(t)
+    if monitor is not None:
+        monitor(supervisor)
+    for event in events.due(supervisor):
+        child = supervisor.child_named(event.target)
+        assert child is not None  # due() keeps only this host's events
+        if event.action == "kill":
+            supervisor.kill(child, f"fault plan: kill at t = {event.at_s} s")
+        elif not child.running():
+            supervisor.restart(child, f"fault plan: restart at t = {event.at_s} s")
+    failures = _unexpected_exits(supervisor)
+    if failures:
+        return failures, None
+    mismatch = supervisor.check_scenario()
+    if mismatch:
+        return [mismatch], None
+    return [], supervisor.world_done()
+
+
+def _unexpected_exits(supervisor: Supervisor) -> list[str]:
+    """Children that died on their own: restarted under ``--restart on-failure`` (not the
+    world), or a line each that ends the run."""
+    failures = []
+    for child in supervisor.unexpected_exits():
+        code = describe_exit(child.poll() or 0)
+        if supervisor.spec.restart == "on-failure" and child is not supervisor.world:
+            supervisor.report([FaultItem(_role(child), "down", detail=f"exited: {code}")])
+            supervisor.restart(child, f"--restart on-failure after {code}")
+        else:
+            failures.append(f"{child.name} (pid {child.pid}) exited with {code}")
+    return failures
+
+
+def _with_log_tails(supervisor: Supervisor, failures: list[str]) -> list[str]:
+    """``failures`` and, for each child a failure names, the last lines of its log."""
+    out = list(failures)
+    for c in supervisor.children:
+        if any(f.startswith(c.name + " ") for f in failures):
+            tail = c.log_tail()
+            if tail:
+                out.append(f"last lines of {c.log_path}:\n{tail}")
+    return out
 
 
 def _sigterm_as_interrupt() -> Callable[[], None]:
