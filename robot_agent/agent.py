@@ -30,7 +30,7 @@ class RobotAgent:
         log: logging.Logger,
         watchdog_s: float = 0.0,
     ) -> None:
-        self.controller = Controller(config)
+        self.controller = Controller(config, report=lambda line: log.error("%s", line))
         self.log = log
         self._bad_input = RateLimitedLog(log)
         self._lock = threading.Lock()

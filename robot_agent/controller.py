@@ -2,64 +2,36 @@
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
-from robot_agent.control import (
-    Gains,
-    desired_velocity,
-    fixed_formation,
-    reactive_formation,
-    role,
-    wheel_speeds,
-)
-from robot_agent.heading import HeadingPolicy, odometry_heading
+from robot_agent.control import role
+from robot_agent.heading import odometry_heading
+from robot_agent.plugin import LawFailure, decide, load_law
+from swarm.protocol.controller import ControlLaw, Decision, Sensed, Setup, failure_line
 from swarm.protocol.limits import OBSERVATION_RESYNC_COUNT, OBSERVATION_STEP_WINDOW_S
-from swarm.protocol.messages import Command, Observation, Telemetry, Vec2, wall_ns
+from swarm.protocol.messages import Command, Observation, Telemetry, wall_ns
 from swarm.protocol.scenario import Scenario
 
 # OBSERVATION_STEP_WINDOW_S at the default step of 5 ms
 DEFAULT_STEP_WINDOW = 12_000
+HOLD_STILL = Decision(0.0, 0.0)
+"""What a robot whose law failed does every step from then on."""
 
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """All a robot is told before it starts: its gains, its rules, its wheels, its initial heading.
+    """All a robot is told before it starts: what its law is told (:class:`Setup`: its id,
+    wheels, initial heading, gains and the law's ``module:Class`` and params), and how far
+    apart two observations' steps may be."""
 
-    It is not told its position, nor anything in the static frame except its own initial
-    heading (odometry's origin) and, for fixed formation vectors, its vector in that frame.
-    """
-
-    gains: Gains
-    heading: HeadingPolicy
-    fixed_formation_static: Vec2 | None
-    wheel_radius_m: float
-    half_wheelbase_m: float
-    theta0_rad: float
+    setup: Setup
     step_window: int = DEFAULT_STEP_WINDOW
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, robot_id: int) -> RobotConfig:
-        if not 1 <= robot_id <= scenario.n:
-            raise ValueError(f"robot id {robot_id} is not in 1..{scenario.n}")
-        c = scenario.control
-        fixed = c.fixed_formation_vectors[robot_id - 1] if c.formation == "fixed" else None
         return cls(
-            gains=Gains(
-                c.tau_chain, c.tau_target, c.delta, c.repulsion_distance_m, c.formation_norm
-            ),
-            heading=HeadingPolicy(
-                c.heading,
-                c.omega_rad_s,
-                c.osc_gain,
-                c.osc_center_rad,
-                c.osc_amplitude_rad,
-                c.osc_decay_gain,
-            ),
-            fixed_formation_static=fixed,
-            wheel_radius_m=scenario.body.wheel_radius_m,
-            half_wheelbase_m=scenario.body.half_wheelbase_m,
-            theta0_rad=scenario.robots[robot_id - 1].theta,
+            setup=Setup.from_scenario(scenario, robot_id),
             step_window=round(OBSERVATION_STEP_WINDOW_S / scenario.dt_s),
         )
 
@@ -71,10 +43,23 @@ class Controller:
     (a forgery, or a world the robot lost track of): counted, and used only when it is the
     last of ``OBSERVATION_RESYNC_COUNT`` far ones in a row, each a little after the one before;
     so one forged step of 10**9 never makes the real observations look stale.
+
+    The law (``config.setup.class_path``) is loaded here; if it cannot be, or later raises or
+    returns a bad decision, ``report`` gets one line naming the robot and the law, and the
+    robot holds still (zero wheel speeds, still answering every observation) to the end.
     """
 
-    def __init__(self, config: RobotConfig) -> None:
+    def __init__(
+        self, config: RobotConfig, report: Callable[[str], None] = lambda line: None
+    ) -> None:
         self.config = config
+        self.report = report
+        self.failure: str | None = None
+        self.law: ControlLaw | None = None
+        try:
+            self.law = load_law(config.setup)
+        except LawFailure as exc:
+            self._fail(exc)
         self.last_step = -1
         self.last_seq = 0
         self.rx_stale = 0
@@ -92,31 +77,23 @@ class Controller:
             return None
         self.last_step = obs.step
         self.last_seq = obs.seq
-        cfg = self.config
+        setup = self.config.setup
         theta = odometry_heading(
-            cfg.theta0_rad, obs.encoders_rad, cfg.wheel_radius_m, cfg.half_wheelbase_m
+            setup.theta0_rad, obs.encoders_rad, setup.wheel_radius_m, setup.half_wheelbase_m
         )
-        if cfg.fixed_formation_static is not None:
-            formation = fixed_formation(cfg.fixed_formation_static, theta)
-        else:
-            formation = reactive_formation(obs.neighbors, obs.target, cfg.gains.formation_norm)
-        v = desired_velocity(
-            obs.neighbors, obs.others, obs.obstacles, obs.target, formation, cfg.gains
-        )
-        theta_dot = cfg.heading.rate(obs.t_s, theta, math.hypot(v[0], v[1]))
-        phi1_dot, phi2_dot = wheel_speeds(v, theta_dot, cfg.wheel_radius_m, cfg.half_wheelbase_m)
+        decision = self._decide(Sensed(obs, theta))
         self._seq += 1
         now = wall_ns()
         telemetry = Telemetry(
             seq=self._seq,
             step=obs.step,
             t_s=obs.t_s,
-            v_desired=v,
-            formation=formation,
+            v_desired=decision.v_desired,
+            formation=decision.formation,
             role=role(obs.neighbors),
             target_seen=obs.target is not None,
             theta_odom_rad=theta,
-            theta_dot_rad_s=theta_dot,
+            theta_dot_rad_s=decision.theta_dot_rad_s,
             rx_malformed=self.rx_malformed,
             rx_stale=self.rx_stale,
             rx_duplicate=self.rx_duplicate,
@@ -126,11 +103,26 @@ class Controller:
             seq=self._seq,
             step=obs.step,
             t_s=obs.t_s,
-            phi1_dot=phi1_dot,
-            phi2_dot=phi2_dot,
+            phi1_dot=decision.phi1_dot_rad_s,
+            phi2_dot=decision.phi2_dot_rad_s,
             wall_ns=now,
             telemetry=telemetry,
         )
+
+    def _decide(self, sensed: Sensed) -> Decision:
+        if self.law is None:
+            return HOLD_STILL
+        try:
+            return decide(self.law, sensed)
+        except LawFailure as exc:
+            self._fail(exc)
+            return HOLD_STILL
+
+    def _fail(self, exc: LawFailure) -> None:
+        setup = self.config.setup
+        self.law = None
+        self.failure = failure_line(setup.robot_id, setup.class_path, str(exc))
+        self.report(self.failure)
 
     def _fresh(self, obs: Observation) -> bool:
         if obs.seq == self.last_seq:

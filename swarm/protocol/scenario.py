@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -23,6 +24,13 @@ from swarm.protocol.fields import Fields
 
 HEADING_POLICIES = ("ccw", "cw", "osc", "osc_decay", "constant")
 FORMATION_RULES = ("reactive", "fixed")
+
+BUILTIN_LAW = "robot_agent.yamaguchi:Yamaguchi"
+"""The paper's law (swarm/protocol/controller.py has the interface every law implements)."""
+_CLASS_PATH = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
+
+Params = Mapping[str, Any]
+"""A law's parameters: TOML values (finite numbers, booleans, strings, arrays of them)."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +71,56 @@ class Control:
 
 
 @dataclass(frozen=True)
+class Law:
+    """A control law by its ``module:Class`` path, with its parameters."""
+
+    class_path: str = BUILTIN_LAW
+    params: Params = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ControllerTable:
+    """``[controller]``: the law every robot runs, and per-robot overrides (``robots.ID``) whose
+    class, if given, replaces it and whose params are laid over its params."""
+
+    law: Law = field(default_factory=Law)
+    robots: Mapping[int, Law] = field(default_factory=dict)
+    """robot id -> its override; an override's class_path "" keeps the table's class."""
+
+    def for_robot(self, robot_id: int) -> Law:
+        own = self.robots.get(robot_id)
+        if own is None:
+            return self.law
+        return Law(own.class_path or self.law.class_path, {**self.law.params, **own.params})
+
+    @property
+    def is_builtin(self) -> bool:
+        return self == ControllerTable()
+
+    def with_law(self, class_path: str, robot_id: int | None = None) -> ControllerTable:
+        """This table with every robot's (or one robot's) class set, its params kept."""
+        if robot_id is None:
+            return ControllerTable(Law(class_path, self.law.params))
+        own = self.robots.get(robot_id, Law(""))
+        return replace(self, robots={**self.robots, robot_id: Law(class_path, own.params)})
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"class": self.law.class_path}
+        if self.law.params:
+            out["params"] = dict(self.law.params)
+        if self.robots:
+            out["robots"] = {str(i): _law_dict(law) for i, law in sorted(self.robots.items())}
+        return out
+
+
+def _law_dict(law: Law) -> dict[str, Any]:
+    out: dict[str, Any] = {"class": law.class_path} if law.class_path else {}
+    if law.params:
+        out["params"] = dict(law.params)
+    return out
+
+
+@dataclass(frozen=True)
 class Body:
     """Robot geometry and sensing; R and W cancel out of the motion (docs/MODEL.md §3.1, §8.4)."""
 
@@ -88,6 +146,7 @@ class Scenario:
     target: Target
     obstacles: tuple[Obstacle, ...] = ()
     control: Control = field(default_factory=Control)
+    controller: ControllerTable = field(default_factory=ControllerTable)
     body: Body = field(default_factory=Body)
     dt_s: float = 0.005
     duration_s: float = 30.0
@@ -129,6 +188,16 @@ class Scenario:
         merged.check_robots(self.n, source)
         return replace(self, faults=merged)
 
+    def with_law(self, class_path: str, robot_id: int | None = None) -> Scenario:
+        """This scenario with every robot's law (or robot ``robot_id``'s) a ``module:Class``;
+        raises ScenarioError naming ``--controller`` for a bad path or id."""
+        where = f"--controller {class_path if robot_id is None else f'{robot_id}={class_path}'}"
+        if not _CLASS_PATH.match(class_path):
+            raise ScenarioError(f"{where}: {_not_a_class_path(class_path)}")
+        if robot_id is not None and not 1 <= robot_id <= self.n:
+            raise ScenarioError(f"{where}: no robot {robot_id} (the scenario has 1..{self.n})")
+        return replace(self, controller=self.controller.with_law(class_path, robot_id))
+
     def with_duration(self, duration_s: float) -> Scenario:
         if not (duration_s > 0 and math.isfinite(duration_s)):
             raise ScenarioError(f"--duration {duration_s}: must be a positive number of seconds")
@@ -155,7 +224,11 @@ class Scenario:
         if c.fixed_formation_vectors:
             control["fixed_formation_vectors"] = [list(v) for v in c.fixed_formation_vectors]
         b = self.body
-        extra: dict[str, Any] = {"faults": self.faults.to_dict()} if not self.faults.empty else {}
+        extra: dict[str, Any] = {}
+        if not self.controller.is_builtin:
+            extra["controller"] = self.controller.to_dict()
+        if not self.faults.empty:
+            extra["faults"] = self.faults.to_dict()
         return {
             "name": self.name,
             "description": self.description,
@@ -236,6 +309,7 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         )
         o.finish()
     control = _control_from(top.table_of("control"), len(robots))
+    controller = _controller_from(top.table_of("controller"), len(robots))
     body = _body_from(top.table_of("body"))
     faults = FaultPlan()
     if top.has("faults"):
@@ -254,6 +328,7 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> Scenario:
         target=target,
         obstacles=tuple(obstacles),
         control=control,
+        controller=controller,
         body=body,
         dt_s=dt_s,
         duration_s=duration_s,
@@ -316,6 +391,51 @@ def _control_from(c: Fields, n: int) -> Control:
     )
     c.finish()
     return control
+
+
+def _controller_from(c: Fields, n: int) -> ControllerTable:
+    """``[controller]``: ``class = "module:Class"``, ``params``, and ``robots.ID`` overrides."""
+    law = _law_from(c, BUILTIN_LAW)
+    robots: dict[int, Law] = {}
+    overrides = c.table_of("robots")
+    for key in list(overrides.table):
+        if not key.isdigit() or not 1 <= int(key) <= n:
+            raise overrides.fail(key, f"not a robot id 1..{n}")
+        robot = overrides.table_of(key)
+        robots[int(key)] = _law_from(robot, "")
+        robot.finish()
+        overrides.used.add(key)
+    overrides.finish()
+    c.finish()
+    return ControllerTable(law, robots)
+
+
+def _law_from(table: Fields, default_class: str) -> Law:
+    class_path = table.text("class", default_class)
+    if class_path and not _CLASS_PATH.match(class_path):
+        raise table.fail("class", _not_a_class_path(class_path))
+    params = table.raw("params") if table.has("params") else {}
+    if not isinstance(params, dict):
+        raise table.fail("params", f"expected a table, got {params!r}")
+    for key, value in params.items():
+        if not _param_ok(value):
+            raise table.fail(
+                f"params.{key}",
+                f"expected a finite number, boolean, string or array of them, got {value!r}",
+            )
+    return Law(class_path, dict(params))
+
+
+def _param_ok(value: Any) -> bool:
+    if isinstance(value, list):
+        return all(_param_ok(v) for v in value)
+    if isinstance(value, float):
+        return math.isfinite(value)
+    return isinstance(value, (bool, int, str))
+
+
+def _not_a_class_path(text: str) -> str:
+    return f"{text!r} is not a module:Class path like my_laws.greedy:GoToTarget"
 
 
 def _body_from(b: Fields) -> Body:
@@ -558,6 +678,7 @@ TABLE_NOTES = {
     "robots": "starts, static frame; or n, line_y, theta: a line 0.5 m apart",
     "obstacles": "a disc obstacle, static frame",
     "control": "the law: eq. (1)'s gains, formation and heading (docs/MODEL.md §2)",
+    "controller": "the control law each robot runs (README: Write your own controller)",
     "body": "geometry and sensing; R and W cancel out of the motion",
     "faults": "the fault plan (README: Fault injection)",
 }
@@ -575,8 +696,8 @@ def commented_toml(scenario: Scenario) -> str:
     lines = [f"# {scenario.name}: {scenario.description}", "# swarm up --scenario THIS_FILE.toml"]
     lines += ["", *_commented_fields(_scalars(data), "")]
     for key, value in data.items():
-        if key == "faults":
-            lines += ["", f"# {TABLE_NOTES['faults']}", tomli_w.dumps({"faults": value}).strip()]
+        if key in ("faults", "controller"):  # nested tables: TOML's own layout
+            lines += ["", f"# {TABLE_NOTES[key]}", tomli_w.dumps({key: value}).strip()]
         elif isinstance(value, dict):
             lines += ["", *_note_line(TABLE_NOTES.get(key)), f"[{key}]"]
             lines += _commented_fields(value, key)

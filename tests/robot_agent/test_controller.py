@@ -8,7 +8,7 @@ import pytest
 
 from robot_agent.control import Gains
 from robot_agent.controller import Controller, RobotConfig
-from robot_agent.heading import HeadingPolicy
+from swarm.protocol.controller import BUILTIN_LAW, Control, Setup
 from swarm.protocol.messages import Observation
 from swarm.protocol.scenario import BUILTIN
 
@@ -19,13 +19,20 @@ SQRT5 = math.sqrt(5.0)
 
 
 def config(heading="ccw", fixed=None, theta0=-math.pi / 2):
+    """Robot 1 of 2 running the paper's law with fig7's gains (GAINS) and ``heading``."""
     return RobotConfig(
-        gains=GAINS,
-        heading=HeadingPolicy(heading),
-        fixed_formation_static=fixed,
-        wheel_radius_m=R,
-        half_wheelbase_m=W,
-        theta0_rad=theta0,
+        Setup(
+            robot_id=1,
+            n=2,
+            dt_s=0.005,
+            wheel_radius_m=R,
+            half_wheelbase_m=W,
+            theta0_rad=theta0,
+            control=Control(heading=heading),
+            formation_vector_static=fixed,
+            params={},
+            class_path=BUILTIN_LAW,
+        )
     )
 
 
@@ -134,12 +141,14 @@ def test_osc_decay_uses_norm_of_v_desired():
 
 def test_config_from_scenario():
     fig14 = BUILTIN["fig14"]
-    cfg = RobotConfig.from_scenario(fig14, 1)
-    assert cfg.fixed_formation_static == (-2.2, -1.6)
-    assert cfg.theta0_rad == pytest.approx(-math.pi / 2)
-    assert RobotConfig.from_scenario(fig14, 8).fixed_formation_static == (2.2, -1.6)
-    assert RobotConfig.from_scenario(BUILTIN["fig7"], 3).fixed_formation_static is None
-    assert RobotConfig.from_scenario(BUILTIN["fig9"], 3).heading.kind == "osc"
+    setup = RobotConfig.from_scenario(fig14, 1).setup
+    assert setup.formation_vector_static == (-2.2, -1.6)
+    assert setup.control.fixed_formation_vectors == ()  # not the other robots' vectors
+    assert setup.theta0_rad == pytest.approx(-math.pi / 2)
+    assert setup.class_path == BUILTIN_LAW
+    assert RobotConfig.from_scenario(fig14, 8).setup.formation_vector_static == (2.2, -1.6)
+    assert RobotConfig.from_scenario(BUILTIN["fig7"], 3).setup.formation_vector_static is None
+    assert RobotConfig.from_scenario(BUILTIN["fig9"], 3).setup.control.heading == "osc"
     with pytest.raises(ValueError):
         RobotConfig.from_scenario(fig14, 9)
     with pytest.raises(ValueError):
