@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
+from rich.markup import escape
 
 from swarm.cli.common import console, err, fail
 
@@ -64,6 +66,15 @@ def up(
     ] = 8765,
     runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
     run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
+    controller: Annotated[
+        list[str],
+        typer.Option(
+            metavar="[ID=]MODULE:CLASS",
+            help="The control law of every robot, or with ID= of one robot (repeatable), "
+            "e.g. robot_agent.examples.go_to_target:GoToTarget; its params stay the "
+            "scenario's (README: Write your own controller).",
+        ),
+    ] = [],  # noqa: B006
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
     no_memory_check: Annotated[
         bool,
@@ -171,8 +182,11 @@ def up(
             placement, scenario, run_id, record_log = _inventory_share(
                 inventory, host, n, scenario, run_id
             )
-        chosen = _chosen_scenario(
-            scenario, n, duration, faults, fault_flags_plan(drop, delay, jitter, on, seed)
+        chosen = with_laws(
+            _chosen_scenario(
+                scenario, n, duration, faults, fault_flags_plan(drop, delay, jitter, on, seed)
+            ),
+            controller,
         )
         if placement is None and (robots or world or recorder or router or connect):
             placement = Placement(
@@ -227,7 +241,43 @@ def up(
         result = run_swarm(spec, monitor=monitor)
     finally:
         stop_views()
+    law_failures = robot_law_failures(spec.run_dir / "logs")
+    for line in law_failures:
+        line_shown = f"[bold red]error:[/] {escape(line)}"
+        err.print(line_shown, highlight=False, soft_wrap=True, emoji=False)
     _report(result)
+    if law_failures:
+        raise typer.Exit(1)
+
+
+def with_laws(scenario: Scenario, choices: list[str]) -> Scenario:
+    """``scenario`` with each ``--controller [ID=]MODULE:CLASS`` applied in order (one for
+    every robot first, then each robot's own, whatever order they were given in)."""
+    from swarm.errors import ScenarioError
+
+    every = [c for c in choices if "=" not in c]
+    if len(every) > 1:
+        raise ScenarioError(f"--controller: {' and '.join(every)}: give one law for every robot")
+    for choice in every + [c for c in choices if "=" in c]:
+        robot, _, class_path = choice.rpartition("=")
+        if robot and not robot.strip().isdigit():
+            raise ScenarioError(f"--controller {choice!r}: {robot!r} is not a robot id")
+        scenario = scenario.with_law(class_path.strip(), int(robot) if robot else None)
+    return scenario
+
+
+def robot_law_failures(logs: Path) -> list[str]:
+    """Each robot's report of a control law that failed (its log's line, once), robot order."""
+    from swarm.protocol.controller import FAILURE_LINE
+
+    found: dict[str, None] = {}
+    for path in sorted(logs.glob("robot*.log"), key=lambda p: (len(p.name), p.name)):
+        with contextlib.suppress(OSError):
+            for line in path.read_text(errors="replace").splitlines():
+                report = FAILURE_LINE.search(line)
+                if report:
+                    found[report.group()] = None
+    return list(found)
 
 
 def _inventory_share(

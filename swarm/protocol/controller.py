@@ -12,6 +12,7 @@ here imports Zenoh or a robot's code: a plug-in imports only this module (and wh
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -98,10 +99,10 @@ class ControlLaw(Protocol):
     def step(self, sensed: Sensed) -> Decision: ...
 
 
-FAILURE_MARK = "controller failed"
-"""Every robot's report of a broken law contains this, so ``swarm up`` can repeat it."""
+FAILURE_LINE = re.compile(r"robot \d+: controller \S+ failed: .*")
+"""A robot's report of a broken law, found in its log so ``swarm up`` can repeat it."""
 
 
 def failure_line(robot_id: int, class_path: str, why: str) -> str:
     """The one line a robot logs when its law cannot be loaded or misbehaves."""
-    return f"robot {robot_id}: {FAILURE_MARK}: {class_path}: {why}; the robot holds still"
+    return f"robot {robot_id}: controller {class_path} failed: {why}; the robot holds still"

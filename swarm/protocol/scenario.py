@@ -191,7 +191,7 @@ class Scenario:
     def with_law(self, class_path: str, robot_id: int | None = None) -> Scenario:
         """This scenario with every robot's law (or robot ``robot_id``'s) a ``module:Class``;
         raises ScenarioError naming ``--controller`` for a bad path or id."""
-        where = f"--controller {class_path if robot_id is None else f'{robot_id}={class_path}'}"
+        where = f"--controller {class_path if robot_id is None else f'{robot_id}={class_path}'!r}"
         if not _CLASS_PATH.match(class_path):
             raise ScenarioError(f"{where}: {_not_a_class_path(class_path)}")
         if robot_id is not None and not 1 <= robot_id <= self.n:
