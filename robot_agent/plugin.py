@@ -45,6 +45,8 @@ def decide(law: ControlLaw, sensed: Sensed) -> Decision:
             f"returned a {type(decision).__name__} at step {sensed.observation.step}, "
             "not a swarm.protocol.controller.Decision"
         )
+    if _plain(decision):
+        return decision
     problem = _bad_value(decision)
     if problem:
         raise LawFailure(f"returned {problem} at step {sensed.observation.step}")
@@ -56,6 +58,16 @@ def decide(law: ControlLaw, sensed: Sensed) -> Decision:
         (float(fx), float(fy)),
         float(decision.theta_dot_rad_s),
     )
+
+
+def _plain(decision: Decision) -> bool:
+    """Whether it is already what the wire wants: finite floats, pairs as tuples (the cheap
+    check every step of a well-behaved law takes)."""
+    v, f = decision.v_desired, decision.formation
+    if type(v) is not tuple or type(f) is not tuple or len(v) != 2 or len(f) != 2:
+        return False
+    values = (decision.phi1_dot_rad_s, decision.phi2_dot_rad_s, decision.theta_dot_rad_s, *v, *f)
+    return all(type(x) is float for x in values) and all(map(math.isfinite, values))
 
 
 def _bad_value(decision: Decision) -> str | None:

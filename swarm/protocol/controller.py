@@ -69,7 +69,7 @@ class Setup:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Sensed:
     """What a law is given each step."""
 
@@ -79,7 +79,7 @@ class Sensed:
     """the robot's heading from its encoders, static frame (theta0 + R/(2W) (phi1 - phi2))."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Decision:
     """What a law returns each step: the wheel speeds, and what to record of its reasoning."""
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -120,3 +121,16 @@ def test_a_robot_whose_law_does_not_load_holds_still_from_the_start():
     assert len(lines) == 1 and "cannot import" in lines[0]
     command = controller.step(_obs(0))
     assert command is not None and (command.phi1_dot, command.phi2_dot) == (0.0, 0.0)
+
+
+def test_the_readme_example_law_drives_at_target():
+    readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Write your own controller", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    namespace: dict[str, Any] = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    law = namespace["GoToTarget"](replace(SETUP, params={"speed_mps": 0.5}))
+    ahead = decide(law, Sensed(replace(_obs(), target=(2.0, 0.0)), 0.0))
+    assert ahead.v_desired == (0.5, 0.0) and ahead.phi1_dot_rad_s == ahead.phi2_dot_rad_s
+    hidden = decide(law, Sensed(replace(_obs(), target=None), 0.0))
+    assert hidden.v_desired == (0.0, 0.0) and hidden.phi1_dot_rad_s > 0 > hidden.phi2_dot_rad_s
