@@ -70,15 +70,18 @@ def _typical_command() -> bytes:
 
 
 def _typical_step(scenario: Scenario, step: int, observation: bytes, command: bytes) -> bytes:
-    """The world's frame of one step of ``scenario`` (its n robots standing still, TARGET where
-    the scenario puts it, so that the recorder takes it for the world's): state, n
-    observations, n commands."""
+    """The world's frame of one step of ``scenario`` (its n robots standing still at their
+    starts, TARGET where the scenario puts it, so that the recorder takes it for the
+    world's): state, n observations, n commands."""
     n, t_s = scenario.n, step * scenario.dt_s
     state = WorldState(
         seq=step + 1,
         step=step,
         t_s=t_s,
-        robots=[RobotPose(i, 0.5 * i, 5.0, -1.57, 0.0, 0.0, True) for i in range(1, n + 1)],
+        robots=[
+            RobotPose(i, start.x, start.y, start.theta, 0.0, 0.0, True)
+            for i, start in enumerate(scenario.robots, start=1)
+        ],
         target=(scenario.target.x, scenario.target.y),
         target_velocity=(0.0, 0.0),
         held_commands=0,
