@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from dataclasses import replace
 
 import zenoh
 
@@ -16,7 +17,7 @@ from swarm.bus.session import LivelinessWatch, publisher
 from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.limits import MAX_OBSERVATION_BYTES
-from swarm.protocol.messages import decode_observation
+from swarm.protocol.messages import Command, decode_observation, first_seq
 from swarm.protocol.scenario import load_scenario
 
 
@@ -29,8 +30,10 @@ class RobotAgent:
         config: RobotConfig,
         log: logging.Logger,
         watchdog_s: float = 0.0,
+        incarnation: int = 0,
     ) -> None:
         self.controller = Controller(config)
+        self._seq_base = first_seq(incarnation)
         self.log = log
         self._bad_input = RateLimitedLog(log)
         self._lock = threading.Lock()
@@ -67,7 +70,10 @@ class RobotAgent:
                 return
             self._last_fresh = time.monotonic()
             self._stopped_by_watchdog = False
-            self._cmd.put(command.encode())
+            self._send(command)
+
+    def _send(self, command: Command) -> None:
+        self._cmd.put(replace(command, seq=self._seq_base + command.seq).encode())
 
     def _watchdog(self, timeout_s: float) -> None:
         """With no fresh observation for ``timeout_s``, command zero wheel speed (once)."""
@@ -80,12 +86,14 @@ class RobotAgent:
                     self.log.warning(
                         "no fresh observation for %.2f s: stopping the wheels", quiet_s
                     )
-                    self._cmd.put(self.controller.stop_command().encode())
+                    self._send(self.controller.stop_command())
 
 
 def _body(node: Node[RobotConfig]) -> int:
     args, session = node.args, node.session
-    RobotAgent(session, args.run, args.id, node.prepared, node.log, args.watchdog_s)
+    RobotAgent(
+        session, args.run, args.id, node.prepared, node.log, args.watchdog_s, args.incarnation
+    )
     watch = LivelinessWatch(session, args.run)
     exit_code = await_parts(node, watch, args.await_roles, stopped_exit=0)
     if exit_code is not None:

@@ -10,7 +10,10 @@ A command is rejected, counted by kind and sender, and never applied when
   most one per fresh observation, each for a newer step, plus one watchdog stop, so the jump
   from the mark (seq, step) is at most ``2 * (step - mark step) + 1``.
 Only an accepted command moves the high-water mark, so a forged huge ``seq`` cannot make the
-world drop the robot's real commands as duplicates.
+world drop the robot's real commands as duplicates. A ``seq`` carries the robot's incarnation
+in its high bits (``swarm.protocol.messages.first_seq``): the first command of the next
+incarnation (a restarted process) starts a fresh mark, whether or not the world saw the
+robot's token go; any further incarnation jump is a ``seq_jump``.
 
 Pure: no bus, no threads; ``world/inbox.py`` holds the lock around it.
 """
@@ -23,7 +26,7 @@ from dataclasses import dataclass
 from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.limits import MAX_COMMAND_BYTES, MAX_WHEEL_RIM_SPEED_MPS
-from swarm.protocol.messages import Command, decode_command
+from swarm.protocol.messages import Command, decode_command, first_seq, incarnation_of
 
 REJECTIONS = (
     "bad_key",
@@ -98,8 +101,10 @@ class CommandScreen:
             mark.sent_step = max(mark.sent_step, *steps)
 
     def rejoin(self, robot_id: int, step: int) -> None:
-        """A robot (re)joined at ``step``: it counts its steps and sequence numbers afresh."""
-        self._marks[robot_id] = _Mark(step=step - 1)
+        """A robot (re)joined at ``step``: it counts its steps and sequence numbers afresh
+        (from its incarnation's first seq: a restart's comes with the next incarnation)."""
+        old = self._marks[robot_id]
+        self._marks[robot_id] = _Mark(seq=first_seq(incarnation_of(old.seq)), step=step - 1)
 
     def read(self, key: str, payload: bytes) -> tuple[int, Command] | Rejection:
         """The checks of one command on its own: key, size, decoding, range, step."""
@@ -132,6 +137,8 @@ class CommandScreen:
         """The sequence check; an admitted command moves the robot's high-water mark."""
         mark = self._marks[robot_id]
         sender = f"robot/{robot_id}"
+        if incarnation_of(command.seq) == incarnation_of(mark.seq) + 1:
+            mark = _Mark(mark.sent_step, first_seq(incarnation_of(command.seq)), command.step - 1)
         if command.seq <= mark.seq:
             return self.reject("old_seq", sender, f"seq {command.seq} <= {mark.seq}, already heard")
         most = 2 * max(0, command.step - mark.step) + 1
@@ -142,4 +149,5 @@ class CommandScreen:
                 f"seq {command.seq} jumps {command.seq - mark.seq} past {mark.seq}; at most {most}",
             )
         mark.seq, mark.step = command.seq, command.step
+        self._marks[robot_id] = mark
         return None

@@ -12,10 +12,41 @@ import zenoh
 from swarm.bus.args import WORLD
 from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.session import LivelinessWatch, publisher
+from swarm.errors import MessageError
 from swarm.protocol import keys
+from swarm.protocol.limits import MAX_FAULT_REPORT_BYTES
+from swarm.protocol.messages import decode_fault_report
 from swarm.protocol.scenario import Scenario, load_scenario
 from world.inbox import CommandInbox
-from world.stepping import Happening, WorldRules, pace
+from world.stepping import Happening, Hold, WorldRules, pace
+
+HOLD_POLL_S = 0.005
+"""How often a world held for a process event looks at the supervisor's reports and tokens."""
+
+
+class CarriedOut:
+    """What the supervisor reports it carried out, as (step, process, action), from its
+    reports on ``faults`` (the world's own and anything undecodable are ignored)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._done: set[tuple[int, str, str]] = set()
+
+    def on_report(self, payload: bytes) -> None:
+        if len(payload) > MAX_FAULT_REPORT_BYTES:
+            return
+        try:
+            report = decode_fault_report(payload)
+        except MessageError:
+            return
+        if not report.source.startswith("supervisor"):
+            return
+        with self._lock:
+            self._done.update((report.step, item.key, item.action) for item in report.items)
+
+    def has(self, hold: Hold) -> bool:
+        with self._lock:
+            return (hold.step, hold.event.target, hold.event.action) in self._done
 
 
 class WorldNode:
@@ -29,7 +60,7 @@ class WorldNode:
         realtime: bool = False,
         await_roles: frozenset[str] = frozenset(),
     ) -> None:
-        self.rules = WorldRules(scenario, realtime)
+        self.rules = WorldRules(scenario, realtime, recorder_awaited="recorder" in await_roles)
         self.sim = self.rules.sim
         self.log, self.await_roles = log, await_roles
         self.inbox = CommandInbox(log, scenario, lockstep=not realtime)
@@ -40,6 +71,10 @@ class WorldNode:
         self._obs_pubs = {
             i: publisher(session, keys.robot_obs(run, i), lossy=lossy) for i in self.rules.robots
         }
+        self.carried_out = CarriedOut()
+        self._faults_sub = session.declare_subscriber(
+            keys.faults(run), lambda sample: self.carried_out.on_report(sample.payload.to_bytes())
+        )
         self._cmd_sub = session.declare_subscriber(
             keys.robot_cmd_all(run),
             lambda sample: self.inbox.on_command(str(sample.key_expr), sample.payload.to_bytes()),
@@ -69,6 +104,34 @@ class WorldNode:
         elif not stop.is_set():
             self.log.error("gave up after %.0f s waiting for %s", timeout_s, ", ".join(still))
         return not still
+
+    def _hold_for_events(
+        self, watch: LivelinessWatch, stop: threading.Event, timeout_s: float
+    ) -> bool:
+        """Lockstep: hold before this step for each process event due, until the supervisor has
+        carried it out and the tokens show it, then take the new membership; False if stopped
+        or given up after ``timeout_s`` of wall time on one event."""
+        hold = self.rules.hold_now()
+        while hold is not None:
+            self.report(self.rules.awaiting(hold))
+            deadline = time.monotonic() + timeout_s
+            while not hold.settled(self.carried_out.has(hold), watch.alive()):
+                if stop.is_set():
+                    return False
+                if time.monotonic() > deadline:
+                    self.log.error(
+                        "gave up after %.0f s waiting for the supervisor to %s %s at step %d",
+                        timeout_s,
+                        hold.event.action,
+                        hold.role,
+                        hold.step,
+                    )
+                    return False
+                time.sleep(HOLD_POLL_S)
+            self.rules.carried_out(hold)
+            self._update_live(watch)
+            hold = self.rules.hold_now()
+        return True
 
     def _update_live(self, watch: LivelinessWatch) -> None:
         change = self.rules.update_live(watch.alive())
@@ -113,7 +176,9 @@ class WorldNode:
                 next_tick, sleep_s, missed = pace(next_tick, time.monotonic(), scenario.dt_s)
                 self.rules.missed_periods += missed
                 time.sleep(sleep_s)
-            elif self._await_parts(watch, stop, pause_timeout_s):
+            elif self._hold_for_events(watch, stop, pause_timeout_s) and self._await_parts(
+                watch, stop, pause_timeout_s
+            ):
                 self.step(watch, scenario.command_timeout_s)
             elif not stop.is_set():  # stopped while paused: reported at the loop's top
                 self.report(self.rules.ended_early("gave up"))

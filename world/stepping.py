@@ -10,8 +10,15 @@ apply those now due; stop a robot whose last applied command is older than
 commands heard, for the recorder and live views); integrate. Fault delays are counted in
 steps, every decision comes from the plan's seed, so a run is reproducible bit for bit.
 
+Process events of the plan (kill or restart a robot, kill the recorder) happen at a step
+in lockstep: before step round(at_s / dt) the world announces the event it holds for
+(``awaiting_fault``) and steps on only once the supervisor reports it carried it out and the
+liveliness tokens show it (the killed robot's gone, the restarted one's up); then it takes the
+new membership at that step. So kills and restarts replay bit for bit too.
+
 Real time: the same, on the wall clock at the scenario's step, without waiting: robots act
-on the newest observation and the world applies the newest command.
+on the newest observation and the world applies the newest command; the supervisor carries
+out process events when it sees the world's simulated time reach them.
 
 The edge (``world/node.py``) does the waiting and the sending; :class:`WorldRules` decides.
 """
@@ -22,14 +29,18 @@ from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 
 from swarm.protocol import keys
+from swarm.protocol.faults import ProcessEvent
 from swarm.protocol.messages import (
     Carried,
     Command,
+    Count,
     EventKind,
     FaultItem,
     FaultReport,
     WorldEvent,
     WorldStep,
+    first_seq,
+    incarnation_of,
     wall_ns,
 )
 from swarm.protocol.scenario import Scenario
@@ -57,6 +68,36 @@ class Membership:
     lost: list[int]
     joined: list[int]
     happenings: list[Happening]
+
+
+@dataclass(frozen=True)
+class Hold:
+    """A process event of the plan the world holds for: its index in ``[[events]]``, the
+    event, and the step before which it happens."""
+
+    index: int
+    event: ProcessEvent
+    step: int
+
+    @property
+    def role(self) -> str:
+        """The liveliness role that shows it done (``robot/4``, ``recorder``)."""
+        return self.event.target
+
+    def settled(self, reported: bool, alive_roles: AbstractSet[str]) -> bool:
+        """Done: the supervisor ``reported`` it and the tokens agree (a killed part's gone, a
+        restarted one's up)."""
+        return reported and (self.role in alive_roles) == (self.event.action == "restart")
+
+
+def holds_of(scenario: Scenario, recorder_awaited: bool) -> list[Hold]:
+    """The plan's process events a lockstep world holds for, in the order it takes them."""
+    holds = [
+        Hold(index, event, event.step(scenario.dt_s))
+        for index, event in enumerate(scenario.faults.events)
+        if event.held_for(recorder_awaited)
+    ]
+    return sorted(holds, key=lambda hold: (hold.step, hold.index))
 
 
 @dataclass(frozen=True)
@@ -100,9 +141,13 @@ class WorldRules:
     time; the edge supplies it.
     """
 
-    def __init__(self, scenario: Scenario, realtime: bool) -> None:
+    def __init__(
+        self, scenario: Scenario, realtime: bool, *, recorder_awaited: bool = False
+    ) -> None:
         self.sim = WorldSim(scenario)
         self.realtime = realtime
+        self.holds = [] if realtime else holds_of(scenario, recorder_awaited)
+        """Lockstep: the process events still to hold for, the next first."""
         self.held_commands = 0
         self.duplicates = 0
         self.missed_periods = 0
@@ -237,7 +282,9 @@ class WorldRules:
         for robot_id in joined:
             # A restarted robot counts its steps and sequence numbers afresh.
             self.last_sent_step[robot_id] = -1
-            self.last_applied_seq[robot_id] = 0
+            self.last_applied_seq[robot_id] = first_seq(
+                incarnation_of(self.last_applied_seq[robot_id])
+            )
             self.last_applied_t[robot_id] = self.sim.t_s
             if self.sim.step > 0:
                 happenings.append(
@@ -247,6 +294,28 @@ class WorldRules:
                 )
         self.live = alive
         return Membership(lost, joined, happenings)
+
+    # -- process events: held for in lockstep ---------------------------------------------------
+
+    def hold_now(self) -> Hold | None:
+        """The process event to hold for before this step, if any (the next one, once the
+        edge has called :meth:`carried_out` for this one)."""
+        if self.holds and self.holds[0].step <= self.sim.step:
+            return self.holds[0]
+        return None
+
+    def awaiting(self, hold: Hold) -> Happening:
+        robot_id = int(hold.role.split("/")[1]) if hold.role.startswith("robot/") else 0
+        detail = (
+            f"holding step {self.sim.step} until the supervisor has carried out "
+            f"[[events]][{hold.index}]: {hold.event.action} {hold.role} at {hold.event.at_s} s"
+        )
+        return Happening(
+            EventKind.AWAITING_FAULT, robot_id, detail, extra={Count.PROCESS_EVENT: hold.index}
+        )
+
+    def carried_out(self, hold: Hold) -> None:
+        self.holds.remove(hold)
 
     def send_observations(self, now: float) -> Sends:
         """Pass this step's observations through the fault plan; return those due now."""

@@ -134,6 +134,14 @@ ROBOT = ProcessArgs(
         START_TIMEOUT,
         Flag("--id", type=int, required=True, help="this robot's id, 1..n"),
         Flag(
+            "--incarnation",
+            type=int,
+            default=0,
+            metavar="K",
+            help="how many times this robot's process was started before (the supervisor "
+            "counts its restarts); carried in the high bits of every command's seq",
+        ),
+        Flag(
             "--watchdog-s",
             type=float,
             default=0.0,

@@ -4,8 +4,15 @@ them all: the library behind ``swarm up``.
 Every child runs in its own session (process group) with SWARM_PARENT_PID set, so it gets
 SIGTERM if this supervisor dies, and is killed with its group when the run stops. The
 supervisor's own Zenoh session is the hub the children connect to; it follows
-``world/step`` (newest sample only) for progress and for the fault plan's clock, and
-publishes the process faults it injects on ``faults``.
+``world/step`` (newest sample only) for progress, and publishes the process faults it injects
+on ``faults``.
+
+The fault plan's process events: in lockstep, a robot's kill or restart (and the recorder's
+kill) is carried out when the world asks for it (its ``awaiting_fault`` event, at the event's
+step; the world holds until the report on ``faults`` and the tokens show it done), so they
+replay bit for bit. The rest (real time, the world's own events, a recorder's restart) are
+carried out on the wall clock once ``world/step`` shows their simulated time (or, a recorder
+restart in lockstep, once the world is seen waiting for its recorder).
 """
 
 from __future__ import annotations
@@ -402,6 +409,7 @@ class Supervisor:
                 ROBOT,
                 **common,
                 id=i,
+                incarnation=0,
                 await_roles=["world", *awaited],
                 watchdog_s=watchdog_s,
             )
@@ -432,6 +440,9 @@ class Supervisor:
         self.stepping_s: float | None = None
         self._event_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
         self._sim_moved_at = time.monotonic()
+        self.asked_events: dict[int, int] = {}
+        """Lockstep: the plan's process events the world holds for, by index in [[events]],
+        with the step it holds at (from its ``awaiting_fault`` events)."""
 
     @property
     def session(self) -> zenoh.Session | None:
@@ -475,6 +486,8 @@ class Supervisor:
             event = decode_world_event(sample.payload.to_bytes())
         except MessageError:
             return
+        if event.kind == EventKind.AWAITING_FAULT and Count.PROCESS_EVENT in event.counts:
+            self.asked_events[event.counts[Count.PROCESS_EVENT]] = event.step
         if event.kind == EventKind.FINISHED:
             self.world_finished = Count.STEPS in event.counts
             if Count.STEPPING_US in event.counts:
@@ -502,13 +515,16 @@ class Supervisor:
 
     # -- faults on processes ------------------------------------------------------------------
 
-    def report(self, items: list[FaultItem]) -> None:
+    def report(self, items: list[FaultItem], step: int | None = None) -> None:
+        """Publish what was done: at ``step`` when the world held for it, else at the last
+        step seen."""
         if self._fault_pub is None:
             return
+        t_s = self.sim_t_s if step is None else step * self.spec.scenario.dt_s
         fault = FaultReport(
             seq=len(self._reports) + 1,
-            step=self.sim_step,
-            t_s=self.sim_t_s,
+            step=self.sim_step if step is None else step,
+            t_s=t_s,
             source=self.fault_source,
             items=items,
             wall_ns=wall_ns(),
@@ -516,7 +532,20 @@ class Supervisor:
         self._reports.append(fault)
         self._fault_pub.put(fault.encode())
 
-    def kill(self, child: Child, why: str) -> None:
+    def carry_out(self, event: ProcessEvent, step: int | None) -> None:
+        """One process event of the plan; ``step``: the one the world holds at for it (then
+        it is reported even when there was nothing to do, so the world goes on)."""
+        child = self.child_named(event.target)
+        assert child is not None  # _Events keeps only this host's events
+        why = f"fault plan: {event.action} at t = {event.at_s} s"
+        if event.action == "kill":
+            self.kill(child, why, step)
+        elif not child.running():
+            self.restart(child, why, step)
+        elif step is not None:
+            self.report([FaultItem(_role(child), "restart", detail=f"{why}: running")], step)
+
+    def kill(self, child: Child, why: str, step: int | None = None) -> None:
         child.expected_exit = True
         child.signal_group(signal.SIGKILL)
         if child.process is not None:
@@ -525,7 +554,7 @@ class Supervisor:
             self.cut_on_purpose.add(self.record_parts[-1])
             self._unrecorded_from = len(self._reports)
             self._wait_until_gone("recorder")
-        self.report([FaultItem(_role(child), "kill", detail=why)])
+        self.report([FaultItem(_role(child), "kill", detail=why)], step)
 
     def _wait_until_gone(self, role: str, timeout_s: float = 10.0) -> None:
         """Until the bus has seen a killed process's token go: only then does a token for the
@@ -536,16 +565,18 @@ class Supervisor:
                 return
             time.sleep(0.01)
 
-    def restart(self, child: Child, why: str) -> None:
-        """Start a child again; a recorder continues the run in a new part file."""
+    def restart(self, child: Child, why: str, step: int | None = None) -> None:
+        """Start a child again: a robot as its next incarnation, a recorder continuing the
+        run in a new part file."""
         if child is self.recorder:
             part = part_path(self.spec.record_path, len(self.record_parts) + 1)
             self.record_parts.append(part)
-            at = child.argv.index("--output") + 1
-            child.argv[at] = str(part)
+            child.argv = _with_flag(child.argv, "--output", str(part))
+        elif child in self.robots.values():
+            child.argv = _with_flag(child.argv, "--incarnation", str(child.starts))
         child.start(self._env())
         self.restarts.append(f"{child.name} restarted ({why})")
-        self.report([FaultItem(_role(child), "restart", detail=why)])
+        self.report([FaultItem(_role(child), "restart", detail=why)], step)
         if child is self.recorder:
             self._replay_to_new_recorder()
 
@@ -646,6 +677,14 @@ def _role(child: Child) -> str:
     return child.name.replace(" ", "/")
 
 
+def _with_flag(argv: list[str], flag: str, value: str) -> list[str]:
+    """``argv`` with ``flag``'s value replaced by ``value`` (appended if it has none)."""
+    if flag not in argv:
+        return [*argv, flag, value]
+    at = argv.index(flag) + 1
+    return [*argv[:at], value, *argv[at + 1 :]]
+
+
 def describe_exit(code: int) -> str:
     if code < 0:
         try:
@@ -656,17 +695,27 @@ def describe_exit(code: int) -> str:
 
 
 class _Events:
-    """The plan's process events still to do, in time order."""
+    """The plan's process events still to do, in time order, with their index in the plan."""
 
-    def __init__(self, events: tuple[ProcessEvent, ...]) -> None:
-        self.pending = sorted(events, key=lambda e: e.at_s)
+    def __init__(self, spec: RunSpec) -> None:
+        events = spec.scenario.faults.events
+        self.pending = sorted(enumerate(events), key=lambda item: item[1].at_s)
+        self.lockstep = not spec.realtime
+        self.recorder_awaited = spec.record
 
-    def due(self, supervisor: Supervisor) -> list[ProcessEvent]:
-        out = []
-        for event in list(self.pending):
+    def due(self, supervisor: Supervisor) -> list[tuple[ProcessEvent, int | None]]:
+        """The events to carry out now, each with the step the world holds at for it (None:
+        one on the wall clock)."""
+        out: list[tuple[ProcessEvent, int | None]] = []
+        for index, event in list(self.pending):
             child = supervisor.child_named(event.target)
             if child is None:  # another host's supervisor carries it out
-                self.pending.remove(event)
+                self.pending.remove((index, event))
+                continue
+            if self.lockstep and event.held_for(self.recorder_awaited):
+                if index in supervisor.asked_events:
+                    out.append((event, supervisor.asked_events[index]))
+                    self.pending.remove((index, event))
                 continue
             # Lockstep holds simulated time while the recorder is down, so a recorder restart
             # cannot wait for its at_s: it happens as soon as the world is seen waiting.
@@ -677,8 +726,8 @@ class _Events:
                 and supervisor.sim_held_s() > 0.2
             )
             if supervisor.sim_t_s >= event.at_s or held:
-                out.append(event)
-                self.pending.remove(event)
+                out.append((event, None))
+                self.pending.remove((index, event))
         return out
 
 
@@ -691,7 +740,7 @@ def run_swarm(
     """Run to the end (world exits 0), to a child's unexpected death, or to Ctrl-C/SIGTERM."""
     check_events(spec.scenario)
     supervisor = Supervisor(spec)
-    events = _Events(spec.scenario.faults.events)
+    events = _Events(spec)
     started = time.monotonic()
     failures: list[str] = []
     interrupted = False
@@ -746,13 +795,8 @@ def _look_once(
         on_progress(t)
     if monitor is not None:
         monitor(supervisor)
-    for event in events.due(supervisor):
-        child = supervisor.child_named(event.target)
-        assert child is not None  # due() keeps only this host's events
-        if event.action == "kill":
-            supervisor.kill(child, f"fault plan: kill at t = {event.at_s} s")
-        elif not child.running():
-            supervisor.restart(child, f"fault plan: restart at t = {event.at_s} s")
+    for event, step in events.due(supervisor):
+        supervisor.carry_out(event, step)
     failures = _unexpected_exits(supervisor)
     if failures:
         return failures, None

@@ -101,6 +101,19 @@ class ProcessEvent:
     target: str
     at_s: float
 
+    def step(self, dt_s: float) -> int:
+        """The lockstep step before which it is carried out."""
+        return round(self.at_s / dt_s)
+
+    def held_for(self, recorder_awaited: bool) -> bool:
+        """Whether a lockstep world holds at :meth:`step` until the supervisor has carried it
+        out: a robot's kill or restart, and the recorder's kill when the world awaits the
+        recorder. Not the world's own events, and not a recorder restart: the world already
+        holds while its recorder is down, so simulated time never reaches its ``at_s``."""
+        if self.target.startswith("robot/"):
+            return True
+        return recorder_awaited and self.target == "recorder" and self.action == "kill"
+
 
 @dataclass(frozen=True)
 class FaultPlan:

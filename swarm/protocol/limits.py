@@ -11,6 +11,8 @@ from __future__ import annotations
 # about 1.5 kB when 63 others are in range).
 MAX_COMMAND_BYTES = 4 * 1024
 MAX_OBSERVATION_BYTES = 1024 * 1024
+# A supervisor's report of a process event it carried out is about 200 bytes.
+MAX_FAULT_REPORT_BYTES = 64 * 1024
 
 # Fastest wheel rim a command may ask for, |phi_dot| * wheel radius (m/s). The law has no
 # saturation: fig7's first steps ask for up to 3,091 rad/s, 62 m/s at the rim.

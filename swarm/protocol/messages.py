@@ -165,6 +165,21 @@ class Command(Message):
     )
 
 
+INCARNATION_SEQ_BITS = 32
+"""A robot's ``seq`` carries its incarnation (how many times its process was started before
+this one) above these bits: a restarted robot's first command is newer than any of its
+predecessor's, whether or not the world saw it go."""
+
+
+def first_seq(incarnation: int) -> int:
+    """The seq before a robot incarnation's first command (its commands count on from here)."""
+    return incarnation << INCARNATION_SEQ_BITS
+
+
+def incarnation_of(seq: int) -> int:
+    return seq >> INCARNATION_SEQ_BITS
+
+
 def decode_command(payload: bytes) -> Command:
     return decode_message(Command, payload)
 
@@ -295,6 +310,11 @@ class EventKind(Named):
     ROBOT_JOINED = "robot_joined", "a robot's liveliness token came back; it is waited for again"
     ROBOT_STOPPED = "robot_stopped", "no command applied for command_hold_s; its wheels stopped"
     RESUMED = "resumed", "the simulation, held while an awaited part was down, goes on"
+    AWAITING_FAULT = (
+        "awaiting_fault",
+        "lockstep: the world holds this step until the supervisor has carried out a process "
+        "event of the plan and the run's membership shows it",
+    )
 
 
 EVENT_KINDS = tuple(EventKind)
@@ -331,6 +351,10 @@ class Count(Named):
     SEQ_JUMP_COMMANDS = (
         "seq_jump_commands",
         "commands whose seq jumped further than a real robot's can, so far",
+    )
+    PROCESS_EVENT = (
+        "process_event",
+        "awaiting_fault only: the index of the event awaited in the plan's [[events]], from 0",
     )
     STEPS = "steps", "the scenario's steps; only in the finished event of a completed run"
     STEPPING_US = "stepping_us", "wall time of the stepping, µs; as steps, only when completed"

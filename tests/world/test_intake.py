@@ -8,7 +8,7 @@ import msgpack
 import pytest
 
 from swarm.protocol.limits import MAX_COMMAND_BYTES
-from swarm.protocol.messages import Command
+from swarm.protocol.messages import Command, first_seq
 from world.intake import MAX_SENDERS, OTHER_SENDERS, CommandScreen, Rejection
 
 KEY3 = "swarm/r/robot/3/cmd"
@@ -129,3 +129,15 @@ def test_every_count_the_screen_keeps_is_declared_in_the_protocol():
     from swarm.protocol.messages import Count
 
     assert set(_screen().counts()) <= {str(c) for c in Count}
+
+
+def test_the_next_incarnations_first_command_starts_a_fresh_mark_unseen_by_the_world():
+    screen = _screen(sent_step=500)
+    assert _kind(_take(screen, KEY3, _payload(400, 300))) == "accepted"
+    # restarted before the world saw its token go: no rejoin, yet seq counts afresh
+    assert _kind(_take(screen, KEY3, _payload(first_seq(1) + 1, 301))) == "accepted"
+    assert _kind(_take(screen, KEY3, _payload(401, 302))) == "old_seq"  # the predecessor's
+    assert _kind(_take(screen, KEY3, _payload(first_seq(3) + 1, 303))) == "seq_jump"
+    screen.rejoin(3, 450)  # seen to go and come back: the incarnation is kept
+    screen.sent({3: {450}})
+    assert _kind(_take(screen, KEY3, _payload(first_seq(2) + 1, 450))) == "accepted"

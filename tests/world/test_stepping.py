@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from swarm.protocol.faults import FaultPlan, plan_from_dict
-from swarm.protocol.messages import Command, decode_observation, decode_world_state
+from swarm.protocol.messages import Command, decode_observation, decode_world_state, first_seq
 from swarm.protocol.scenario import BUILTIN, Scenario
 from world.stepping import WorldRules, pace
 
@@ -166,3 +166,62 @@ def test_the_finished_event_names_who_sent_what_was_rejected():
 )
 def test_pace(tick, now, expected):
     assert pace(tick, now, 0.01) == expected
+
+
+KILL_AND_RESTART = {
+    "events": [
+        {"action": "restart", "target": "robot/4", "at_s": 0.01},
+        {"action": "kill", "target": "robot/4", "at_s": 0.01},
+        {"action": "kill", "target": "robot/2", "at_s": 0.005},
+        {"action": "kill", "target": "world", "at_s": 0.0},
+        {"action": "kill", "target": "recorder", "at_s": 0.0},
+        {"action": "restart", "target": "recorder", "at_s": 0.02},
+    ]
+}
+
+
+def test_lockstep_holds_for_a_robots_events_in_step_then_plan_order():
+    rules = WorldRules(_scenario(plan_from_dict(KILL_AND_RESTART, "t")), realtime=False)
+    # the world's own events and the recorder's (not awaited here) are not held for
+    assert [(h.index, h.step) for h in rules.holds] == [(2, 1), (0, 2), (1, 2)]
+    assert rules.hold_now() is None  # step 0
+    rules.sim.integrate()
+    hold = rules.hold_now()
+    assert hold is not None and hold.index == 2
+    happening = rules.awaiting(hold)
+    assert (happening.kind, happening.robot) == ("awaiting_fault", 2)
+    assert happening.extra == {"process_event": 2}
+    rules.carried_out(hold)
+    assert rules.hold_now() is None
+    rules.sim.integrate()
+    assert [h.index for h in (rules.hold_now(),) if h] == [0]
+
+
+def test_a_hold_is_settled_once_reported_and_the_tokens_show_it():
+    rules = WorldRules(_scenario(plan_from_dict(KILL_AND_RESTART, "t")), realtime=False)
+    kill, restart = rules.holds[0], rules.holds[1]
+    assert (kill.event.action, restart.event.action) == ("kill", "restart")
+    assert not kill.settled(False, ALL - {"robot/2"})  # gone on its own: not yet reported
+    assert not kill.settled(True, ALL)  # reported, but its token not yet seen gone
+    assert kill.settled(True, ALL - {"robot/2"})
+    assert not restart.settled(True, ALL - {"robot/4"})  # its successor's token not up yet
+    assert restart.settled(True, ALL)
+
+
+def test_the_recorders_kill_is_held_for_when_awaited_and_nothing_in_real_time():
+    plan = plan_from_dict(KILL_AND_RESTART, "t")
+    awaited = WorldRules(_scenario(plan), realtime=False, recorder_awaited=True)
+    assert [h.index for h in awaited.holds] == [4, 2, 0, 1]
+    assert WorldRules(_scenario(plan), realtime=True, recorder_awaited=True).holds == []
+
+
+def test_a_restarted_robots_next_incarnation_is_never_a_duplicate():
+    rules = _rules()
+    rules.apply_commands(0.0, [(3, _command(2000, 0))])
+    rules.sim.integrate()
+    # killed and restarted between two looks at the tokens: never seen to go
+    rules.apply_commands(1.0, [(3, _command(first_seq(1) + 1, 1, phi=2.0))])
+    assert rules.duplicates == 0 and rules.sim.wheels[2].tolist() == [2.0, -2.0]
+    rules.update_live(ALL - {"robot/3"})
+    rules.update_live(ALL)
+    assert rules.last_applied_seq[3] == first_seq(1)  # a rejoin keeps the incarnation
