@@ -109,8 +109,9 @@ class WorldNode:
         self, watch: LivelinessWatch, stop: threading.Event, timeout_s: float
     ) -> bool:
         """Lockstep: hold before this step for each process event due, until the supervisor has
-        carried it out and the tokens show it, then take the new membership; False if stopped
-        or given up after ``timeout_s`` of wall time on one event."""
+        carried it out and the tokens show it (the step then takes the new membership once, so
+        a kill and a restart within one step leave the body moving); False if stopped or given
+        up after ``timeout_s`` of wall time on one event."""
         hold = self.rules.hold_now()
         while hold is not None:
             self.report(self.rules.awaiting(hold))
@@ -129,7 +130,6 @@ class WorldNode:
                     return False
                 time.sleep(HOLD_POLL_S)
             self.rules.carried_out(hold)
-            self._update_live(watch)
             hold = self.rules.hold_now()
         return True
 

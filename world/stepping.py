@@ -148,6 +148,7 @@ class WorldRules:
         self.realtime = realtime
         self.holds = [] if realtime else holds_of(scenario, recorder_awaited)
         """Lockstep: the process events still to hold for, the next first."""
+        self._carried: list[Hold] = []
         self.held_commands = 0
         self.duplicates = 0
         self.missed_periods = 0
@@ -266,7 +267,9 @@ class WorldRules:
 
     def update_live(self, alive_roles: set[str]) -> Membership:
         """Follow the liveliness tokens: a robot gone is stopped and no longer waited for, one
-        back is waited for again."""
+        back is waited for again, and so is one the plan restarted within this step (killed
+        and back between two looks: its body never stopped, its new incarnation counts
+        afresh)."""
         alive = {i for i in self.obs_faults if keys.alive_robot(i) in alive_roles}
         lost = sorted(self.live - alive)
         happenings = []
@@ -279,21 +282,37 @@ class WorldRules:
                 )
             )
         joined = sorted(alive - self.live)
-        for robot_id in joined:
-            # A restarted robot counts its steps and sequence numbers afresh.
-            self.last_sent_step[robot_id] = -1
-            self.last_applied_seq[robot_id] = first_seq(
-                incarnation_of(self.last_applied_seq[robot_id])
-            )
-            self.last_applied_t[robot_id] = self.sim.t_s
+        back = "liveliness token back; waited for again"
+        in_place = sorted(self._restarted_in_place(alive) - set(joined))
+        for robot_id, detail in [(i, back) for i in joined] + [
+            (i, "restarted within this step; waited for afresh, its body never stopped")
+            for i in in_place
+        ]:
+            self._count_afresh(robot_id)
             if self.sim.step > 0:
-                happenings.append(
-                    Happening(
-                        EventKind.ROBOT_JOINED, robot_id, "liveliness token back; waited for again"
-                    )
-                )
+                happenings.append(Happening(EventKind.ROBOT_JOINED, robot_id, detail))
         self.live = alive
-        return Membership(lost, joined, happenings)
+        return Membership(lost, sorted(joined + in_place), happenings)
+
+    def _count_afresh(self, robot_id: int) -> None:
+        """A restarted robot counts its steps and sequence numbers afresh."""
+        self.last_sent_step[robot_id] = -1
+        self.last_applied_seq[robot_id] = first_seq(incarnation_of(self.last_applied_seq[robot_id]))
+        self.last_applied_t[robot_id] = self.sim.t_s
+
+    def _restarted_in_place(self, alive: set[int]) -> set[int]:
+        """The robots the plan killed and then restarted since the last look, live then and
+        now (a restart of a robot running all along is none: its seq goes on)."""
+        carried, self._carried = self._carried, []
+        killed: set[int] = set()
+        restarted: set[int] = set()
+        for hold in carried:
+            robot_id = int(hold.role.split("/")[1])
+            if hold.event.action == "kill":
+                killed.add(robot_id)
+            elif robot_id in killed:
+                restarted.add(robot_id)
+        return {i for i in restarted if i in self.live and i in alive}
 
     # -- process events: held for in lockstep ---------------------------------------------------
 
@@ -315,7 +334,11 @@ class WorldRules:
         )
 
     def carried_out(self, hold: Hold) -> None:
+        """The edge saw ``hold`` settled; the membership is taken once the step's holds are
+        all done (:meth:`update_live`)."""
         self.holds.remove(hold)
+        if hold.role.startswith("robot/"):
+            self._carried.append(hold)
 
     def send_observations(self, now: float) -> Sends:
         """Pass this step's observations through the fault plan; return those due now."""

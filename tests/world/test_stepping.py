@@ -225,3 +225,39 @@ def test_a_restarted_robots_next_incarnation_is_never_a_duplicate():
     rules.update_live(ALL - {"robot/3"})
     rules.update_live(ALL)
     assert rules.last_applied_seq[3] == first_seq(1)  # a rejoin keeps the incarnation
+
+
+def _carry_out_holds(rules: WorldRules) -> None:
+    while (hold := rules.hold_now()) is not None:
+        rules.carried_out(hold)
+
+
+def test_a_robot_killed_and_restarted_within_a_step_keeps_moving_and_counts_afresh():
+    plan = plan_from_dict(
+        {
+            "events": [
+                {"action": "kill", "target": "robot/4", "at_s": 0.005},
+                {"action": "restart", "target": "robot/4", "at_s": 0.005},
+            ]
+        },
+        "t",
+    )
+    rules = _rules(plan)
+    rules.apply_commands(0.0, [(4, _command(2000, 0))])
+    rules.sim.integrate()
+    _carry_out_holds(rules)
+    change = rules.update_live(ALL)  # the tokens seen gone and back while held
+    assert (change.lost, change.joined) == ([], [4])
+    assert [(h.kind, h.robot) for h in change.happenings] == [("robot_joined", 4)]
+    assert rules.sim.wheels[3].tolist() == [1.0, -1.0] and 4 not in rules.stopped
+    assert rules.last_sent_step[4] == -1
+    assert rules.update_live(ALL).joined == []  # taken once
+
+
+def test_a_restart_of_a_robot_running_all_along_changes_nothing():
+    plan = plan_from_dict(
+        {"events": [{"action": "restart", "target": "robot/4", "at_s": 0.0}]}, "t"
+    )
+    rules = _rules(plan)
+    _carry_out_holds(rules)
+    assert rules.update_live(ALL).joined == []
