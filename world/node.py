@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 
 import zenoh
 
@@ -47,6 +48,23 @@ class CarriedOut:
     def has(self, hold: Hold) -> bool:
         with self._lock:
             return (hold.step, hold.event.target, hold.event.action) in self._done
+
+
+def wait_until_settled(
+    hold: Hold,
+    carried_out: CarriedOut,
+    alive: Callable[[], set[str]],
+    stop: threading.Event,
+    timeout_s: float,
+) -> bool:
+    """Whether ``hold`` settled (reported and shown by the tokens ``alive`` returns) before
+    the stop signal or ``timeout_s`` of wall time."""
+    deadline = time.monotonic() + timeout_s
+    while not hold.settled(carried_out.has(hold), alive()):
+        if stop.is_set() or time.monotonic() > deadline:
+            return False
+        time.sleep(HOLD_POLL_S)
+    return True
 
 
 class WorldNode:
@@ -115,11 +133,9 @@ class WorldNode:
         hold = self.rules.hold_now()
         while hold is not None:
             self.report(self.rules.awaiting(hold))
-            deadline = time.monotonic() + timeout_s
-            while not hold.settled(self.carried_out.has(hold), watch.alive()):
-                if stop.is_set():
-                    return False
-                if time.monotonic() > deadline:
+            settled = wait_until_settled(hold, self.carried_out, watch.alive, stop, timeout_s)
+            if not settled:
+                if not stop.is_set():
                     self.log.error(
                         "gave up after %.0f s waiting for the supervisor to %s %s at step %d",
                         timeout_s,
@@ -127,8 +143,7 @@ class WorldNode:
                         hold.role,
                         hold.step,
                     )
-                    return False
-                time.sleep(HOLD_POLL_S)
+                return False
             self.rules.carried_out(hold)
             hold = self.rules.hold_now()
         return True

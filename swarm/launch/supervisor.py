@@ -54,6 +54,7 @@ from swarm.protocol.messages import (
     EventKind,
     FaultItem,
     FaultReport,
+    WorldEvent,
     decode_world_event,
     decode_world_step,
     wall_ns,
@@ -486,12 +487,20 @@ class Supervisor:
             event = decode_world_event(sample.payload.to_bytes())
         except MessageError:
             return
-        if event.kind == EventKind.AWAITING_FAULT and Count.PROCESS_EVENT in event.counts:
-            self.asked_events[event.counts[Count.PROCESS_EVENT]] = event.step
+        if event.kind == EventKind.AWAITING_FAULT:
+            self._note_asked(event)
         if event.kind == EventKind.FINISHED:
             self.world_finished = Count.STEPS in event.counts
             if Count.STEPPING_US in event.counts:
                 self.stepping_s = event.counts[Count.STEPPING_US] / 1e6
+
+    def _note_asked(self, event: WorldEvent) -> None:
+        """The world holds for one of the plan's process events: noted if it names one, at the
+        step that event is due."""
+        index = event.counts.get(Count.PROCESS_EVENT, -1)
+        events = self.spec.scenario.faults.events
+        if 0 <= index < len(events) and events[index].step(self.spec.scenario.dt_s) == event.step:
+            self.asked_events[index] = event.step
 
     def poll_sim_time(self) -> float | None:
         """The newest simulated time seen on ``world/step``, or None if nothing new."""
