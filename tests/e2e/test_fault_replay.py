@@ -199,3 +199,23 @@ def _kill_group(process: subprocess.Popen[str]) -> None:
     if process.poll() is None:
         os.killpg(process.pid, signal.SIGKILL)
         process.wait()
+
+
+def test_in_real_time_a_robot_restarted_at_once_is_never_taken_for_its_predecessor(
+    tmp_path: Path, run_id: str
+) -> None:
+    """On the wall clock nothing waits: the world may never see robot 4's token go, yet its
+    new incarnation's commands are applied, none dropped as a duplicate or an old seq."""
+    plan = _plan(tmp_path, 3.0, 3.0)
+    code, output, record = swarm_up(
+        tmp_path, run_id, "--realtime", "--faults", str(plan), "--duration", "8"
+    )
+    assert code == 0, output
+    log = read_run(record)
+    first = min(t.step for t in log.telemetry[4] if t.seq >= first_seq(1))
+    counts = log.events[-1].counts
+    assert counts["duplicate_commands"] == counts["old_seq_commands"] == 0, log.events[-1].detail
+    # from its first command on, applied as often as a robot never restarted
+    k = int(np.searchsorted(log.steps, first))
+    changes = np.any(np.diff(log.wheels[:, k:], axis=1) != 0.0, axis=2).sum(axis=1)
+    assert changes[3] > 0.8 * changes[1], changes
