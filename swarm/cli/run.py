@@ -26,7 +26,15 @@ def up(
     scenario: Annotated[
         str | None, typer.Option("--scenario", "-s", help="Built-in name or TOML file [fig7].")
     ] = None,
-    record: Annotated[Path | None, typer.Option(help="Where to write the MCAP log.")] = None,
+    record: Annotated[
+        Path | None,
+        typer.Option(
+            metavar="FILE.mcap", help="Where to write the MCAP log (an existing file: --force)."
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Let --record overwrite an existing file.")
+    ] = False,
     duration: Annotated[float | None, typer.Option(help="Simulated seconds.")] = None,
     seed: Annotated[
         int | None,
@@ -165,6 +173,7 @@ def up(
     )
 
     try:
+        check_record_path(record, force)
         placement: Placement | None = None
         record_log = True
         if inventory is not None:
@@ -225,6 +234,9 @@ def up(
     monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
     try:
         result = run_swarm(spec, monitor=monitor)
+    except KeyboardInterrupt:  # before run_swarm took over Ctrl-C: no process was started
+        err.print(f"interrupted before the run started: nothing recorded to {spec.record_path}")
+        raise typer.Exit(130) from None
     finally:
         stop_views()
     _report(result)
@@ -284,6 +296,30 @@ def _print_banner(spec: RunSpec, chosen: Scenario, realtime: bool) -> None:
     console.print(f"bus {shown}", highlight=False)
 
 
+def check_record_path(record: Path | None, force: bool) -> None:
+    """``--record`` never overwrites a file silently (a directory is refused by make_spec)."""
+    from swarm.errors import LaunchError
+
+    if record is not None and record.is_file() and not force:
+        raise LaunchError(f"--record {record}: the file exists; --force overwrites it")
+
+
+def recording_lines(record_paths: list[Path], interrupted: bool) -> list[str]:
+    """What was and was not recorded, said as it is on disk: a recorder stopped before it
+    opened its file leaves none, and a run is not called recorded to a file that is not there."""
+    written = [path for path in record_paths if path.is_file()]
+    missing = [path for path in record_paths if not path.is_file()]
+    lines = [f"recorded to {', '.join(map(str, written))}"] if written else []
+    if missing:
+        lines.append(
+            f"nothing recorded to {', '.join(map(str, missing))}: the recorder had not "
+            "opened it yet"
+        )
+    if interrupted:
+        lines.append("interrupted: children stopped" + (", log finished" if written else ""))
+    return lines
+
+
 def _report(result: RunResult) -> None:
     """The run's outcome on the terminal, and the exit code that says it."""
     for line in result.restarts:
@@ -297,10 +333,12 @@ def _report(result: RunResult) -> None:
         f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
         f"({factor:.2f}x real time)"
     )
-    if result.record_paths:
-        console.print(f"recorded to {', '.join(map(str, result.record_paths))}")
+    lines = recording_lines(result.record_paths, result.interrupted)
+    for line in lines:
+        (err if line.startswith(("interrupted", "nothing")) else console).print(
+            line, highlight=False, soft_wrap=True
+        )
     if result.interrupted:
-        err.print("interrupted: children stopped, log finished")
         raise typer.Exit(130)
     if not result.completed:
         raise typer.Exit(1)
@@ -375,8 +413,12 @@ def router_cmd(
         list[str], typer.Option(help="Endpoint to listen on, e.g. tcp/0.0.0.0:7447.")
     ] = [],  # noqa: B006
     connect: Annotated[list[str], typer.Option(help="Other routers to link to.")] = [],  # noqa: B006
-    zenoh_config: Annotated[
-        Path | None, typer.Option(help="Zenoh config file (auth, access control; see deploy/).")
+    router_config: Annotated[
+        Path | None,
+        typer.Option(
+            metavar="FILE.json5",
+            help="Zenoh config of the router (auth, access control; see deploy/).",
+        ),
     ] = None,
     run: Annotated[
         str | None, typer.Option(help="A label for process listings: it serves any run.")
@@ -386,11 +428,12 @@ def router_cmd(
 
     Without --listen: the config file's endpoints, or tcp/127.0.0.1:7447."""
     from swarm.bus.process import setup_logging, stop_event
-    from swarm.bus.router import router_config, serve
+    from swarm.bus.router import router_config as zenoh_router_config
+    from swarm.bus.router import serve
     from swarm.errors import SwarmError
 
-    config = router_config(
-        tuple(listen), tuple(connect), str(zenoh_config) if zenoh_config else None
+    config = zenoh_router_config(
+        tuple(listen), tuple(connect), str(router_config) if router_config else None
     )
     try:
         serve(config, stop_event(), setup_logging("router"))

@@ -19,7 +19,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
@@ -100,7 +100,7 @@ class Child:
     def start(self, env: dict[str, str]) -> None:
         self.starts += 1
         self.expected_exit = False
-        with self.log_path.open("ab") as log:
+        with _stop_signals_held(), self.log_path.open("ab") as log:
             self.process = subprocess.Popen(
                 self.argv,
                 stdin=subprocess.DEVNULL,
@@ -132,6 +132,25 @@ class Child:
         except OSError:
             return ""
         return "\n".join(text[-lines:])
+
+
+@contextlib.contextmanager
+def _stop_signals_held() -> Iterator[None]:
+    """Ctrl-C or SIGTERM while a child is being spawned waits until it is: a Popen cut short
+    by KeyboardInterrupt leaves a process that no one knows of, and so no one stops."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    held = (signal.SIGINT, signal.SIGTERM)
+    previous = {signum: signal.signal(signum, lambda n, _: caught.append(n)) for signum in held}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    if caught:
+        signal.raise_signal(caught[0])  # now to the handler it was meant for
 
 
 def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
@@ -605,10 +624,11 @@ class Supervisor:
                 out.append(c)
         return out
 
-    def stop(self) -> list[str]:
+    def stop(self, interrupted: bool = False) -> list[str]:
         """SIGTERM every child (world and robots before the recorder so it records to the
         end), wait, then SIGKILL any group still there. Returns what that lost: a line for
-        each child killed at the deadline and each recording left unfinished."""
+        each child killed at the deadline and each recording left unfinished (or, unless
+        ``interrupted`` before it could be, never written)."""
         started = [c for c in self.children if c.process is not None]
         last = [c for c in started if c in (self.recorder, self.router)]
         first = [c for c in started if c not in last]
@@ -617,13 +637,15 @@ class Supervisor:
             f"{c.name} (pid {c.pid}) did not stop within {STOP_GRACE_S:g} s of SIGTERM: killed"
             for c in killed
         ]
-        return lines + self.unfinished_recordings()
+        return lines + self.unfinished_recordings(missing_ok=interrupted)
 
-    def unfinished_recordings(self) -> list[str]:
+    def unfinished_recordings(self, missing_ok: bool = False) -> list[str]:
         """A line for each record part that lacks its footer, unless the plan cut it."""
         out = []
         for part in self.record_parts:
             if part in self.cut_on_purpose or has_footer(part):
+                continue
+            if missing_ok and not part.exists():
                 continue
             if part.exists():
                 why = "unfinished (no footer): what came after its last flush is lost"
@@ -717,7 +739,7 @@ def run_swarm(
     finally:
         restore()
         wall_s = time.monotonic() - started
-        lost_at_stop = supervisor.stop()
+        lost_at_stop = supervisor.stop(interrupted)
         supervisor.close()
     failures = _with_log_tails(supervisor, failures + lost_at_stop)
     return RunResult(

@@ -1,0 +1,51 @@
+"""Rough edges of the CLI: what a run says it recorded, --record onto a file, help texts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from swarm.cli import app
+from swarm.cli.run import recording_lines
+
+RUNNER = CliRunner()
+
+
+def test_record_onto_an_existing_file_is_refused_without_force(tmp_path: Path) -> None:
+    kept = tmp_path / "kept.mcap"
+    kept.write_bytes(b"an earlier run")
+    runs = tmp_path / "runs"
+    result = RUNNER.invoke(app, ["up", "--record", str(kept), "--runs-dir", str(runs), "-q"])
+    assert result.exit_code == 2
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: --record ")
+    assert str(kept) in lines[0] and "--force" in lines[0]
+    assert kept.read_bytes() == b"an earlier run" and not runs.exists()
+
+
+def test_force_lets_record_onto_an_existing_file(tmp_path: Path) -> None:
+    kept = tmp_path / "kept.mcap"
+    kept.write_bytes(b"an earlier run")
+    args = ["up", "--record", str(kept), "--force", "--restart", "sometimes", "-q"]
+    result = RUNNER.invoke(app, [*args, "--runs-dir", str(tmp_path / "runs")])
+    assert result.exit_code == 2 and "--restart" in result.output  # past the --record check
+    assert "--record" not in result.output
+
+
+def test_a_run_stopped_before_the_recorder_opened_its_file_says_so(tmp_path: Path) -> None:
+    never = tmp_path / "cc.mcap"
+    lines = recording_lines([never], interrupted=True)
+    assert not any(line.startswith("recorded to") for line in lines)
+    assert not any("log finished" in line for line in lines)
+    assert any(line.startswith("nothing recorded to") and str(never) in line for line in lines)
+
+
+def test_a_run_stopped_after_it_recorded_names_its_file(tmp_path: Path) -> None:
+    written = tmp_path / "cc.mcap"
+    written.write_bytes(b"\x89MCAP0\r\n")
+    assert recording_lines([written], interrupted=True) == [
+        f"recorded to {written}",
+        "interrupted: children stopped, log finished",
+    ]
+    assert recording_lines([], interrupted=True) == ["interrupted: children stopped"]
