@@ -1,44 +1,72 @@
-"""``swarm bench``'s result for people: the lockstep table and the one-line figures."""
+"""``swarm bench``'s result for people: two tables and the one-line figures, in 80 columns."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from rich import box
 from rich.console import RenderableType
 from rich.table import Table
+
+_CPU_PARTS = ("world", "robots", "recorder", "router")
+
+
+def _narrow_table(title: str, *columns: str) -> Table:
+    """A borderless table whose columns never wrap: numbers right-aligned, text left."""
+    table = Table(
+        title=title,
+        title_justify="left",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        pad_edge=False,
+        collapse_padding=True,
+    )
+    for k, column in enumerate(columns):
+        table.add_column(column, no_wrap=True, justify="left" if k in (1, 2) else "right")
+    return table
+
+
+def _setting(row: dict[str, Any]) -> tuple[str, str, str]:
+    return str(row["n"]), row["topology"], "on" if row["recorder"] else "off"
+
+
+def latency_text(percentiles: dict[str, float] | None) -> str:
+    """``p50 0.41 ms, p99 1.2 ms`` (``-`` when nothing was measured), not a Python dict."""
+    if not percentiles:
+        return "-"
+    return ", ".join(f"{name} {value:g} ms" for name, value in percentiles.items())
 
 
 def bench_report(result: dict[str, Any]) -> list[RenderableType]:
     """What ``swarm bench`` prints, in order."""
     rtt = result["round_trip_ms"]
-    lines: list[RenderableType] = []
-    lines.append(
+    lines: list[RenderableType] = [
         f"{result['cpu_count']} CPUs; zenoh round trip p50 {rtt['p50']} ms, "
         f"p99 {rtt['p99']} ms ({rtt['payload_bytes']} B)"
-    )
-    table = Table(
-        "n", "topology", "recorder", "steps/s", "ms/step", "x round trip", "ms/step/robot",
-        "robot RSS (MB)", "not recorded", "CPU ms/step: world, robots, recorder, router",
+    ]
+    rows = [*result["lockstep"], *result["other_topology"]]
+    speed = _narrow_table(
+        "lockstep",
+        "n", "topology", "recorder", "steps/s", "ms/step", "x RTT", "ms/robot", "RSS MB", "lost",
     )  # fmt: skip
-    for row in [*result["lockstep"], *result["other_topology"]]:
-        cpu = row["cpu_ms_per_step"] or {}
-        table.add_row(
-            str(row["n"]),
-            row["topology"],
-            "on" if row["recorder"] else "off",
+    cpu = _narrow_table("CPU ms per step", "n", "topology", "recorder", *_CPU_PARTS)
+    for row in rows:
+        speed.add_row(
+            *_setting(row),
             f"{row['steps_per_s']:.0f}",
             f"{row['ms_per_step']:.3f}",
             f"{row['ms_per_step_over_round_trip']:.1f}",
             f"{row['ms_per_step_per_robot']:.4f}",
             str(row["robot_rss_mb_max"]),
             "-" if row["recorder_lost"] is None else str(row["recorder_lost"]),
-            ", ".join(f"{cpu.get(k, 0):.2f}" for k in ("world", "robots", "recorder", "router")),
         )
-    lines.append(table)
+        per_part = row["cpu_ms_per_step"] or {}
+        cpu.add_row(*_setting(row), *(f"{per_part.get(k, 0):.2f}" for k in _CPU_PARTS))
+    lines += [speed, cpu]
     rt = result["realtime"]
     lines.append(
         f"real time n={rt['n']} at {rt['rate_hz']} Hz: obs->cmd latency "
-        f"{rt['obs_to_cmd_latency_ms']} ms, missed {rt['missed_periods']} of "
+        f"{latency_text(rt['obs_to_cmd_latency_ms'])}; missed {rt['missed_periods']} of "
         f"{rt['periods']} periods ({rt['missed_share']:.3%})"
     )
     rec = result["recorder"]
