@@ -18,9 +18,10 @@ import typer
 
 from swarm import __version__
 from swarm.cli import deploy, experiments, live, logs, play, run, scenarios, topic
-from swarm.cli.common import console
+from swarm.cli.common import stdout
 
 app = typer.Typer(
+    rich_markup_mode=None,
     help="Distributed cooperative hunting (Yamaguchi 2003) over Eclipse Zenoh.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -34,7 +35,7 @@ app.add_typer(topic.topic_app, name="topic")
 
 def _version(value: bool) -> None:
     if value:
-        console.print(f"swarm {__version__}")
+        stdout().print(f"swarm {__version__}")
         raise typer.Exit()
 
 

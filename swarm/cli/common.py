@@ -1,26 +1,63 @@
 """What every command shares: the consoles, one-line errors, and joining a running bus.
 
-Heavy modules (zenoh, numpy, the launcher) are imported inside the commands that need them, so
-that ``swarm --help`` stays quick."""
+Heavy modules (zenoh, numpy, the launcher, even rich) are imported inside the commands that
+need them, so that ``swarm --help`` stays quick."""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
+from typer.core import TyperArgument, TyperCommand
 
 if TYPE_CHECKING:
     import zenoh
+    from rich.console import Console
 
-console = Console()
-err = Console(stderr=True)
+
+@functools.cache
+def _console(on_stderr: bool) -> Console:
+    from rich.console import Console
+
+    return Console(stderr=on_stderr)
+
+
+def stdout() -> Console:
+    """The console on stdout (made on first use: rich costs ``swarm --help`` time)."""
+    return _console(on_stderr=False)
+
+
+def stderr() -> Console:
+    """The console on stderr: errors, notes and progress."""
+    return _console(on_stderr=True)
+
+
+class Command(TyperCommand):
+    """typer's command, its arguments shown as people write them: ``RUN.mcap...`` in the usage
+    line, not typer's ``{paths}...``, and no ``<path>`` type after a metavar that says more."""
+
+    def format_help(self, ctx: Any, formatter: Any) -> None:  # typer's own click types
+        super().format_help(ctx, formatter)
+        for param in self.get_params(ctx):
+            if isinstance(param, TyperArgument) and param.metavar:
+                formatter.buffer[:] = [
+                    _plain_argument(text, param.metavar, param.display_type(ctx))
+                    for text in formatter.buffer
+                ]
+
+
+def _plain_argument(text: str, metavar: str, type_shown: str) -> str:
+    """``text`` with ``{METAVAR}`` as ``METAVAR``, and ``METAVAR <type>`` as ``METAVAR`` padded
+    to the same width (the help beside it keeps its column)."""
+    named = f"{metavar} {type_shown}"
+    return text.replace(f"{{{metavar}}}", metavar).replace(named, metavar.ljust(len(named)))
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:
     """Print ``error: message`` on stderr; raise the returned Exit to end with ``code``."""
-    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    stderr().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 
@@ -35,18 +72,22 @@ def floats(text: str, what: str) -> list[float]:
 Connect = Annotated[
     list[str],
     typer.Option(
+        metavar="ENDPOINT",
         help="Endpoint of the bus, e.g. tcp/127.0.0.1:7447 (default: the run's, from "
-        "RUNS_DIR/<run>/bus.json, or RUNS_DIR/latest)."
+        "RUNS_DIR/RUN/bus.json, or RUNS_DIR/latest).",
     ),
 ]
 RunsDir = Annotated[
-    Path, typer.Option(help="Where swarm up writes run folders (to find a run's bus).")
+    Path,
+    typer.Option(metavar="DIR", help="Where swarm up writes run folders (to find a run's bus)."),
 ]
 ViewerCredentials = Annotated[
-    Path | None, typer.Option("--credentials", help="user:password file: sign in as viewer.")
+    Path | None,
+    typer.Option("--credentials", metavar="FILE", help="user:password file: sign in as viewer."),
 ]
 ViewerTls = Annotated[
-    Path | None, typer.Option("--tls", help="Folder with ca.pem and viewer.pem/.key.")
+    Path | None,
+    typer.Option("--tls", metavar="DIR", help="Folder with ca.pem and viewer.pem/.key."),
 ]
 
 

@@ -7,10 +7,12 @@ from typing import Annotated
 
 import typer
 
-from swarm.cli.common import console, fail
+from swarm.cli.common import Command, fail, stdout
 
 deploy_app = typer.Typer(
+    rich_markup_mode=None,
     help="Security profiles for a swarm split over hosts: router config and secrets.",
+    short_help="Router config and secrets for a swarm split over hosts.",
     no_args_is_help=True,
 )
 
@@ -19,21 +21,23 @@ _N_HELP = "Robots the access control allows (robot1..robotN)."
 
 def _print_profile(written: list[Path], how: str) -> None:
     for path in written:
-        console.print(f"wrote {path}", highlight=False)
-    console.print(how, highlight=False, soft_wrap=True)
+        stdout().print(f"wrote {path}", highlight=False)
+    stdout().print(how, highlight=False, soft_wrap=True)
 
 
 _INSTALLED_HELP = "Where the folder will live on the router host [--out]."
 _RUN_HELP = "The one run the access control admits (every host's swarm up --run-id)."
 
 
-@deploy_app.command("usrpwd")
+@deploy_app.command("usrpwd", cls=Command, short_help="User-password sign-in and access control.")
 def deploy_usrpwd(
-    out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write.")],
-    run: Annotated[str, typer.Option("--run", help=_RUN_HELP)],
-    n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
-    listen: Annotated[list[str], typer.Option(help="Router endpoints [tcp/0.0.0.0:7447].")] = [],  # noqa: B006
-    installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="DIR", help="Folder to write.")],
+    run: Annotated[str, typer.Option("--run", metavar="ID", help=_RUN_HELP)],
+    n: Annotated[int, typer.Option("-n", metavar="N", help=_N_HELP, min=1)] = 8,
+    listen: Annotated[
+        list[str], typer.Option(metavar="ENDPOINT", help="Router endpoints [tcp/0.0.0.0:7447].")
+    ] = [],  # noqa: B006
+    installed_at: Annotated[Path | None, typer.Option(metavar="DIR", help=_INSTALLED_HELP)] = None,
 ) -> None:
     """User-password sign-in (one random password per process identity) and access control."""
     from swarm.errors import SwarmError
@@ -50,17 +54,21 @@ def deploy_usrpwd(
     )
 
 
-@deploy_app.command("mtls")
+@deploy_app.command("mtls", cls=Command, short_help="Mutual TLS: a CA, a certificate per identity.")
 def deploy_mtls(
-    out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write.")],
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="DIR", help="Folder to write.")],
     router_name: Annotated[
         list[str],
-        typer.Option(help="Address or DNS name clients dial the router by (repeatable)."),
+        typer.Option(
+            metavar="HOST", help="Address or DNS name clients dial the router by (repeatable)."
+        ),
     ],
-    run: Annotated[str, typer.Option("--run", help=_RUN_HELP)],
-    n: Annotated[int, typer.Option("-n", help=_N_HELP, min=1)] = 8,
-    listen: Annotated[list[str], typer.Option(help="Router endpoints [tls/0.0.0.0:7447].")] = [],  # noqa: B006
-    installed_at: Annotated[Path | None, typer.Option(help=_INSTALLED_HELP)] = None,
+    run: Annotated[str, typer.Option("--run", metavar="ID", help=_RUN_HELP)],
+    n: Annotated[int, typer.Option("-n", metavar="N", help=_N_HELP, min=1)] = 8,
+    listen: Annotated[
+        list[str], typer.Option(metavar="ENDPOINT", help="Router endpoints [tls/0.0.0.0:7447].")
+    ] = [],  # noqa: B006
+    installed_at: Annotated[Path | None, typer.Option(metavar="DIR", help=_INSTALLED_HELP)] = None,
 ) -> None:
     """Mutual TLS: a CA, a certificate per process identity and the router, access control."""
     from swarm.errors import SwarmError

@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from swarm.cli.common import console, err, fail, floats
+from swarm.cli.common import Command, fail, floats, stderr, stdout
 
 if TYPE_CHECKING:
     from swarm.sweep import Experiment, Row
 
-app = typer.Typer()
+app = typer.Typer(rich_markup_mode=None)
 
 Jobs = Annotated[
     int | None,
@@ -33,9 +33,9 @@ def _split(option: str, text: str) -> tuple[str, str]:
     return field.strip(), value
 
 
-@app.command()
+@app.command(cls=Command, short_help="Run a grid of settings across seeds (resumable).")
 def sweep(
-    scenario: Annotated[str, typer.Option("--scenario", "-s")] = "fig7",
+    scenario: Annotated[str, typer.Option("--scenario", "-s", metavar="NAME|FILE")] = "fig7",
     drops: Annotated[
         str | None,
         typer.Option(
@@ -66,10 +66,13 @@ def sweep(
         typer.Option("--set", metavar="FIELD=VALUE", help="Set a field in every cell; repeat."),
     ] = None,
     seeds: Annotated[str, typer.Option(metavar="N,...", help="Seeds, comma-separated.")] = "1,2",
-    on: Annotated[str, typer.Option(help="Keys the faults act on.")] = "robot/**",
-    duration: Annotated[float | None, typer.Option(help="Simulated seconds per run.")] = None,
+    on: Annotated[str, typer.Option(metavar="KEYS", help="Keys the faults act on.")] = "robot/**",
+    duration: Annotated[
+        float | None, typer.Option(metavar="S", help="Simulated seconds per run.")
+    ] = None,
     runs_dir: Annotated[
-        Path, typer.Option(help="The sweep's folder: a folder per cell, results.csv.")
+        Path,
+        typer.Option(metavar="DIR", help="The sweep's folder: a folder per cell, results.csv."),
     ] = Path("runs/sweep"),
     jobs: Jobs = None,
     as_json: Json = False,
@@ -98,11 +101,12 @@ def sweep(
     _run(experiment, runs_dir, jobs, as_json, summary_json=True)
 
 
-@app.command()
+@app.command(cls=Command, short_help="Run an experiment file: a grid or cells (resumable).")
 def experiment(
     file: Annotated[Path, typer.Argument(metavar="FILE.toml", help="The experiment file.")],
     runs_dir: Annotated[
-        Path, typer.Option(help="Where the experiment's folder (named after it) goes.")
+        Path,
+        typer.Option(metavar="DIR", help="Where the experiment's folder (named after it) goes."),
     ] = Path("runs"),
     jobs: Jobs = None,
     as_json: Json = False,
@@ -147,7 +151,7 @@ def _run(
         TimeElapsedColumn(),
         TextColumn("left"),
         TimeRemainingColumn(),
-        console=err,
+        console=stderr(),
         disable=as_json,
     )
     task: list[TaskID] = []
@@ -190,29 +194,44 @@ def _run(
         sys.stdout.write(json.dumps(data, indent=2) + "\n")
         return
     title = f"{experiment.scenario}, faults on {experiment.on}: {outcome.total} runs"
-    console.print(summary_table(summary, group_by, title))
-    err.print(
+    stdout().print(summary_table(summary, group_by, title))
+    stderr().print(
         f"{outcome.ran} run now, {outcome.total - outcome.ran} found done; results: "
         + ", ".join(map(str, outcome.results)),
         highlight=False,
     )
 
 
-@app.command()
+@app.command(cls=Command, short_help="Measure the runtime's speed on this machine.")
 def bench(
-    sizes: Annotated[str, typer.Option(help="Robot counts, comma-separated.")] = "8,16,32,64",
-    sim_s: Annotated[float, typer.Option(help="Simulated seconds per lockstep run.")] = 3.0,
-    realtime_s: Annotated[float, typer.Option(help="Seconds of the real-time run.")] = 10.0,
+    sizes: Annotated[
+        str, typer.Option(metavar="N,...", help="Robot counts, comma-separated.")
+    ] = "8,16,32,64",
+    sim_s: Annotated[
+        float, typer.Option(metavar="S", help="Simulated seconds per lockstep run.")
+    ] = 3.0,
+    realtime_s: Annotated[
+        float, typer.Option(metavar="S", help="Seconds of the real-time run.")
+    ] = 10.0,
     recorder_messages: Annotated[
-        int, typer.Option(help="Messages for the recorder alone.")
+        int, typer.Option(metavar="N", help="Messages for the recorder alone.")
     ] = 100_000,
     as_json: Annotated[bool, typer.Option("--json")] = False,
     insecure: Annotated[
         bool, typer.Option("--insecure", help="Runs on the open bus (swarm up --insecure).")
     ] = False,
+    cli: Annotated[
+        bool,
+        typer.Option("--cli", help="Only the CPU seconds of swarm --help (and its parts)."),
+    ] = False,
 ) -> None:
     """Measure the runtime on this machine: Zenoh round trip, lockstep steps/s by n, real-time
     latency, recorder throughput, memory per robot."""
+    if cli:
+        from swarm.bench.cli_cost import cli_cost
+
+        sys.stdout.write(json.dumps(cli_cost(), indent=2) + "\n")
+        return
     from swarm.bench.measure import run_bench
     from swarm.bench.report import bench_report
 
@@ -222,11 +241,11 @@ def bench(
         sim_s,
         realtime_s,
         recorder_messages,
-        report=None if as_json else lambda line: err.print(line),
+        report=None if as_json else lambda line: stderr().print(line),
         secure=not insecure,
     )
     if as_json:
         sys.stdout.write(json.dumps(result, indent=2) + "\n")
         return
     for renderable in bench_report(result):
-        console.print(renderable)
+        stdout().print(renderable)

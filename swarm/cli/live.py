@@ -8,29 +8,31 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from swarm.cli.common import (
+    Command,
     Connect,
     RunsDir,
     ViewerCredentials,
     ViewerTls,
     bus_session,
-    console,
     fail,
     find_bus,
+    stdout,
 )
 from swarm.cli.run import check_foxglove_port
 
-app = typer.Typer()
+app = typer.Typer(rich_markup_mode=None)
 
 
-@app.command("ls")
+@app.command("ls", cls=Command, short_help="The swarms running on a bus, and their parts.")
 def list_runs(
     connect: Connect = [],  # noqa: B006
-    wait_s: Annotated[float, typer.Option(help="How long to listen for tokens.")] = 1.0,
+    wait_s: Annotated[
+        float, typer.Option(metavar="S", help="How long to listen for tokens.")
+    ] = 1.0,
     run: Annotated[
-        str | None, typer.Option(help="Only this run (an error if it is not up).")
+        str | None, typer.Option(metavar="ID", help="Only this run (an error if it is not up).")
     ] = None,
     runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
@@ -61,8 +63,10 @@ def list_runs(
             raise fail(f"no run {run!r} on this bus (runs up: {up})")
         runs = {run: runs[run]}
     if not runs:
-        console.print("no running swarm on this bus")
+        stdout().print("no running swarm on this bus")
         return
+    from rich.table import Table
+
     table = Table("run", "world", "recorder", "robots")
     for run, roles in sorted(runs.items()):
         robots = sorted(i for i in map(keys.robot_id_of_role, roles) if i is not None)
@@ -72,20 +76,24 @@ def list_runs(
             "up" if "recorder" in roles else "-",
             f"{len(robots)}: {format_robot_range(tuple(robots))}" if robots else "-",
         )
-    console.print(table)
+    stdout().print(table)
 
 
-@app.command()
+@app.command(cls=Command, short_help="Attach the dashboard to a swarm running elsewhere.")
 def view(
     run: Annotated[
-        str | None, typer.Option(help="Run id to watch (default: the latest started here).")
+        str | None,
+        typer.Option(metavar="ID", help="Run id to watch (default: the latest started here)."),
     ] = None,
     connect: Connect = [],  # noqa: B006
     foxglove: Annotated[
         bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
     ] = False,
     foxglove_port: Annotated[
-        int, typer.Option(help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any).")
+        int,
+        typer.Option(
+            metavar="PORT", help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any)."
+        ),
     ] = 8765,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
     runs_dir: RunsDir = Path("runs"),
@@ -122,9 +130,9 @@ def view(
         except SwarmError as exc:
             raise fail(str(exc)) from None
         watch = LivelinessWatch(session, run)
-        console.print(f"watching run [bold]{run}[/]: {chosen.name}, n={chosen.n}")
+        stdout().print(f"watching run [bold]{run}[/]: {chosen.name}, n={chosen.n}")
         views = LiveViews(
-            console,
+            stdout(),
             session,
             watch,
             chosen,
@@ -137,19 +145,25 @@ def view(
                 views.tick()
                 time.sleep(0.02)
             views.tick(world_done=True)
-        console.print(f"run {run} finished" if views.finished else "stopped watching")
+        stdout().print(f"run {run} finished" if views.finished else "stopped watching")
     finally:
         if views is not None:
             views.stop()
         session.close()
 
 
-@app.command()
+@app.command(cls=Command, short_help="Print live messages on a key, one JSON line each.")
 def echo(
-    key: Annotated[str, typer.Argument(help="Key, e.g. robot/3/cmd or swarm/RUN/robot/3/cmd.")],
-    run: Annotated[str | None, typer.Option(help="Run id (default: the latest here).")] = None,
+    key: Annotated[
+        str, typer.Argument(metavar="KEY", help="Key, e.g. robot/3/cmd or swarm/RUN/robot/3/cmd.")
+    ],
+    run: Annotated[
+        str | None, typer.Option(metavar="ID", help="Run id (default: the latest here).")
+    ] = None,
     connect: Connect = [],  # noqa: B006
-    count: Annotated[int, typer.Option(help="Stop after this many messages (0: never).")] = 0,
+    count: Annotated[
+        int, typer.Option(metavar="N", help="Stop after this many messages (0: never).")
+    ] = 0,
     runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,

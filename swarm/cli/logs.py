@@ -9,15 +9,16 @@ from typing import Annotated, Any
 
 import typer
 
-from swarm.cli.common import console, fail
+from swarm.cli.common import Command, fail, stdout
 
-app = typer.Typer()
+app = typer.Typer(rich_markup_mode=None)
 
 
-@app.command("analyze")
+@app.command("analyze", cls=Command, short_help="Check a recorded run against the paper's theory.")
 def analyze_cmd(
     paths: Annotated[
-        list[Path], typer.Argument(help="The run's MCAP file (or its parts, in order).")
+        list[Path],
+        typer.Argument(metavar="RUN.mcap...", help="The run's MCAP file (or its parts, in order)."),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable report.")] = False,
     markdown: Annotated[bool, typer.Option("--markdown", help="The report as Markdown.")] = False,
@@ -38,18 +39,23 @@ def analyze_cmd(
     if markdown:
         sys.stdout.write(markdown_report(report))
         return
-    console.print(report_table(report))
+    stdout().print(report_table(report))
     for line in summary_lines(report):
-        console.print(line, highlight=False)
+        stdout().print(line, highlight=False)
 
 
-@app.command()
+@app.command(cls=Command, short_help="Draw a recorded run like the paper's figures.")
 def plot(
-    paths: Annotated[list[Path], typer.Argument(help="The run's MCAP file (or its parts).")],
+    paths: Annotated[
+        list[Path],
+        typer.Argument(metavar="RUN.mcap...", help="The run's MCAP file (or its parts)."),
+    ],
     out_dir: Annotated[
-        Path, typer.Option("--out-dir", "-o", help="Folder for the figures.")
+        Path, typer.Option("--out-dir", "-o", metavar="DIR", help="Folder for the figures.")
     ] = Path("."),
-    formats: Annotated[str, typer.Option(help="Comma-separated: png, svg.")] = "png,svg",
+    formats: Annotated[
+        str, typer.Option(metavar="png,svg", help="Comma-separated: png, svg.")
+    ] = "png,svg",
 ) -> None:
     """Draw the run like the paper's figures: trajectories, final formation, time series."""
     from swarm.analysis.plot import plot_run
@@ -61,16 +67,21 @@ def plot(
     except SwarmError as exc:
         raise fail(str(exc)) from None
     for path in written:
-        console.print(f"wrote {path}")
+        stdout().print(f"wrote {path}")
 
 
-@app.command()
+@app.command(cls=Command, short_help="Rewrite a recording as JSON for Foxglove.")
 def export(
-    paths: Annotated[list[Path], typer.Argument(help="The run's MCAP file (or its parts).")],
+    paths: Annotated[
+        list[Path],
+        typer.Argument(metavar="RUN.mcap...", help="The run's MCAP file (or its parts)."),
+    ],
     foxglove: Annotated[
         Path,
         typer.Option(
-            "--foxglove", help="MCAP file to write, every channel as JSON with a JSON schema."
+            "--foxglove",
+            metavar="OUT.mcap",
+            help="MCAP file to write, every channel as JSON with a JSON schema.",
         ),
     ],
 ) -> None:
@@ -82,12 +93,14 @@ def export(
         counts = export_foxglove(paths, foxglove)
     except SwarmError as exc:
         raise fail(str(exc)) from None
-    console.print(f"wrote {foxglove}: {sum(counts.values())} messages on {len(counts)} channels")
+    stdout().print(f"wrote {foxglove}: {sum(counts.values())} messages on {len(counts)} channels")
 
 
-@app.command()
+@app.command(cls=Command, short_help="What an MCAP holds: duration, topics, counts, rates.")
 def info(
-    path: Annotated[Path, typer.Argument(help="An MCAP file (a run's parts come along).")],
+    path: Annotated[
+        Path, typer.Argument(metavar="RUN.mcap", help="An MCAP file (a run's parts come along).")
+    ],
     as_json: Annotated[
         bool, typer.Option("--json", help="Everything, as one JSON object.")
     ] = False,
@@ -103,7 +116,7 @@ def info(
     except SwarmError as exc:
         raise fail(str(exc)) from None
     if as_json:
-        console.print_json(json.dumps(about, default=str))
+        stdout().print_json(json.dumps(about, default=str))
         return
     _print_info(about)
 

@@ -8,16 +8,19 @@ from typing import Annotated
 
 import typer
 
-from swarm.cli.common import console, err, fail
+from swarm.cli.common import Command, fail, stderr, stdout
 
-app = typer.Typer()
+app = typer.Typer(rich_markup_mode=None)
 
 
-@app.command()
+@app.command(cls=Command, short_help="Put a recording back onto the bus, or replay one robot.")
 def play(
-    path: Annotated[Path, typer.Argument(help="The run's MCAP file.")],
+    path: Annotated[Path, typer.Argument(metavar="RUN.mcap", help="The run's MCAP file.")],
     rate: Annotated[
-        float, typer.Option(help="Pace: 1 as recorded, 2 twice as fast, 0 as fast as possible.")
+        float,
+        typer.Option(
+            metavar="X", help="Pace: 1 as recorded, 2 twice as fast, 0 as fast as possible."
+        ),
     ] = 1.0,
     step: Annotated[
         bool, typer.Option("--step", help="Send one step per Enter on stdin (EOF stops).")
@@ -25,25 +28,34 @@ def play(
     robot: Annotated[
         int | None,
         typer.Option(
+            metavar="I",
             help="Replay robot I: feed a new robot process its recorded observations and diff "
-            "its commands against the recorded ones (exit 1 if any differ)."
+            "its commands against the recorded ones (exit 1 if any differ).",
         ),
     ] = None,
     robot_scenario: Annotated[
         Path | None,
-        typer.Option(help="With --robot: the scenario TOML the robot gets (default: recorded)."),
+        typer.Option(
+            metavar="FILE.toml",
+            help="With --robot: the scenario TOML the robot gets (default: recorded).",
+        ),
     ] = None,
     run_id: Annotated[
-        str | None, typer.Option(help="Play as this run id (default: the recorded one).")
+        str | None,
+        typer.Option(metavar="ID", help="Play as this run id (default: the recorded one)."),
     ] = None,
     listen: Annotated[
-        str, typer.Option(help="Where the played bus listens (tools --connect here).")
-    ] = "tcp/127.0.0.1:0",  # :0 a free port, written to RUNS_DIR/<run>/bus.json
+        str,
+        typer.Option(
+            metavar="ENDPOINT", help="Where the played bus listens (tools --connect here)."
+        ),
+    ] = "tcp/127.0.0.1:0",  # :0 a free port, written to RUNS_DIR/RUN/bus.json
     wait_s: Annotated[
-        float, typer.Option(help="Wait this long for a subscriber before sending.")
+        float, typer.Option(metavar="S", help="Wait this long for a subscriber before sending.")
     ] = 2.0,
     runs_dir: Annotated[
-        Path, typer.Option(help="Where to write RUNS_DIR/<run>/bus.json for the tools.")
+        Path,
+        typer.Option(metavar="DIR", help="Where to write RUNS_DIR/RUN/bus.json for the tools."),
     ] = Path("runs"),
 ) -> None:
     """Republish a recording onto the bus so that swarm view, swarm topic and Foxglove live
@@ -65,14 +77,14 @@ def _replay_robot(path: Path, robot: int, scenario: Path | None, run_id: str | N
 
     replay = replay_robot(path, robot, run=run_id, scenario_file=scenario)
     diff = replay.diff
-    console.print(
+    stdout().print(
         f"robot {robot}: {replay.observations} observations fed, {diff.compared} commands "
         f"compared, {diff.differing} differ",
         highlight=False,
         soft_wrap=True,
     )
     if diff.first:
-        console.print(f"first difference: {diff.first}", highlight=False, soft_wrap=True)
+        stdout().print(f"first difference: {diff.first}", highlight=False, soft_wrap=True)
     if diff.differing:
         raise typer.Exit(1)
 
@@ -94,11 +106,11 @@ def _play(
     def started(run: str) -> None:
         written.append(runs / run)
         write_run_bus(runs / run, run, (listen,))
-        console.print(f"playing {path} as run [bold]{run}[/] on {listen}", highlight=False)
+        stdout().print(f"playing {path} as run [bold]{run}[/] on {listen}", highlight=False)
 
     def next_step(steps: int) -> bool:
         if steps == 0:
-            err.print("--step: Enter sends the next step, EOF (Ctrl-D) stops")
+            stderr().print("--step: Enter sends the next step, EOF (Ctrl-D) stops")
         return bool(sys.stdin.readline())
 
     try:
@@ -115,7 +127,7 @@ def _play(
         for folder in written:
             remove_run_bus(folder)
     total = sum(result.published.values())
-    console.print(
+    stdout().print(
         f"played {result.steps} steps, {total} messages on {len(result.published)} keys"
         + (" (stopped)" if result.stopped else ""),
         highlight=False,

@@ -8,23 +8,27 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from swarm.cli.common import console, err, fail
+from swarm.cli.common import Command, fail, stderr, stdout
 
 if TYPE_CHECKING:
     from swarm.launch.supervisor import Placement, RunResult, RunSpec, Supervisor
     from swarm.protocol.faults import FaultPlan
     from swarm.protocol.scenario import Scenario
 
-app = typer.Typer()
+app = typer.Typer(rich_markup_mode=None)
 
 
-@app.command()
+@app.command(cls=Command, short_help="Run a scenario: world, recorder and a process per robot.")
 def up(
     n: Annotated[
-        int | None, typer.Option("-n", help="Number of robots (default: the scenario's own).")
+        int | None,
+        typer.Option("-n", metavar="N", help="Number of robots (default: the scenario's own)."),
     ] = None,
     scenario: Annotated[
-        str | None, typer.Option("--scenario", "-s", help="Built-in name or TOML file [fig7].")
+        str | None,
+        typer.Option(
+            "--scenario", "-s", metavar="NAME|FILE", help="Built-in name or TOML file [fig7]."
+        ),
     ] = None,
     record: Annotated[
         Path | None,
@@ -35,43 +39,61 @@ def up(
     force: Annotated[
         bool, typer.Option("--force", help="Let --record overwrite an existing file.")
     ] = False,
-    duration: Annotated[float | None, typer.Option(help="Simulated seconds.")] = None,
+    duration: Annotated[float | None, typer.Option(metavar="S", help="Simulated seconds.")] = None,
     seed: Annotated[
         int | None,
-        typer.Option(help="Seed of every fault decision (default: the plan's, or 0)."),
+        typer.Option(metavar="K", help="Seed of every fault decision (default: the plan's, or 0)."),
     ] = None,
     faults: Annotated[
-        Path | None, typer.Option(help="Fault plan TOML (rules, partitions, events).")
+        Path | None,
+        typer.Option(metavar="FILE.toml", help="Fault plan TOML (rules, partitions, events)."),
     ] = None,
     drop: Annotated[
-        float | None, typer.Option(help="Drop probability on --on traffic.", min=0.0, max=1.0)
+        float | None,
+        typer.Option(metavar="P", help="Drop probability on --on traffic.", min=0.0, max=1.0),
     ] = None,
-    delay: Annotated[str | None, typer.Option(help="Delay on --on traffic, e.g. 50ms.")] = None,
-    jitter: Annotated[str | None, typer.Option(help="Delay jitter, e.g. 10ms.")] = None,
+    delay: Annotated[
+        str | None, typer.Option(metavar="TIME", help="Delay on --on traffic, e.g. 50ms.")
+    ] = None,
+    jitter: Annotated[
+        str | None, typer.Option(metavar="TIME", help="Delay jitter, e.g. 10ms.")
+    ] = None,
     on: Annotated[
-        str, typer.Option(help="Keys --drop/--delay act on, relative to the run.")
+        str, typer.Option(metavar="KEYS", help="Keys --drop/--delay act on, relative to the run.")
     ] = "robot/**",
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Integrate on the wall clock, not in lockstep.")
     ] = False,
     restart: Annotated[
-        str, typer.Option(help="Restart crashed robots and recorder: never or on-failure.")
+        str,
+        typer.Option(
+            metavar="never|on-failure",
+            help="Restart crashed robots and recorder: never or on-failure.",
+        ),
     ] = "never",
     topology: Annotated[
         str,
         typer.Option(
+            metavar="auto|mesh|router",
             help="On one host: mesh (every process a peer), router (clients of a local "
-            "router; less memory for many robots) or auto (router from 48 robots)."
+            "router; less memory for many robots) or auto (router from 48 robots).",
         ),
     ] = "auto",
     foxglove: Annotated[
         bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
     ] = False,
     foxglove_port: Annotated[
-        int, typer.Option(help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any).")
+        int,
+        typer.Option(
+            metavar="PORT", help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any)."
+        ),
     ] = 8765,
-    runs_dir: Annotated[Path, typer.Option(help="Where run folders go.")] = Path("runs"),
-    run_id: Annotated[str | None, typer.Option(help="Run id (default: generated).")] = None,
+    runs_dir: Annotated[Path, typer.Option(metavar="DIR", help="Where run folders go.")] = Path(
+        "runs"
+    ),
+    run_id: Annotated[
+        str | None, typer.Option(metavar="ID", help="Run id (default: generated).")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
     no_memory_check: Annotated[
         bool,
@@ -91,71 +113,70 @@ def up(
     robots: Annotated[
         str | None,
         typer.Option(
+            metavar="RANGE",
             help="Split over hosts: run only these robots here, e.g. 5-8 or 1,3.",
-            rich_help_panel="Several hosts",
         ),
     ] = None,
     world: Annotated[
-        bool, typer.Option("--world", help="Run the world here.", rich_help_panel="Several hosts")
+        bool, typer.Option("--world", help="Split over hosts: run the world here.")
     ] = False,
     recorder: Annotated[
         bool,
-        typer.Option("--recorder", help="Run the recorder here.", rich_help_panel="Several hosts"),
+        typer.Option("--recorder", help="Split over hosts: run the recorder here."),
     ] = False,
     router: Annotated[
         bool,
         typer.Option(
             "--router",
-            help="Run a Zenoh router here (on --listen).",
-            rich_help_panel="Several hosts",
+            help="Split over hosts: run a Zenoh router here (on --listen).",
         ),
     ] = False,
     connect: Annotated[
         list[str],
         typer.Option(
+            metavar="ENDPOINT",
             help="Router endpoint this host's processes dial, e.g. tcp/10.0.0.1:7447.",
-            rich_help_panel="Several hosts",
         ),
     ] = [],  # noqa: B006
     listen: Annotated[
         list[str],
         typer.Option(
+            metavar="ENDPOINT",
             help="Where this host's router listens, e.g. tcp/0.0.0.0:7447.",
-            rich_help_panel="Several hosts",
         ),
     ] = [],  # noqa: B006
     router_config: Annotated[
         Path | None,
         typer.Option(
+            metavar="FILE.json5",
             help="Zenoh config of the router (auth, access control; see deploy/).",
-            rich_help_panel="Several hosts",
         ),
     ] = None,
     credentials: Annotated[
         Path | None,
         typer.Option(
+            metavar="FILE",
             help="user:password file: each process signs in as its role (on one host: "
             "checked by a local router).",
-            rich_help_panel="Several hosts",
         ),
     ] = None,
     tls: Annotated[
         Path | None,
         typer.Option(
+            metavar="DIR",
             help="Folder with ca.pem and ROLE.pem/.key (mutual TLS).",
-            rich_help_panel="Several hosts",
         ),
     ] = None,
     inventory: Annotated[
         Path | None,
         typer.Option(
+            metavar="FILE.toml",
             help="Host inventory TOML: which parts run where (see deploy/).",
-            rich_help_panel="Several hosts",
         ),
     ] = None,
     host: Annotated[
         str | None,
-        typer.Option(help="This host's name in --inventory.", rich_help_panel="Several hosts"),
+        typer.Option(metavar="NAME", help="This host's name in --inventory."),
     ] = None,
 ) -> None:
     """Start the world, the recorder and one process per robot; run the scenario to its end.
@@ -228,14 +249,16 @@ def up(
     if not quiet:
         _print_banner(spec, chosen, realtime)
     if insecure and not spec.distributed:
-        err.print(describe_security(spec), highlight=False)
+        stderr().print(describe_security(spec), highlight=False)
     elif not quiet:
-        console.print(describe_security(spec), highlight=False)
+        stdout().print(describe_security(spec), highlight=False)
     monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
     try:
         result = run_swarm(spec, monitor=monitor)
     except KeyboardInterrupt:  # before run_swarm took over Ctrl-C: no process was started
-        err.print(f"interrupted before the run started: nothing recorded to {spec.record_path}")
+        stderr().print(
+            f"interrupted before the run started: nothing recorded to {spec.record_path}"
+        )
         raise typer.Exit(130) from None
     finally:
         stop_views()
@@ -286,14 +309,14 @@ def _robot_range(robots: str | None, n: int) -> tuple[int, ...]:
 def _print_banner(spec: RunSpec, chosen: Scenario, realtime: bool) -> None:
     mode = "real time" if realtime else "lockstep"
     here = spec.here
-    console.print(
+    stdout().print(
         f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
         f"{chosen.duration_s:g} s simulated ({mode}), {len(here.roles())} processes"
         + (f" here ({here.describe()})" if spec.distributed else "")
     )
     bus = spec.bus()
     shown = ", ".join(bus.connect) if spec.distributed else spec.listen_endpoint
-    console.print(f"bus {shown}", highlight=False)
+    stdout().print(f"bus {shown}", highlight=False)
 
 
 def check_record_path(record: Path | None, force: bool) -> None:
@@ -323,19 +346,19 @@ def recording_lines(record_paths: list[Path], interrupted: bool) -> list[str]:
 def _report(result: RunResult) -> None:
     """The run's outcome on the terminal, and the exit code that says it."""
     for line in result.restarts:
-        err.print(f"note: {line}", highlight=False)
+        stderr().print(f"note: {line}", highlight=False)
     if result.failures:
         for line in result.failures:
-            err.print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
+            stderr().print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
     factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
-    console.print(
+    stdout().print(
         f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
         f"({factor:.2f}x real time)"
     )
     lines = recording_lines(result.record_paths, result.interrupted)
     for line in lines:
-        (err if line.startswith(("interrupted", "nothing")) else console).print(
+        (stderr() if line.startswith(("interrupted", "nothing")) else stdout()).print(
             line, highlight=False, soft_wrap=True
         )
     if result.interrupted:
@@ -389,7 +412,7 @@ def _live_view(
                 return
             views.append(
                 LiveViews(
-                    console,
+                    stdout(),
                     supervisor.session,
                     supervisor.watch,
                     scenario,
@@ -407,12 +430,15 @@ def _live_view(
     return tick, stop
 
 
-@app.command("router")
+@app.command("router", cls=Command, short_help="A Zenoh router for a swarm split over hosts.")
 def router_cmd(
     listen: Annotated[
-        list[str], typer.Option(help="Endpoint to listen on, e.g. tcp/0.0.0.0:7447.")
+        list[str],
+        typer.Option(metavar="ENDPOINT", help="Endpoint to listen on, e.g. tcp/0.0.0.0:7447."),
     ] = [],  # noqa: B006
-    connect: Annotated[list[str], typer.Option(help="Other routers to link to.")] = [],  # noqa: B006
+    connect: Annotated[
+        list[str], typer.Option(metavar="ENDPOINT", help="Other routers to link to.")
+    ] = [],  # noqa: B006
     router_config: Annotated[
         Path | None,
         typer.Option(
@@ -421,7 +447,8 @@ def router_cmd(
         ),
     ] = None,
     run: Annotated[
-        str | None, typer.Option(help="A label for process listings: it serves any run.")
+        str | None,
+        typer.Option(metavar="ID", help="A label for process listings: it serves any run."),
     ] = None,
 ) -> None:
     """A Zenoh router (from the Python binding) for a swarm split over hosts; Ctrl-C stops it.

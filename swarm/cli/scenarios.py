@@ -6,17 +6,17 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich import box
-from rich.table import Table
 
-from swarm.cli.common import console, fail
+from swarm.cli.common import Command, fail, stdout
 
-app = typer.Typer()
+app = typer.Typer(rich_markup_mode=None)
 
 
-@app.command()
+@app.command(cls=Command, short_help="List the built-in scenarios, or print one as TOML.")
 def scenarios(
-    show: Annotated[str | None, typer.Option(help="Print this scenario as TOML.")] = None,
+    show: Annotated[
+        str | None, typer.Option(metavar="NAME", help="Print this scenario as TOML.")
+    ] = None,
 ) -> None:
     """List the built-in scenarios (or print one as a TOML file to start from)."""
     from swarm.errors import SwarmError
@@ -25,11 +25,14 @@ def scenarios(
     if show is not None:
         try:
             text = commented_toml(load_scenario(show))
-            console.print(text, markup=False, highlight=False, soft_wrap=True, end="")
+            stdout().print(text, markup=False, highlight=False, soft_wrap=True, end="")
         except SwarmError as exc:
             raise fail(str(exc)) from None
         return
     # No borders and the description last, taking what width is left: fits 80 columns.
+    from rich import box
+    from rich.table import Table
+
     table = Table(box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False, collapse_padding=True)
     for column in ("name", "n", "heading", "formation", "TARGET (m)", "obst."):
         table.add_column(column, no_wrap=True)
@@ -45,35 +48,46 @@ def scenarios(
             str(len(s.obstacles)),
             s.description,
         )
-    console.print(table)
+    stdout().print(table)
 
 
 formation_app = typer.Typer(
-    help="Formation vectors for a wanted shape (eq. 23).", no_args_is_help=True
+    rich_markup_mode=None,
+    help="Formation vectors for a wanted shape (eq. 23).",
+    short_help="Formation vectors for a wanted shape (eq. 23)",
+    no_args_is_help=True,
 )
 
 
-@formation_app.command("design")
+@formation_app.command(
+    "design", cls=Command, short_help="Formation vectors for SHAPE, as a scenario."
+)
 def formation_design(
     shape: Annotated[
         str,
         typer.Argument(
+            metavar="SHAPE|FILE",
             help="line, arc, triangle, circle, or a file of "
-            "relative positions (CSV x,y or TOML positions)."
+            "relative positions (CSV x,y or TOML positions).",
         ),
     ],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Scenario TOML to write.")],
-    n: Annotated[int, typer.Option("-n", help="Robots (built-in shapes).")] = 8,
+    out: Annotated[
+        Path, typer.Option("--out", "-o", metavar="FILE.toml", help="Scenario TOML to write.")
+    ],
+    n: Annotated[int, typer.Option("-n", metavar="N", help="Robots (built-in shapes).")] = 8,
     size: Annotated[
         float | None,
         typer.Option(
-            help="The shape's size in m (radius, length or side; default keeps 0.4 m clearance)."
+            metavar="M",
+            help="The shape's size in m (radius, length or side; default keeps 0.4 m clearance).",
         ),
     ] = None,
     base: Annotated[
-        str, typer.Option(help="Scenario to take TARGET, gains and start from.")
+        str, typer.Option(metavar="NAME", help="Scenario to take TARGET, gains and start from.")
     ] = "fig7",
-    name: Annotated[str | None, typer.Option(help="Name of the new scenario.")] = None,
+    name: Annotated[
+        str | None, typer.Option(metavar="NAME", help="Name of the new scenario.")
+    ] = None,
 ) -> None:
     """Compute fixed formation vectors for SHAPE, write a scenario using them, and print
     where eq. (24) places the troop relative to TARGET."""
@@ -98,6 +112,8 @@ def formation_design(
         out.write_text(scenario.to_toml(), encoding="utf-8")
     except (SwarmError, OSError) as exc:
         raise fail(str(exc)) from None
+    from rich.table import Table
+
     table = Table(
         "robot",
         "wanted x, y (m)",
@@ -114,5 +130,5 @@ def formation_design(
             f"{p[0]:+.3f}, {p[1]:+.3f}",
             f"{d[0]:+.3f}, {d[1]:+.3f}",
         )
-    console.print(table)
-    console.print(f"wrote {out}; run it with: swarm up --scenario {out}")
+    stdout().print(table)
+    stdout().print(f"wrote {out}; run it with: swarm up --scenario {out}")

@@ -15,18 +15,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.table import Table
 
 from swarm.cli.common import (
+    Command,
     Connect,
     RunsDir,
     ViewerCredentials,
     ViewerTls,
     bus_session,
-    console,
-    err,
     fail,
     find_bus,
+    stderr,
+    stdout,
 )
 
 if TYPE_CHECKING:
@@ -34,12 +34,17 @@ if TYPE_CHECKING:
 
     from swarm.bus.topics import Rate
 
-topic_app = typer.Typer(no_args_is_help=True, help="A live run's keys: list, hz, echo, pub.")
+topic_app = typer.Typer(
+    rich_markup_mode=None, no_args_is_help=True, help="A live run's keys: list, hz, echo, pub."
+)
 
 Run = Annotated[
-    str | None, typer.Option(help="Run id (default: the latest run started on this machine).")
+    str | None,
+    typer.Option(metavar="ID", help="Run id (default: the latest run started on this machine)."),
 ]
-Key = Annotated[str, typer.Argument(help="Key, run-relative (robot/3/cmd) or full (swarm/...).")]
+Key = Annotated[
+    str, typer.Argument(metavar="KEY", help="Key, run-relative (robot/3/cmd) or full (swarm/...).")
+]
 
 
 def _join(
@@ -73,11 +78,13 @@ def _full_key(key: str, run: str | None) -> str:
         raise fail(str(exc)) from None
 
 
-@topic_app.command("list")
+@topic_app.command("list", cls=Command, short_help="The keys a run is using, and their rates.")
 def list_cmd(
     run: Run = None,
     connect: Connect = [],  # noqa: B006
-    listen_s: Annotated[float, typer.Option(help="How long to listen to the run's keys.")] = 1.0,
+    listen_s: Annotated[
+        float, typer.Option(metavar="S", help="How long to listen to the run's keys.")
+    ] = 1.0,
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per key.")] = False,
     runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
@@ -102,12 +109,14 @@ def list_cmd(
         for row in rows:
             sys.stdout.write(json.dumps(row.__dict__) + "\n")
         return
+    from rich.table import Table
+
     table = Table("key", "publisher", "token", "messages", "rate (Hz)", title=f"run {found}")
     for row in rows:
         rate = "-" if row.rate_hz is None else f"{row.rate_hz:.1f}"
         alive = "up" if row.alive else "-"
         table.add_row(keys.relative(found, row.key), row.publisher, alive, str(row.messages), rate)
-    console.print(table)
+    stdout().print(table)
 
 
 def _rate_line(rate: Rate) -> str:
@@ -118,14 +127,16 @@ def _rate_line(rate: Rate) -> str:
     )
 
 
-@topic_app.command("hz")
+@topic_app.command("hz", cls=Command, short_help="The rate of messages on KEY.")
 def hz_cmd(
     key: Key,
     run: Run = None,
     connect: Connect = [],  # noqa: B006
-    window: Annotated[int, typer.Option(help="Measure over the last N messages.")] = 10_000,
+    window: Annotated[
+        int, typer.Option(metavar="N", help="Measure over the last N messages.")
+    ] = 10_000,
     duration_s: Annotated[
-        float, typer.Option("--duration", help="Stop after S seconds (0: at Ctrl-C).")
+        float, typer.Option("--duration", metavar="S", help="Stop after S seconds (0: at Ctrl-C).")
     ] = 0.0,
     as_json: Annotated[
         bool, typer.Option("--json", help="Only the final figures, as one JSON object.")
@@ -153,7 +164,7 @@ def hz_cmd(
             time.sleep(min(1.0, duration_s) if duration_s > 0 else 1.0)
             rate = meter.rate()
             if not as_json:
-                console.print(_rate_line(rate) if rate else "no new messages", highlight=False)
+                stdout().print(_rate_line(rate) if rate else "no new messages", highlight=False)
     except KeyboardInterrupt:
         pass
     finally:
@@ -217,12 +228,16 @@ def _quiet_stdout() -> None:
         pass
 
 
-@topic_app.command("echo")
+@topic_app.command(
+    "echo", cls=Command, short_help="Print live messages on KEY, one JSON line each."
+)
 def echo_cmd(
     key: Key,
     run: Run = None,
     connect: Connect = [],  # noqa: B006
-    count: Annotated[int, typer.Option(help="Stop after this many messages (0: never).")] = 0,
+    count: Annotated[
+        int, typer.Option(metavar="N", help="Stop after this many messages (0: never).")
+    ] = 0,
     runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,
@@ -233,16 +248,20 @@ def echo_cmd(
     echo_messages(key, connect, run, runs_dir, count, credentials, tls)
 
 
-@topic_app.command("pub")
+@topic_app.command("pub", cls=Command, short_help="Publish a checked MESSAGE on KEY.")
 def pub_cmd(
     key: Key,
     message: Annotated[
-        str, typer.Argument(help="The message as JSON (echo's form or the wire's).")
+        str, typer.Argument(metavar="JSON", help="The message as JSON (echo's form or the wire's).")
     ],
     run: Run = None,
     connect: Connect = [],  # noqa: B006
-    count: Annotated[int, typer.Option(help="How many times to publish it.", min=1)] = 1,
-    rate_hz: Annotated[float, typer.Option("--rate", help="Messages per second.")] = 10.0,
+    count: Annotated[
+        int, typer.Option(metavar="N", help="How many times to publish it.", min=1)
+    ] = 1,
+    rate_hz: Annotated[
+        float, typer.Option("--rate", metavar="HZ", help="Messages per second.")
+    ] = 10.0,
     runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,
     tls: ViewerTls = None,
@@ -250,13 +269,14 @@ def pub_cmd(
         str,
         typer.Option(
             "--as",
+            metavar="ROLE",
             help="Sign in as this identity of the run (world, supervisor, robot3, ...): on a "
             "secured run the viewer may publish nothing, and each key has one publisher.",
         ),
     ] = "viewer",
 ) -> None:
-    """Publish MESSAGE on KEY, checked as a message of the key's kind (robot/<i>/obs,
-    robot/<i>/cmd, world/state, world/event, faults; any other key takes any JSON object) and
+    """Publish MESSAGE on KEY, checked as a message of the key's kind (robot/I/obs,
+    robot/I/cmd, world/state, world/event, faults; any other key takes any JSON object) and
     encoded to msgpack. For testing: a robot acts on an observation published this way."""
     from swarm.bus.session import publisher
     from swarm.bus.topics import CLOSE_LINGER_S, wait_for_subscriber
@@ -276,12 +296,12 @@ def pub_cmd(
             raise fail(f"{full}: {exc}") from None
         sender = publisher(session, full)
         if not wait_for_subscriber(sender, 3.0):
-            err.print(f"note: no subscriber on {full} (yet)", highlight=False)
+            stderr().print(f"note: no subscriber on {full} (yet)", highlight=False)
         for k in range(count):
             if k:
                 time.sleep(1.0 / rate_hz)
             sender.put(payload)
         time.sleep(CLOSE_LINGER_S)
-        console.print(f"published {count} message(s) on {full}", highlight=False)
+        stdout().print(f"published {count} message(s) on {full}", highlight=False)
     finally:
         session.close()

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
+from typing import Any
 
+import pytest
 from typer.testing import CliRunner
 
 from swarm.cli import app
@@ -49,3 +52,28 @@ def test_a_run_stopped_after_it_recorded_names_its_file(tmp_path: Path) -> None:
         "interrupted: children stopped, log finished",
     ]
     assert recording_lines([], interrupted=True) == ["interrupted: children stopped"]
+
+
+def _every_command() -> list[tuple[str, ...]]:
+    import typer
+
+    def walk(command: Any, path: tuple[str, ...]) -> list[tuple[str, ...]]:
+        found = [path]
+        for name, sub in sorted(getattr(command, "commands", {}).items()):
+            found += walk(sub, (*path, name))
+        return found
+
+    return walk(typer.main.get_command(app), ())
+
+
+@pytest.mark.parametrize("command", _every_command(), ids=" ".join)
+def test_help_texts_are_clean_at_80_columns(command: tuple[str, ...]) -> None:
+    result = RUNNER.invoke(app, [*command, "--help"], env={"COLUMNS": "80"})
+    assert result.exit_code == 0, result.output
+    text = result.output
+    assert max(map(len, text.splitlines())) <= 80, text
+    assert not re.search(r"<\w[\w\[\] ]*>|\{\w+\}", text), text  # typer's <int>, {paths}
+    assert "  ." not in text and " ," not in text, text  # words lost to markup
+    listed = re.findall(r"^  [a-z]+ {2,}(.*)$", text.split("Commands:")[-1], re.MULTILINE)
+    if "Commands:" in text:  # one-line summaries, never cut after "eq."
+        assert listed and not any(s.endswith((" eq.", "(eq.", "...")) for s in listed), text
