@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 
 import zenoh
+from rich import box
 from rich.console import Group
 from rich.table import Table
 from rich.text import Text
@@ -51,13 +52,35 @@ class Snapshot:
     run: str
     sim_s: float
     duration_s: float
-    wall_s: float
+    real_time_factor: float
     steps_per_s: float
     robots: list[RobotRow] = field(default_factory=list)
 
-    @property
-    def real_time_factor(self) -> float:
-        return self.sim_s / self.wall_s if self.wall_s > 0 else 0.0
+
+class PaceMeter:
+    """The run's pace as this view has seen it: simulated seconds per wall second and steps
+    per second over the last ``window_s`` or more, from the first step it saw. A view attached
+    mid-run so reports 0 until it has two steps of its own to compare, never the run's whole
+    simulated time over the few wall seconds it has watched."""
+
+    def __init__(self, window_s: float = 0.5) -> None:
+        self.window_s = window_s
+        self._mark: tuple[float, int, float] | None = None
+        """Wall time (s), step and simulated time (s) of the step the rates are measured from."""
+        self.steps_per_s = 0.0
+        self.real_time_factor = 0.0
+
+    def observe(self, wall_s: float, step: int, sim_s: float) -> None:
+        if self._mark is None:
+            self._mark = (wall_s, step, sim_s)
+            return
+        mark_wall_s, mark_step, mark_sim_s = self._mark
+        elapsed_s = wall_s - mark_wall_s
+        if elapsed_s < self.window_s:
+            return
+        self.steps_per_s = (step - mark_step) / elapsed_s
+        self.real_time_factor = (sim_s - mark_sim_s) / elapsed_s
+        self._mark = (wall_s, step, sim_s)
 
 
 class DashboardFeed:
@@ -80,9 +103,7 @@ class DashboardFeed:
         self._rates: dict[int, float] = {}
         self.finished = False
         """The world has said ``finished``."""
-        self._started = time.monotonic()
-        self._step_mark: tuple[float, int] = (self._started, 0)
-        self._steps_per_s = 0.0
+        self._pace = PaceMeter()
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         try:
@@ -125,10 +146,7 @@ class DashboardFeed:
         self.refresh()
         state = self._last_state
         if state is not None:
-            mark_t, mark_step = self._step_mark
-            if now - mark_t >= 0.5:
-                self._steps_per_s = (state.step - mark_step) / (now - mark_t)
-                self._step_mark = (now, state.step)
+            self._pace.observe(now, state.step, state.t_s)
         alive = self.watch.alive()
         rows = []
         for robot_id in range(1, self.n + 1):
@@ -154,14 +172,17 @@ class DashboardFeed:
             run=self.run,
             sim_s=state.t_s if state else 0.0,
             duration_s=self.duration_s,
-            wall_s=now - self._started,
-            steps_per_s=self._steps_per_s,
+            real_time_factor=self._pace.real_time_factor,
+            steps_per_s=self._pace.steps_per_s,
             robots=rows,
         )
 
 
 def _number(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
+
+
+_COLUMNS = ("robot", "alive", "role", "TARGET", "dist (m)", "|v~| (m/s)", "msg/s", "missed")
 
 
 def render(snap: Snapshot) -> Group:
@@ -171,18 +192,10 @@ def render(snap: Snapshot) -> Group:
         f"{snap.real_time_factor:4.2f}x real time   ",
         f"{snap.steps_per_s:5.0f} steps/s",
     )
-    table = Table(
-        "robot",
-        "alive",
-        "role",
-        "TARGET",
-        "dist (m)",
-        "|v~| (m/s)",
-        "msg/s",
-        "missed",
-        expand=False,
-        pad_edge=False,
-    )
+    # Borderless, headers that never wrap: about 60 columns for any run, so it fits in 80.
+    table = Table(box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False, collapse_padding=True)
+    for column in _COLUMNS:
+        table.add_column(column, no_wrap=True)
     for row in snap.robots:
         seen = "-" if row.sees_target is None else ("seen" if row.sees_target else "hidden")
         table.add_row(
