@@ -5,7 +5,9 @@ need them, so that ``swarm --help`` stays quick."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -15,6 +17,8 @@ from typer.core import TyperArgument, TyperCommand
 if TYPE_CHECKING:
     import zenoh
     from rich.console import Console
+
+Phase = Callable[[str], None]
 
 
 @functools.cache
@@ -53,6 +57,27 @@ def _plain_argument(text: str, metavar: str, type_shown: str) -> str:
     to the same width (the help beside it keeps its column)."""
     named = f"{metavar} {type_shown}"
     return text.replace(f"{{{metavar}}}", metavar).replace(named, metavar.ljust(len(named)))
+
+
+@contextlib.contextmanager
+def working(what: str, quiet: bool = False, console: Console | None = None) -> Iterator[Phase]:
+    """A spinner with the elapsed time on stderr while a command works (transient: it leaves
+    no line behind, and draws nothing when stderr is not a terminal or with ``quiet``, e.g.
+    --json). Yields a function that names the next phase: ``phase("drawing")``."""
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    shown_on = console or stderr()
+    progress = Progress(
+        SpinnerColumn(),
+        TextColumn("{task.description}"),
+        TimeElapsedColumn(),
+        console=shown_on,
+        transient=True,
+        disable=quiet or not shown_on.is_terminal,  # a log gets no spinner's blank lines
+    )
+    task = progress.add_task(what, total=None)
+    with progress:
+        yield lambda description: progress.update(task, description=description)
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from swarm.cli.common import Command, fail, stdout
+from swarm.cli.common import Command, fail, stdout, working
 
 app = typer.Typer(rich_markup_mode=None)
 
@@ -30,7 +30,10 @@ def analyze_cmd(
     from swarm.logs.runlog import read_run
 
     try:
-        report = analyze(read_run(paths))
+        with working(f"reading {paths[0]}", quiet=as_json or markdown) as phase:
+            log = read_run(paths)
+            phase("checking against the theory")
+            report = analyze(log)
     except SwarmError as exc:
         raise fail(str(exc)) from None
     if as_json:
@@ -63,7 +66,10 @@ def plot(
     from swarm.logs.runlog import read_run
 
     try:
-        written = plot_run(read_run(paths), out_dir, tuple(f for f in formats.split(",") if f))
+        with working(f"reading {paths[0]}") as phase:
+            log = read_run(paths)
+            phase("drawing the figures")
+            written = plot_run(log, out_dir, tuple(f for f in formats.split(",") if f))
     except SwarmError as exc:
         raise fail(str(exc)) from None
     for path in written:
@@ -90,7 +96,8 @@ def export(
     from swarm.foxglove.export import export_foxglove
 
     try:
-        counts = export_foxglove(paths, foxglove)
+        with working(f"rewriting {paths[0]} for Foxglove"):
+            counts = export_foxglove(paths, foxglove)
     except SwarmError as exc:
         raise fail(str(exc)) from None
     stdout().print(f"wrote {foxglove}: {sum(counts.values())} messages on {len(counts)} channels")
@@ -112,7 +119,8 @@ def info(
     from swarm.logs.info import run_info
 
     try:
-        about = run_info(path)
+        with working(f"reading {path}", quiet=as_json):
+            about = run_info(path)
     except SwarmError as exc:
         raise fail(str(exc)) from None
     if as_json:

@@ -195,6 +195,8 @@ def up(
 
     try:
         check_record_path(record, force)
+        if foxglove:  # before make_spec writes the run's folder
+            check_foxglove_port(foxglove_port)
         placement: Placement | None = None
         record_log = True
         if inventory is not None:
@@ -242,8 +244,6 @@ def up(
             if credentials or tls
             else None,
         )
-        if foxglove:
-            check_foxglove_port(foxglove_port)
     except (SwarmError, ValueError) as exc:
         raise fail(str(exc)) from None
     if not quiet:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,7 @@ from typer.testing import CliRunner
 
 from swarm.cli import app
 from swarm.cli.run import recording_lines
+from tests.swarm.runlog_fixture import FixtureRun
 
 RUNNER = CliRunner()
 
@@ -77,3 +79,29 @@ def test_help_texts_are_clean_at_80_columns(command: tuple[str, ...]) -> None:
     listed = re.findall(r"^  [a-z]+ {2,}(.*)$", text.split("Commands:")[-1], re.MULTILINE)
     if "Commands:" in text:  # one-line summaries, never cut after "eq."
         assert listed and not any(s.endswith((" eq.", "(eq.", "...")) for s in listed), text
+
+
+def test_working_shows_each_phase_on_a_terminal_and_nothing_when_quiet() -> None:
+    import io
+
+    from rich.console import Console
+
+    from swarm.cli.common import working
+
+    shown = io.StringIO()
+    terminal = Console(file=shown, force_terminal=True, width=80)
+    with working("reading run.mcap", console=terminal) as phase:
+        phase("checking against the theory")
+    assert "checking against the theory" in shown.getvalue()
+    hidden = io.StringIO()
+    with working("reading", quiet=True, console=Console(file=hidden, force_terminal=True)):
+        pass
+    assert hidden.getvalue() == ""
+
+
+def test_analyze_and_info_json_carry_no_progress(fig7_run: FixtureRun) -> None:
+    for command in (["analyze", "--json"], ["info", "--json"]):
+        result = RUNNER.invoke(app, [*command, str(fig7_run.path)])
+        assert result.exit_code == 0, result.output
+        json.loads(result.stdout)
+        assert result.stderr == ""
