@@ -1,5 +1,5 @@
-"""The README's commands as written: every flag it gives exists on its command, and the
-``deploy`` lines run as they stand."""
+"""The commands in the README and docs as written: every flag they give exists on its
+command, and the README's ``deploy`` lines run as they stand."""
 
 from __future__ import annotations
 
@@ -14,16 +14,27 @@ from typer.testing import CliRunner
 
 from swarm.cli import app
 
-README = Path(__file__).resolve().parents[3] / "README.md"
+ROOT = Path(__file__).resolve().parents[3]
+README = ROOT / "README.md"
+DOCS = [README, ROOT / "deploy" / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 RUNNER = CliRunner()
 
 
-def readme_commands() -> list[str]:
-    """Every ``swarm ...`` command line of the README: inline code and ``$ swarm`` lines."""
-    text = README.read_text(encoding="utf-8")
+def commands_in(doc: Path) -> list[str]:
+    """Every ``swarm ...`` command line of a Markdown file: inline code, and lines of code
+    blocks that start with ``swarm``, ``$ swarm`` or ``.venv/bin/swarm``."""
+    text = doc.read_text(encoding="utf-8")
     inline = re.findall(r"`(swarm [^`]+)`", text)
-    shell = re.findall(r"^\$ (swarm .+)$", text, flags=re.MULTILINE)
-    return [line.replace("\\|", "|") for line in inline + shell]
+    shell = re.findall(r"^\s*(?:\$ |\.venv/bin/)?(swarm [a-z].*)$", text, flags=re.MULTILINE)
+    return [line.replace("\\|", "|").rstrip(" \\") for line in inline + shell]
+
+
+def readme_commands() -> list[str]:
+    return commands_in(README)
+
+
+def documented_commands() -> list[str]:
+    return sorted({line for doc in DOCS for line in commands_in(doc)})
 
 
 def command_of(line: str) -> tuple[Any, list[str]]:
@@ -41,12 +52,12 @@ def flags_of(command: Any) -> set[str]:
     }
 
 
-@pytest.mark.parametrize("line", readme_commands())
-def test_every_flag_the_readme_gives_exists(line: str) -> None:
+@pytest.mark.parametrize("line", documented_commands())
+def test_every_flag_the_docs_give_exists(line: str) -> None:
     command, words = command_of(line)
     given = {m for w in words for m in re.findall(r"(?<![\w-])(--?[a-z][\w-]*)", w)}
     unknown = sorted(given - flags_of(command) - {"--help"})
-    assert not unknown, f"README `{line}`: {command.name} has no {', '.join(unknown)}"
+    assert not unknown, f"docs: `{line}`: {command.name} has no {', '.join(unknown)}"
 
 
 def _as_written(line: str, tmp_path: Path) -> list[str]:
