@@ -45,7 +45,7 @@ def router(profile: tuple[Path, Path, str], run_id: str, tmp_path: Path) -> Iter
     with (tmp_path / "router.log").open("wb") as log:
         process = subprocess.Popen(
             [sys.executable, "-m", "swarm.bus.router", "--run", run_id,
-             "--router-config", str(router_config)],
+             "--zenoh-config", str(router_config)],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
         )  # fmt: skip
     try:
@@ -165,7 +165,7 @@ def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
     with (tmp_path / "router.log").open("wb") as log:
         process = subprocess.Popen(
             [sys.executable, "-m", "swarm.bus.router", "--run", run_id,
-             "--router-config", str(profile / "router.json5")],
+             "--zenoh-config", str(profile / "router.json5")],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
         )  # fmt: skip
     try:
