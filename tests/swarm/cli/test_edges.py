@@ -105,3 +105,11 @@ def test_analyze_and_info_json_carry_no_progress(fig7_run: FixtureRun) -> None:
         assert result.exit_code == 0, result.output
         json.loads(result.stdout)
         assert result.stderr == ""
+
+
+def test_the_router_config_flag_has_one_name() -> None:
+    from tests.swarm.cli.test_readme import command_of, flags_of
+
+    for line in ("swarm up", "swarm router"):
+        flags = flags_of(command_of(line)[0])
+        assert "--router-config" in flags and "--zenoh-config" not in flags, line
