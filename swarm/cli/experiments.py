@@ -35,7 +35,12 @@ def _split(option: str, text: str) -> tuple[str, str]:
 
 @app.command(cls=Command, short_help="Run a grid of settings across seeds (resumable).")
 def sweep(
-    scenario: Annotated[str, typer.Option("--scenario", "-s", metavar="NAME|FILE")] = "fig7",
+    scenario: Annotated[
+        str,
+        typer.Option(
+            "--scenario", "-s", metavar="NAME|FILE", help="Built-in name or TOML file (every cell)."
+        ),
+    ] = "fig7",
     drops: Annotated[
         str | None,
         typer.Option(
@@ -216,7 +221,9 @@ def bench(
     recorder_messages: Annotated[
         int, typer.Option(metavar="N", help="Messages for the recorder alone.")
     ] = 100_000,
-    as_json: Annotated[bool, typer.Option("--json")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="The figures as JSON on stdout, no progress lines.")
+    ] = False,
     insecure: Annotated[
         bool, typer.Option("--insecure", help="Runs on the open bus (swarm up --insecure).")
     ] = False,

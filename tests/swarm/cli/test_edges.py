@@ -113,3 +113,19 @@ def test_the_router_config_flag_has_one_name() -> None:
     for line in ("swarm up", "swarm router"):
         flags = flags_of(command_of(line)[0])
         assert "--router-config" in flags and "--zenoh-config" not in flags, line
+
+
+def test_every_option_says_what_it_does() -> None:
+    import typer
+
+    def undocumented(command: Any, path: str) -> list[str]:
+        found = [
+            f"{path} {param.opts[0]}"
+            for param in command.params
+            if not getattr(param, "help", None) and param.name != "help"
+        ]
+        for name, sub in getattr(command, "commands", {}).items():
+            found += undocumented(sub, f"{path} {name}")
+        return found
+
+    assert undocumented(typer.main.get_command(app), "swarm") == []
