@@ -97,5 +97,7 @@ def test_view_attaches_to_a_running_swarm_and_ends_with_it(tmp_path: Path, run_i
     assert f"watching run {run_id}: fig7, n=8" in viewed.output
     assert f"run {run_id} finished" in viewed.output
     assert "steps/s" in viewed.output  # the dashboard's plain lines (not a terminal)
+    paces = [line for line in viewed.output.splitlines() if "steps/s" in line]
+    assert " 0.00x 0 steps/s " in paces[0]  # attached mid-run: no pace until it measured one
     assert len(scenes) == 5 and all("entities" in scene for scene in scenes)
     assert results and results[0].completed
