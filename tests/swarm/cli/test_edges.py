@@ -1,0 +1,131 @@
+"""Rough edges of the CLI: what a run says it recorded, --record onto a file, help texts."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import pytest
+from typer.testing import CliRunner
+
+from swarm.cli import app
+from swarm.cli.run import recording_lines
+from tests.swarm.runlog_fixture import FixtureRun
+
+RUNNER = CliRunner()
+
+
+def test_record_onto_an_existing_file_is_refused_without_force(tmp_path: Path) -> None:
+    kept = tmp_path / "kept.mcap"
+    kept.write_bytes(b"an earlier run")
+    runs = tmp_path / "runs"
+    result = RUNNER.invoke(app, ["up", "--record", str(kept), "--runs-dir", str(runs), "-q"])
+    assert result.exit_code == 2
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: --record ")
+    assert str(kept) in lines[0] and "--force" in lines[0]
+    assert kept.read_bytes() == b"an earlier run" and not runs.exists()
+
+
+def test_force_lets_record_onto_an_existing_file(tmp_path: Path) -> None:
+    kept = tmp_path / "kept.mcap"
+    kept.write_bytes(b"an earlier run")
+    args = ["up", "--record", str(kept), "--force", "--restart", "sometimes", "-q"]
+    result = RUNNER.invoke(app, [*args, "--runs-dir", str(tmp_path / "runs")])
+    assert result.exit_code == 2 and "--restart" in result.output  # past the --record check
+    assert "--record" not in result.output
+
+
+def test_a_run_stopped_before_the_recorder_opened_its_file_says_so(tmp_path: Path) -> None:
+    never = tmp_path / "cc.mcap"
+    lines = recording_lines([never], interrupted=True)
+    assert not any(line.startswith("recorded to") for line in lines)
+    assert not any("log finished" in line for line in lines)
+    assert any(line.startswith("nothing recorded to") and str(never) in line for line in lines)
+
+
+def test_a_run_stopped_after_it_recorded_names_its_file(tmp_path: Path) -> None:
+    written = tmp_path / "cc.mcap"
+    written.write_bytes(b"\x89MCAP0\r\n")
+    assert recording_lines([written], interrupted=True) == [
+        f"recorded to {written}",
+        "interrupted: children stopped, log finished",
+    ]
+    assert recording_lines([], interrupted=True) == ["interrupted: children stopped"]
+
+
+def _every_command() -> list[tuple[str, ...]]:
+    import typer
+
+    def walk(command: Any, path: tuple[str, ...]) -> list[tuple[str, ...]]:
+        found = [path]
+        for name, sub in sorted(getattr(command, "commands", {}).items()):
+            found += walk(sub, (*path, name))
+        return found
+
+    return walk(typer.main.get_command(app), ())
+
+
+@pytest.mark.parametrize("command", _every_command(), ids=" ".join)
+def test_help_texts_are_clean_at_80_columns(command: tuple[str, ...]) -> None:
+    result = RUNNER.invoke(app, [*command, "--help"], env={"COLUMNS": "80"})
+    assert result.exit_code == 0, result.output
+    text = result.output
+    assert max(map(len, text.splitlines())) <= 80, text
+    assert not re.search(r"<\w[\w\[\] ]*>|\{\w+\}", text), text  # typer's <int>, {paths}
+    assert "  ." not in text and " ," not in text, text  # words lost to markup
+    listed = re.findall(r"^  [a-z]+ {2,}(.*)$", text.split("Commands:")[-1], re.MULTILINE)
+    if "Commands:" in text:  # one-line summaries, never cut after "eq."
+        assert listed and not any(s.endswith((" eq.", "(eq.", "...")) for s in listed), text
+
+
+def test_working_shows_each_phase_on_a_terminal_and_nothing_when_quiet() -> None:
+    import io
+
+    from rich.console import Console
+
+    from swarm.cli.common import working
+
+    shown = io.StringIO()
+    terminal = Console(file=shown, force_terminal=True, width=80)
+    with working("reading run.mcap", console=terminal) as phase:
+        phase("checking against the theory")
+    assert "checking against the theory" in shown.getvalue()
+    hidden = io.StringIO()
+    with working("reading", quiet=True, console=Console(file=hidden, force_terminal=True)):
+        pass
+    assert hidden.getvalue() == ""
+
+
+def test_analyze_and_info_json_carry_no_progress(fig7_run: FixtureRun) -> None:
+    for command in (["analyze", "--json"], ["info", "--json"]):
+        result = RUNNER.invoke(app, [*command, str(fig7_run.path)])
+        assert result.exit_code == 0, result.output
+        json.loads(result.stdout)
+        assert result.stderr == ""
+
+
+def test_the_router_config_flag_has_one_name() -> None:
+    from tests.swarm.cli.test_readme import command_of, flags_of
+
+    for line in ("swarm up", "swarm router"):
+        flags = flags_of(command_of(line)[0])
+        assert "--router-config" in flags and "--zenoh-config" not in flags, line
+
+
+def test_every_option_says_what_it_does() -> None:
+    import typer
+
+    def undocumented(command: Any, path: str) -> list[str]:
+        found = [
+            f"{path} {param.opts[0]}"
+            for param in command.params
+            if not getattr(param, "help", None) and param.name != "help"
+        ]
+        for name, sub in getattr(command, "commands", {}).items():
+            found += undocumented(sub, f"{path} {name}")
+        return found
+
+    assert undocumented(typer.main.get_command(app), "swarm") == []
