@@ -10,6 +10,13 @@ run's keys (a put on ``world/state``, which the world never publishes; a forged 
 frame; an event out of sequence) goes unchanged to ``unverified/<key>``, counted per reason;
 the counts end up in the ``unverified`` metadata record when the file is finished.
 
+Topics carry stable names (:mod:`swarm.logs.names`): ``swarm/<run>/robot/3/cmd`` is recorded
+on ``/robot/3/cmd``; the run id is in the ``run`` metadata. Beside the wire channels (msgpack,
+as they crossed the bus) the recorder writes what Foxglove shows, from
+:class:`~swarm.foxglove.scene.ViewChannels` (the live server's source too): ``/tf``,
+``/scene`` and ``/robot/<i>/plot`` at most every ``SCENE_PERIOD_S`` of simulated time, and
+``/log``, every process's log lines as they arrive on ``log/<identity>``.
+
 ``log_time`` is the receive wall time (of the frame, for what it carried) and ``publish_time``
 the sender's ``wall_ns`` when the payload has a usable one, else ``log_time``. Every payload is
 peeked for its ``wall_ns`` (about 1.7 us); ``world/state`` is decoded in full instead, which
@@ -24,13 +31,17 @@ import swarm
 from recorder.verify import WorldGate
 from swarm.bus.process import RateLimitedLog
 from swarm.errors import MessageError
-from swarm.foxglove import scene_schema
-from swarm.foxglove.scene import encode_scene, scene_update
+from swarm.foxglove.process_log import LOG_SCHEMA, log_message
+from swarm.foxglove.scene import ViewChannels, message_encoding
+from swarm.logs.names import LOG_TOPIC, WIRE_ENCODING, recorded_topic
 from swarm.logs.writer import McapLog, valid_time_ns
 from swarm.protocol import keys
 from swarm.protocol.messages import (
+    Telemetry,
     WorldState,
     WorldStep,
+    decode_command,
+    decode_log_line,
     decode_world_event,
     decode_world_state,
     decode_world_step,
@@ -38,11 +49,12 @@ from swarm.protocol.messages import (
 )
 from swarm.protocol.scenario import Scenario
 
-RAW_ENCODING = "msgpack"  # MCAP's registered message encoding for MessagePack
-SCENE_TOPIC = "/scene"
 SCENE_PERIOD_S = 0.05  # at most 20 scene updates per simulated second
 _SCENE_EPS_S = 1e-9
 _SEQUENCE_MOD = 2**32
+_LOG_CLOCK_SKEW_NS = 10**9
+"""A log line stamped later than this past its receipt (another host's clock) gets the
+receive time instead."""
 _Offered = tuple[WorldStep, WorldState, bytes, int]
 """A frame offered to the gate: decoded, its state decoded, its bytes, its receive time."""
 UNVERIFIED_METADATA = "unverified"
@@ -91,7 +103,8 @@ def run_metadata(run: str, started_wall_ns: int) -> dict[str, str]:
 class Recording:
     """Writes samples of one run to a :class:`McapLog`; single-threaded (the main thread).
 
-    Creating it writes the ``scenario`` and ``run`` metadata records and registers ``/scene``.
+    Creating it writes the ``scenario`` and ``run`` metadata records and registers the
+    Foxglove channels (``/scene``, ``/tf``, ``/robot/<i>/plot``, ``/log``).
     """
 
     def __init__(
@@ -106,6 +119,9 @@ class Recording:
         self.scenario = scenario
         self.topics: dict[str, _Topic] = {}
         self.scene_updates = 0
+        self.log_lines = 0
+        self.bad_log_lines = 0
+        """Lines on a ``log/...`` key that did not decode (counted and dropped)."""
         self.bad_world_states = 0
         """World states that could not be drawn in ``/scene`` (their bytes are kept)."""
         self.unverified: dict[str, int] = {}
@@ -120,12 +136,16 @@ class Recording:
         self._bad_input = RateLimitedLog(logger)
         mcap.add_metadata("scenario", scenario_metadata(scenario))
         mcap.add_metadata("run", run_metadata(run, started_wall_ns))
-        schema_id = mcap.add_schema(
-            scene_schema.SCHEMA_NAME, scene_schema.SCHEMA_ENCODING, scene_schema.schema_bytes()
-        )
-        self._scene_channel = mcap.add_channel(
-            SCENE_TOPIC, scene_schema.MESSAGE_ENCODING, schema_id
-        )
+        self._views = ViewChannels(scenario)
+        self._telemetry: dict[int, Telemetry] = {}
+        self._missed = dict.fromkeys(range(1, scenario.n + 1), 0)
+        schema_ids: dict[str, int] = {}
+        self._view_channels: dict[str, _Topic] = {}
+        for topic, schema in [*self._views.schemas.items(), (LOG_TOPIC, LOG_SCHEMA)]:
+            if schema.name not in schema_ids:
+                schema_ids[schema.name] = mcap.add_schema(schema.name, schema.encoding, schema.data)
+            channel_id = mcap.add_channel(topic, message_encoding(schema), schema_ids[schema.name])
+            self._view_channels[topic] = _Topic(channel_id)
 
     # -- per sample ------------------------------------------------------------------------
 
@@ -139,6 +159,8 @@ class Recording:
             self._world_event(payload, recv_ns)
         elif key == self._faults_key:
             self._write(key, payload, recv_ns)
+        elif (process := keys.identity_of_log_key(self.run, key)) is not None:
+            self._log_line(process, payload, recv_ns)
         else:
             self._reject(key, payload, recv_ns, "not a key the world publishes on")
 
@@ -156,7 +178,8 @@ class Recording:
             if reason is not None:
                 self._reject(self._world_step_key, payload, recv_ns, reason)
                 continue
-            self._world_state(frame.state, state, recv_ns)
+            self._count_missed(frame)
+            self._world_state(frame, state, recv_ns)
             for robot_id, obs in frame.observations:
                 self._write(keys.robot_obs(self.run, robot_id), obs, recv_ns)
             for robot_id, command in frame.commands:
@@ -187,7 +210,8 @@ class Recording:
         """One record on the channel of ``key``; ``publish_ns`` None: peeked from the payload."""
         topic = self.topics.get(key)
         if topic is None:
-            topic = self.topics[key] = _Topic(self.mcap.add_channel(key, RAW_ENCODING))
+            channel_id = self.mcap.add_channel(recorded_topic(self.run, key), WIRE_ENCODING)
+            topic = self.topics[key] = _Topic(channel_id)
         if publish_ns is None:
             sent = peek_wall_ns(payload)
             publish_ns = sent if sent is not None and valid_time_ns(sent) else recv_ns
@@ -197,22 +221,62 @@ class Recording:
         topic.messages += 1
         topic.bytes += len(payload)
 
-    def _world_state(self, payload: bytes, state: WorldState, recv_ns: int) -> None:
-        """The ground truth of an accepted frame, and ``/scene`` when due."""
+    def _count_missed(self, frame: WorldStep) -> None:
+        heard = {robot_id for robot_id, _ in frame.commands}
+        for robot_id in self._missed:
+            if robot_id not in heard:
+                self._missed[robot_id] += 1
+
+    def _world_state(self, frame: WorldStep, state: WorldState, recv_ns: int) -> None:
+        """The ground truth of an accepted frame, and the Foxglove views when due."""
         publish_ns = state.wall_ns if valid_time_ns(state.wall_ns) else recv_ns
-        self._write(self._world_state_key, payload, recv_ns, publish_ns)
+        self._write(self._world_state_key, frame.state, recv_ns, publish_ns)
         if not self._sampler.due(state.t_s):
             return
+        self._update_telemetry(frame)
         try:
-            data = encode_scene(scene_update(state, self.scenario))
+            views = self._views.messages(state, self._telemetry, self._missed)
         except (ValueError, TypeError, OverflowError) as exc:
             self.bad_world_states += 1
             self._bad_input.warning(f"world/state at t={state.t_s}: no scene: {exc}")
             return
-        self.mcap.write(
-            self._scene_channel, recv_ns, publish_ns, data, self.scene_updates % _SEQUENCE_MOD
-        )
+        for view in views:
+            self._write_view(view.topic, view.data, recv_ns, publish_ns)
         self.scene_updates += 1
+
+    def _update_telemetry(self, frame: WorldStep) -> None:
+        """Each robot's newest telemetry, from the commands of a frame the views are drawn of
+        (only those: decoding every command would add to the recorder's CPU each step)."""
+        for robot_id, command in frame.commands:
+            if robot_id not in self._missed:
+                continue
+            try:
+                telemetry = decode_command(command).telemetry
+            except MessageError:
+                continue  # the world's own screening counts it
+            if telemetry is not None:
+                self._telemetry[robot_id] = telemetry
+
+    def _write_view(self, topic: str, data: bytes, recv_ns: int, publish_ns: int) -> None:
+        channel = self._view_channels[topic]
+        self.mcap.write(
+            channel.channel_id, recv_ns, publish_ns, data, channel.messages % _SEQUENCE_MOD
+        )
+        channel.messages += 1
+        channel.bytes += len(data)
+
+    def _log_line(self, process: str, payload: bytes, recv_ns: int) -> None:
+        """A process's log line on ``/log``, named by the key it came on (on a secured bus
+        only that process may put there), stamped with its send time."""
+        try:
+            line = decode_log_line(payload)
+        except MessageError as exc:
+            self.bad_log_lines += 1
+            self._bad_input.warning(f"log/{process}: {exc}; dropped")
+            return
+        stamp_ns = line.wall_ns if 0 < line.wall_ns <= recv_ns + _LOG_CLOCK_SKEW_NS else recv_ns
+        self._write_view(LOG_TOPIC, log_message(line, process, stamp_ns), recv_ns, stamp_ns)
+        self.log_lines += 1
 
     # -- totals ----------------------------------------------------------------------------
 
@@ -235,8 +299,13 @@ class Recording:
         self.mcap.finish()
 
     def counts(self) -> dict[str, int]:
-        """Messages recorded per key expression (``/scene`` not included)."""
+        """Messages recorded per key expression (the Foxglove views not included)."""
         return {key: t.messages for key, t in self.topics.items()}
+
+    def topic_counts(self) -> dict[str, int]:
+        """Messages written per recorded topic (stable names, the Foxglove views included)."""
+        counts = {recorded_topic(self.run, key): t.messages for key, t in self.topics.items()}
+        return counts | {topic: c.messages for topic, c in self._view_channels.items()}
 
     def summary(self) -> str:
         """One line for the exit log."""
@@ -244,5 +313,5 @@ class Recording:
             f"{self.messages} messages, {self.payload_bytes} payload bytes, "
             f"{len(self.topics)} topics, {self.scene_updates} scene updates, "
             f"{self.bad_world_states} bad world states, "
-            f"{sum(self.unverified.values())} unverified"
+            f"{sum(self.unverified.values())} unverified, {self.log_lines} log lines"
         )

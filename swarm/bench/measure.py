@@ -33,6 +33,7 @@ from swarm.launch.supervisor import (
     stop_children,
 )
 from swarm.logs.mcapfile import McapRecords
+from swarm.logs.names import is_view_topic
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import (
@@ -330,7 +331,7 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
     finally:
         stop_children([recorder])
         session.close()
-    recorded = sum(1 for topic, _ in McapRecords(output).messages() if topic != "/scene")
+    recorded = sum(1 for topic, _ in McapRecords(output).messages() if not is_view_topic(topic))
     return {
         "robots_per_step": n,
         "published": messages,

@@ -19,13 +19,24 @@ from typing import Generic, TypeVar
 import zenoh
 
 from swarm.bus.args import ProcessArgs
-from swarm.bus.process import STOP_POLL_S, bind_to_parent, setup_logging, stop_event
+from swarm.bus.process import (
+    STOP_POLL_S,
+    TokenBucket,
+    bind_to_parent,
+    setup_logging,
+    stop_event,
+)
 from swarm.bus.session import BusConfig, LivelinessWatch, bus_config_from_args, open_session
 from swarm.errors import SwarmError
 from swarm.protocol import keys
+from swarm.protocol.messages import LOG_LEVELS, LogLine, wall_ns
 
 EXIT_BAD_START = 2
 EXIT_GAVE_UP = 3
+LOG_RATE_PER_S = 20.0
+"""Log lines a process puts on the bus a second, on average (``LOG_BURST`` at once): the
+recording gets every line of a healthy run and a bounded share of a process that floods."""
+LOG_BURST = 200
 
 Prepared = TypeVar("Prepared")
 
@@ -67,10 +78,62 @@ def run_node(
     except (SwarmError, ValueError) as exc:
         log.error("%s", exc)
         return EXIT_BAD_START
+    on_bus = None
+    if process.has("run") and args.run is not None:
+        on_bus = BusLogHandler(session, keys.log(args.run, name))
+        logging.getLogger().addHandler(on_bus)
     try:
-        return body(Node(args, log, stop, session, prepared))
+        code = body(Node(args, log, stop, session, prepared))
+        log.info("exiting with code %d", code)
+        return code
     finally:
+        if on_bus is not None:
+            logging.getLogger().removeHandler(on_bus)
         session.close()
+
+
+class BusLogHandler(logging.Handler):
+    """Puts each log line of this process on its ``log/<identity>`` key (for the recording's
+    ``/log``), at most :data:`LOG_RATE_PER_S` a second; the next line sent says how many were
+    dropped. Zenoh's own loggers are left out (a put that logs would feed itself), and so is a
+    line logged while one is being put."""
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        super().__init__()
+        self._publisher = session.declare_publisher(key)
+        self._bucket = TokenBucket(LOG_RATE_PER_S, LOG_BURST)
+        self._lock = threading.Lock()
+        self._seq = 0
+        self._dropped = 0
+        self._busy = threading.local()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.name.startswith("zenoh") or getattr(self._busy, "on", False):
+            return
+        with self._lock:
+            if not self._bucket.take(time.monotonic()):
+                self._dropped += 1
+                return
+            self._seq += 1
+            dropped, self._dropped = self._dropped, 0
+            line = LogLine(
+                seq=self._seq,
+                step=0,
+                t_s=0.0,
+                level=record.levelname if record.levelname in LOG_LEVELS else "INFO",
+                message=record.getMessage(),
+                file=record.pathname,
+                line=max(record.lineno, 0),
+                dropped=dropped,
+                wall_ns=wall_ns(),
+            )
+        self._busy.on = True
+        try:
+            self._publisher.put(line.encode())
+        except zenoh.ZError:
+            self._dropped += 1  # a closing session: the line is in the process's log file
+        finally:
+            self._busy.on = False
 
 
 def nothing(_args: argparse.Namespace) -> None:

@@ -87,3 +87,24 @@ class RateLimitedLog:
         self.logger.warning("%s%s", message, extra)
         self._last = now
         self._suppressed = 0
+
+
+class TokenBucket:
+    """At most ``rate_per_s`` events a second on average, ``burst`` at once; pure (the caller
+    passes the monotonic time)."""
+
+    def __init__(self, rate_per_s: float, burst: int) -> None:
+        self.rate_per_s = rate_per_s
+        self.burst = burst
+        self._tokens = float(burst)
+        self._last_s: float | None = None
+
+    def take(self, now_s: float) -> bool:
+        """Whether an event at ``now_s`` is let through (and uses a token)."""
+        if self._last_s is not None:
+            self._tokens = min(self.burst, self._tokens + (now_s - self._last_s) * self.rate_per_s)
+        self._last_s = now_s
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
+            return True
+        return False

@@ -44,6 +44,7 @@ from swarm import __version__
 from swarm.errors import LogError, MessageError
 from swarm.foxglove.message_schemas import malformed_json, schema_bytes, to_json
 from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
+from swarm.logs.names import stable_topic
 from swarm.logs.writer import McapLog
 
 log = logging.getLogger(__name__)
@@ -109,9 +110,10 @@ def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
             elif channel.message_encoding == RAW_ENCODING:
                 try:
                     schema_name, data = to_json(channel.topic, record.data)
-                    topic = channel.topic
+                    topic = stable_topic(channel.topic)
                 except MessageError as exc:
-                    schema_name, topic = "swarm.Malformed", channel.topic + MALFORMED_SUFFIX
+                    schema_name = "swarm.Malformed"
+                    topic = stable_topic(channel.topic) + MALFORMED_SUFFIX
                     data = malformed_json(record.data, str(exc))
                 cid = out.channel(topic, MESSAGE_ENCODING, out.swarm_schema(schema_name))
                 out.write(cid, topic, record, data)

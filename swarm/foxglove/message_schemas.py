@@ -19,7 +19,7 @@ import msgpack
 from swarm.errors import MessageError
 from swarm.foxglove import jsonschema as js
 from swarm.foxglove.jsonschema import Schema
-from swarm.protocol import keys
+from swarm.logs.names import in_run, robot_id_of_topic, run_relative
 from swarm.protocol.messages import (
     Command,
     FaultReport,
@@ -242,15 +242,16 @@ _UNKNOWN: Kind = ("swarm.Msgpack", functools.partial(unpack_map, kind="msgpack")
 
 
 def message_kind(topic: str) -> Kind:
-    """The schema name, validating decoder and JSON transform for a msgpack topic."""
-    parts = topic.split("/")
-    if len(parts) < 3 or parts[0] != keys.ROOT:
+    """The schema name, validating decoder and JSON transform for a msgpack topic (its stable
+    name ``/robot/3/cmd`` or an older recording's ``swarm/<run>/robot/3/cmd``)."""
+    if not in_run(topic):
         return _UNKNOWN
-    relative = "/".join(parts[2:])
+    relative = run_relative(topic)
     if relative in _RUN_KINDS:
         return _RUN_KINDS[relative]
-    if len(parts) == 5 and parts[2] == "robot" and keys.robot_id_of_key(topic) is not None:
-        return _ROBOT_KINDS.get(parts[4], _UNKNOWN)
+    parts = relative.split("/")
+    if len(parts) == 3 and robot_id_of_topic(topic) is not None:
+        return _ROBOT_KINDS.get(parts[2], _UNKNOWN)
     return _UNKNOWN
 
 

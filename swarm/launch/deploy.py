@@ -110,6 +110,9 @@ def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
     for who, token_key in tokens.items():
         rules.append(_rule(f"{who}_token", "ingress", ["liveliness_token"], [token_key]))
         policies.append({"id": f"{who}_token", "rules": [f"{who}_token"], "subjects": [who]})
+    for who in identities(n):
+        rules.append(_rule(f"{who}_logs", "ingress", ["put"], [keys.log(run_id, who)]))
+        policies.append({"id": f"{who}_logs", "rules": [f"{who}_logs"], "subjects": [who]})
     for i in range(1, n + 1):
         robot = keys.robot_identity(i)
         rules.append(_rule(f"{robot}_says", "ingress", ["put"], [f"{run}/robot/{i}/cmd"]))

@@ -16,6 +16,7 @@ from mcap.records import Channel, Message, Metadata
 
 from swarm.errors import LogError, MessageError
 from swarm.logs.mcapfile import McapRecords
+from swarm.logs.names import WIRE_ENCODING, bus_key, is_view_topic
 from swarm.protocol import keys
 from swarm.protocol.messages import Command, WorldStep, decode_command, decode_world_state
 
@@ -51,16 +52,22 @@ def recording_about(path: Path) -> RecordingAbout:
 
 
 def recorded_messages(path: Path) -> Iterator[Recorded]:
-    """Every message of ``path`` on a bus key (``swarm/...``), in file order; up to the cut of
-    a file whose recorder was killed."""
+    """Every message of ``path`` recorded off a bus key (its wire channels, msgpack), under
+    the full key of the recorded run, in file order; up to the cut of a file whose recorder
+    was killed. Stable topic names and the full keys of older recordings both come back as
+    ``swarm/<run>/...``; the views derived for Foxglove (``/scene``, ``/tf``...) are left out."""
     topics: dict[int, str] = {}
+    run = ""
     for record in McapRecords(path):
-        if isinstance(record, Channel):
-            topics[record.id] = record.topic
+        if isinstance(record, Metadata) and record.name == "run" and not run:
+            run = record.metadata.get("run", "")
+        elif isinstance(record, Channel):
+            if record.message_encoding == WIRE_ENCODING and not is_view_topic(record.topic):
+                topics[record.id] = record.topic
         elif isinstance(record, Message):
-            topic = topics.get(record.channel_id, "")
-            if topic.startswith(keys.ROOT + "/"):
-                yield Recorded(topic, record.log_time, bytes(record.data))
+            topic = topics.get(record.channel_id)
+            if topic is not None:
+                yield Recorded(bus_key(run, topic), record.log_time, bytes(record.data))
 
 
 @dataclass

@@ -20,7 +20,7 @@ from mcap.records import Channel, Message, Metadata
 
 from swarm.errors import LogError, MessageError, ScenarioError
 from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
-from swarm.protocol import keys
+from swarm.logs.names import in_run, robot_id_of_topic, run_relative, stable_topic
 from swarm.protocol.messages import (
     FaultReport,
     Telemetry,
@@ -58,6 +58,7 @@ class RunLog:
     events: list[WorldEvent]
     faults: list[FaultReport]
     topics: dict[str, TopicStats]
+    """Per recorded topic, by its stable name (``/robot/3/cmd``, also for an older file)."""
     metadata: dict[str, dict[str, str]]
     malformed: int
     truncated: bool
@@ -86,8 +87,8 @@ class RunLog:
         }
 
     def message_counts(self) -> dict[str, int]:
-        """Messages per topic, named relative to the run (``robot/3/cmd``)."""
-        return {keys.relative(self.run, topic): s.count for topic, s in sorted(self.topics.items())}
+        """Messages per topic, named relative to the run (``robot/3/cmd``, ``scene``)."""
+        return {run_relative(topic): s.count for topic, s in sorted(self.topics.items())}
 
 
 State = tuple[
@@ -102,11 +103,11 @@ State = tuple[
 
 def topic_kind(topic: str) -> str | None:
     """What a recorded channel holds: ``state``, ``cmd``, ``event`` or ``faults``; None for
-    anything else (observations, ``unverified/...``, ``/scene``, keys the run does not have)."""
-    parts = topic.split("/")
-    if len(parts) < 3 or parts[0] != keys.ROOT:
+    anything else (observations, ``unverified/...``, ``/scene``, keys the run does not have).
+    Stable names (``/robot/3/cmd``) and the full keys of older recordings both count."""
+    if not in_run(topic):
         return None
-    rest = parts[2:]
+    rest = run_relative(topic).split("/")
     if rest == ["world", "state"]:
         return "state"
     if rest == ["world", "event"]:
@@ -157,7 +158,8 @@ class _Reader:
         self.truncated = self.truncated or records.truncated
         self.skipped_chunks += records.skipped
 
-    def _message(self, topic: str, record: Message) -> None:
+    def _message(self, recorded_as: str, record: Message) -> None:
+        topic = stable_topic(recorded_as)
         stats = self.topics[topic]
         stats.count += 1
         if record.publish_time and record.publish_time != record.log_time:
@@ -167,7 +169,7 @@ class _Reader:
             if kind == "state":
                 self._state(record.data)
             elif kind == "cmd":
-                self._command(keys.robot_id_of_key(topic), record.data)
+                self._command(robot_id_of_topic(topic), record.data)
             elif kind == "event":
                 self._event(decode_world_event(record.data))
             elif kind == "faults":

@@ -33,7 +33,7 @@ def run_all(run: str) -> str:
 def recorded(run: str) -> tuple[str, ...]:
     """What the recorder subscribes to: the world's keys and fault reports. Observations and
     commands reach it inside ``world/step``, so that each travels the bus once."""
-    return (f"{ROOT}/{run}/world/**", faults(run))
+    return (f"{ROOT}/{run}/world/**", faults(run), log_all(run))
 
 
 def world_step(run: str) -> str:
@@ -59,6 +59,24 @@ def world_event(run: str) -> str:
 
 def faults(run: str) -> str:
     return f"{ROOT}/{run}/faults"
+
+
+def log(run: str, identity: str) -> str:
+    """Where a process publishes its log lines: ``swarm/<run>/log/<identity>`` (``world``,
+    ``recorder``, ``robot3``: its name on a secured bus, so the access control can hold each
+    to its own key)."""
+    return f"{ROOT}/{run}/log/{identity}"
+
+
+def log_all(run: str) -> str:
+    return f"{ROOT}/{run}/log/*"
+
+
+def identity_of_log_key(run: str, key: str) -> str | None:
+    """``swarm/<run>/log/robot3`` -> ``robot3``; None for any other key."""
+    prefix = f"{ROOT}/{run}/log/"
+    name = key.removeprefix(prefix)
+    return name if key.startswith(prefix) and name and "/" not in name else None
 
 
 def scenario(run: str) -> str:

@@ -415,3 +415,43 @@ class FaultReport(Message):
 
 def decode_fault_report(payload: bytes) -> FaultReport:
     return decode_message(FaultReport, payload)
+
+
+# -- process logs: every process's log lines, for the recording's /log ----------------------
+
+
+class LogLevel(Named):
+    """The level of a log line (Python's logging level names)."""
+
+    DEBUG = "DEBUG", "detail for debugging"
+    INFO = "INFO", "what a process did"
+    WARNING = "WARNING", "something unexpected, carried on"
+    ERROR = "ERROR", "something failed"
+    CRITICAL = "CRITICAL", "the process cannot go on"
+
+
+LOG_LEVELS = tuple(LogLevel)
+
+
+@dataclass(frozen=True, slots=True)
+class LogLine(Message):
+    """One line of a process's log, as its sender wrote it to ``runs/<id>/logs``; senders
+    rate-limit them and say how many they dropped."""
+
+    KIND: ClassVar[str] = "log"
+
+    seq: int
+    step: int
+    t_s: float
+    level: str = field(metadata=wire(Text(LOG_LEVELS), "the line's level"))
+    message: str = field(metadata=wire(Text(), "the line, formatted"))
+    file: str = field(metadata=wire(Text(), "source file that logged it"))
+    line: int = field(metadata=wire(Integer(minimum=0), "line number in that file"))
+    dropped: int = field(
+        metadata=wire(COUNTER, "lines the sender's rate limit dropped just before this one")
+    )
+    wall_ns: int = 0
+
+
+def decode_log_line(payload: bytes) -> LogLine:
+    return decode_message(LogLine, payload)

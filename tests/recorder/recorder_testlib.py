@@ -19,6 +19,7 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import Channel, Message, Schema
 
+from swarm.logs.names import stable_topic
 from swarm.protocol.messages import RobotPose, WorldState
 from swarm.protocol.scenario import Scenario
 from world.sim import WorldSim
@@ -98,13 +99,14 @@ class Recorded:
     summary: Any
 
     def on(self, topic: str) -> list[Message]:
-        return [m for _, c, m in self.messages if c.topic == topic]
+        """The messages on ``topic``, named by its stable name or by its bus key."""
+        return [m for _, c, m in self.messages if c.topic == stable_topic(topic)]
 
     def channel(self, topic: str) -> Channel:
-        return next(c for _, c, _ in self.messages if c.topic == topic)
+        return next(c for _, c, _ in self.messages if c.topic == stable_topic(topic))
 
     def schema(self, topic: str) -> Schema | None:
-        return next(s for s, c, _ in self.messages if c.topic == topic)
+        return next(s for s, c, _ in self.messages if c.topic == stable_topic(topic))
 
 
 def read_finished(path: Path) -> Recorded:

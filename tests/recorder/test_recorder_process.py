@@ -16,6 +16,7 @@ from pathlib import Path
 import msgpack
 import zenoh
 
+from swarm.logs.names import WIRE_ENCODING, is_view_topic, stable_topic
 from swarm.protocol import keys
 from swarm.protocol.messages import (
     Command,
@@ -26,11 +27,11 @@ from swarm.protocol.messages import (
     decode_world_state,
 )
 from swarm.protocol.scenario import BUILTIN, scenario_from_dict
+from tests.foxglove_decode import decoder
 from tests.recorder.recorder_testlib import (
     RecorderProcess,
     read_finished,
     read_streaming,
-    schema_errors,
     simulated_states,
     streaming_metadata,
 )
@@ -41,13 +42,12 @@ BLOCK = zenoh.CongestionControl.BLOCK
 
 def _wait_recorded(recorder: RecorderProcess, run: str, count: int, timeout_s: float) -> int:
     """Poll the file being written until it holds ``count`` run messages; how many it holds."""
-    prefix = keys.run_prefix(run) + "/"
     deadline = time.monotonic() + timeout_s
     seen = 0
     while time.monotonic() < deadline:
         if recorder.output.exists():
             messages, _ = read_streaming(recorder.output)
-            seen = sum(1 for _, c, _ in messages if c.topic.startswith(prefix))
+            seen = sum(1 for _, c, _ in messages if c.message_encoding == WIRE_ENCODING)
             if seen >= count:
                 return seen
         time.sleep(0.1)
@@ -105,37 +105,39 @@ def test_round_trip(
     ended_ns = time.time_ns()
 
     rec = read_finished(recorder.output)
-    # every payload, byte for byte, in order, on a channel named by its full key
+    # every payload, byte for byte, in order, on a channel of its stable name
     for key, payloads in published.items():
         assert [m.data for m in rec.on(key)] == payloads, key
         channel = rec.channel(key)
         assert channel.message_encoding == "msgpack"
         assert channel.schema_id == 0
-    assert set(published) == {c.topic for _, c, _ in rec.messages} - {"/scene"}
+    wire = {c.topic for _, c, _ in rec.messages if not is_view_topic(c.topic)}
+    assert {stable_topic(k) for k in published} == wire
     for _, channel, message in rec.messages:
         assert began_ns <= message.log_time <= ended_ns
-        if channel.topic == "/scene":
+        if is_view_topic(channel.topic):
             continue
         if message.data == MALFORMED or "/unverified/" in channel.topic:
             assert message.publish_time == message.log_time
-        elif channel.topic == keys.world_state(run_id):
+        elif channel.topic == "/world/state":
             assert message.publish_time == decode_world_state(message.data).wall_ns
         else:
             assert message.publish_time == decode_command(message.data).wall_ns
 
-    # /scene: JSON SceneUpdates at 20 Hz of simulated time, under our JSON Schema
+    # /scene: the SDK's protobuf SceneUpdates at 20 Hz of simulated time
     scenes = rec.on("/scene")
     channel = rec.channel("/scene")
     schema = rec.schema("/scene")
-    assert channel.message_encoding == "json"
+    assert channel.message_encoding == "protobuf"
     assert schema is not None
-    assert (schema.name, schema.encoding) == ("foxglove.SceneUpdate", "jsonschema")
-    schema_json = json.loads(schema.data)
-    updates = [json.loads(m.data) for m in scenes]
+    assert (schema.name, schema.encoding) == ("foxglove.SceneUpdate", "protobuf")
+    decode = decoder(schema.name, schema.encoding, schema.data)
+    updates = [decode(m.data) for m in scenes]
     stamps = [u["entities"][0]["timestamp"] for u in updates]
-    assert [(s["sec"], s["nsec"]) for s in stamps] == [(0, k * 50_000_000) for k in range(4)]
+    assert stamps == ["1970-01-01T00:00:00Z"] + [
+        f"1970-01-01T00:00:00.{k * 5:02d}0Z" for k in (1, 2, 3)
+    ]
     for update in updates:
-        assert schema_errors(schema_json, update) == []
         ids = {e["id"] for e in update["entities"]}
         assert ids == {f"robot/{i}" for i in range(1, 9)} | {
             "chain",
@@ -156,8 +158,10 @@ def test_round_trip(
     assert run["swarm_version"]
     assert began_ns <= int(run["started_wall_ns"]) <= ended_ns
     assert rec.summary is not None
-    assert rec.summary.statistics.message_count == total + len(scenes)
-    assert rec.summary.statistics.channel_count == len(published) + 1
+    views = sum(1 for _, c, _ in rec.messages if is_view_topic(c.topic))
+    assert rec.summary.statistics.message_count == total + views
+    views_channels = 3 + 8  # /scene, /tf, /log and /robot/<i>/plot of fig13's 8 robots
+    assert rec.summary.statistics.channel_count == len(published) + views_channels
 
 
 def test_sigkill_keeps_all_but_the_last_second(
@@ -183,7 +187,7 @@ def test_sigkill_keeps_all_but_the_last_second(
 
     messages, error = read_streaming(recorder.output)
     assert error is not None, "a killed recorder cannot have written the summary and footer"
-    got = {decode_world_event(m.data).seq for _, c, m in messages if c.topic == key}
+    got = {decode_world_event(m.data).seq for _, c, m in messages if c.topic == "/world/event"}
     old = [s for s, t in sent if t < killed_at - 1.5]
     assert len(old) > 100
     missing = sorted(set(old) - got)

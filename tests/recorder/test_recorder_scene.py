@@ -1,4 +1,5 @@
-"""The /scene SceneUpdate: geometry, stable ids, schema conformance, downsampling."""
+"""The Foxglove views of a world state (/scene, /tf, /robot/<i>/plot): geometry, frames,
+stable ids, decoded from the SDK's own schemas as a Foxglove client does; downsampling."""
 
 from __future__ import annotations
 
@@ -10,34 +11,58 @@ from typing import Any
 import pytest
 
 from recorder.recording import SceneSampler
-from swarm.foxglove.scene import encode_scene, scene_update, sim_time
-from swarm.foxglove.scene_schema import LINE_STRIP, SCENE_UPDATE_SCHEMA, schema_bytes
+from swarm.foxglove.scene import (
+    PLOT_SCHEMA,
+    SCENE_SCHEMA,
+    TF_SCHEMA,
+    ViewChannels,
+    frame_transforms,
+    robot_frame,
+    scene_update,
+    sim_time,
+)
+from swarm.protocol.messages import Telemetry, WorldState
 from swarm.protocol.scenario import BUILTIN
+from tests.foxglove_decode import decoder
 from tests.recorder.recorder_testlib import schema_errors, world_state
 
 FIG13 = BUILTIN["fig13"]
+_SCENE = decoder(SCENE_SCHEMA.name, SCENE_SCHEMA.encoding, SCENE_SCHEMA.data)
+_TF = decoder(TF_SCHEMA.name, TF_SCHEMA.encoding, TF_SCHEMA.data)
+
+
+def _decoded(state: WorldState, telemetry: dict[int, Telemetry] | None = None) -> dict[str, Any]:
+    return _SCENE(scene_update(state, FIG13, telemetry).encode())
 
 
 def _entities(update: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return {e["id"]: e for e in update["entities"]}
 
 
-def test_entities_have_stable_ids_and_the_world_frame() -> None:
-    first = scene_update(world_state(0), FIG13)
-    later = scene_update(world_state(200, live=False), FIG13)
+def _yaw(q: dict[str, float]) -> float:
+    assert q["x"] == q["y"] == 0.0
+    assert math.hypot(q["z"], q["w"]) == pytest.approx(1.0)
+    return 2 * math.atan2(q["z"], q["w"])
+
+
+def test_entities_have_stable_ids_robots_their_own_frame_the_rest_world() -> None:
+    first = _decoded(world_state(0))
+    later = _decoded(world_state(200, live=False))
     expected = {f"robot/{i}" for i in range(1, 9)} | {"chain", "target", "obstacle/1", "obstacle/2"}
     assert set(_entities(first)) == set(_entities(later)) == expected
     assert len(first["entities"]) == len(expected)  # no duplicate ids
     for entity in later["entities"]:
-        assert entity["frame_id"] == "world"
-        assert entity["timestamp"] == sim_time(1.0)
-        assert entity["lifetime"] == {"sec": 0, "nsec": 0}
+        robot = entity["id"].startswith("robot/")
+        expected_frame = robot_frame(int(entity["id"].split("/")[1])) if robot else "world"
+        assert entity["frame_id"] == expected_frame
+        assert entity["timestamp"] == "1970-01-01T00:00:01Z"
+        assert entity["lifetime"] == "0s"
     assert first["deletions"] == []
 
 
-def test_robots_are_cylinders_to_scale_with_heading_arrows_and_labels() -> None:
+def test_robots_are_cylinders_to_scale_with_heading_arrows_and_labels_in_their_frame() -> None:
     state = world_state(37)
-    entities = _entities(scene_update(state, FIG13))
+    entities = _entities(_decoded(state))
     for robot in state.robots:
         entity = entities[f"robot/{robot.id}"]
         (body,) = entity["cylinders"]
@@ -46,28 +71,62 @@ def test_robots_are_cylinders_to_scale_with_heading_arrows_and_labels() -> None:
             "y": 2 * FIG13.body.radius_m,
             "z": 0.05,
         }
-        assert body["pose"]["position"]["x"] == robot.x
-        assert body["pose"]["position"]["y"] == robot.y
+        assert (body["pose"]["position"]["x"], body["pose"]["position"]["y"]) == (0.0, 0.0)
         (arrow,) = entity["arrows"]
-        q = arrow["pose"]["orientation"]
-        assert q["x"] == q["y"] == 0.0
-        assert math.hypot(q["z"], q["w"]) == pytest.approx(1.0)
-        yaw = 2 * math.atan2(q["z"], q["w"])
-        assert math.remainder(yaw - robot.theta, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+        assert _yaw(arrow["pose"]["orientation"]) == 0.0  # the robot's x axis is its heading
         (label,) = entity["texts"]
         assert label["text"] == f"R{robot.id}"
         meta = {kv["key"]: kv["value"] for kv in entity["metadata"]}
         assert meta["live"] == "true"
 
 
+def test_transforms_put_each_robot_frame_at_its_pose_and_heading() -> None:
+    state = world_state(37)
+    transforms = _TF(frame_transforms(state).encode())["transforms"]
+    assert [t["child_frame_id"] for t in transforms] == [robot_frame(r.id) for r in state.robots]
+    for robot, transform in zip(state.robots, transforms, strict=True):
+        assert transform["parent_frame_id"] == "world"
+        assert (transform["translation"]["x"], transform["translation"]["y"]) == (robot.x, robot.y)
+        yaw = _yaw(transform["rotation"])
+        assert math.remainder(yaw - robot.theta, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+        assert transform["timestamp"] == _decoded(state)["entities"][0]["timestamp"]
+
+
+def test_telemetry_adds_v_and_d_arrows_in_the_robot_frame_and_plot_rows() -> None:
+    state = world_state(3)
+    tm = Telemetry(
+        seq=1, step=3, t_s=0.015, v_desired=(0.0, 0.2), formation=(3.0, 0.0), role="end",
+        target_seen=True, theta_odom_rad=0.0, theta_dot_rad_s=0.0, rx_malformed=0,
+        rx_stale=0, rx_duplicate=0,
+    )  # fmt: skip
+    arrows = _entities(_decoded(state, {1: tm}))["robot/1"]["arrows"]
+    assert len(arrows) == 3
+    assert _yaw(arrows[1]["pose"]["orientation"]) == pytest.approx(math.pi / 2)
+    assert _yaw(arrows[2]["pose"]["orientation"]) == pytest.approx(0.0)
+    views = ViewChannels(FIG13).messages(state, {1: tm}, {1: 4})
+    rows = {v.topic: json.loads(v.data) for v in views if v.topic.endswith("plot")}
+    assert set(rows) == {f"/robot/{i}/plot" for i in range(1, 9)}
+    first = rows["/robot/1/plot"]
+    assert first["v_desired_mps"] == pytest.approx(0.2)
+    assert first["formation_m"] == pytest.approx(3.0)
+    assert (first["role"], first["missed_commands"]) == ("end", 4)
+    r1 = state.robots[0]
+    assert first["distance_to_target_m"] == pytest.approx(
+        math.hypot(r1.x - state.target[0], r1.y - state.target[1])
+    )
+    for row in rows.values():
+        assert schema_errors(PLOT_SCHEMA, row) == []
+    assert "v_desired_mps" not in rows["/robot/2/plot"]  # no telemetry heard yet
+
+
 def test_lost_robots_look_different() -> None:
-    live = _entities(scene_update(world_state(0, live=True), FIG13))["robot/1"]
-    lost = _entities(scene_update(world_state(0, live=False), FIG13))["robot/1"]
+    live = _entities(_decoded(world_state(0, live=True)))["robot/1"]
+    lost = _entities(_decoded(world_state(0, live=False)))["robot/1"]
     assert live["cylinders"][0]["color"] != lost["cylinders"][0]["color"]
 
 
 def test_target_is_a_red_sphere_and_obstacles_grey_cylinders_to_scale() -> None:
-    entities = _entities(scene_update(world_state(0), FIG13))
+    entities = _entities(_decoded(world_state(0)))
     (sphere,) = entities["target"]["spheres"]
     assert sphere["color"] == {"r": 1.0, "g": 0.0, "b": 0.0, "a": 1.0}
     assert (sphere["pose"]["position"]["x"], sphere["pose"]["position"]["y"]) == (3.0, 1.5)
@@ -83,27 +142,9 @@ def test_target_is_a_red_sphere_and_obstacles_grey_cylinders_to_scale() -> None:
 def test_chain_is_a_line_strip_through_r1_to_rn_in_id_order() -> None:
     state = world_state(5)
     shuffled = dataclasses.replace(state, robots=list(reversed(state.robots)))
-    (line,) = _entities(scene_update(shuffled, FIG13))["chain"]["lines"]
-    assert line["type"] == LINE_STRIP
+    (line,) = _entities(_decoded(shuffled))["chain"]["lines"]
+    assert line["type"] == "LINE_STRIP"
     assert [(p["x"], p["y"]) for p in line["points"]] == [(r.x, r.y) for r in state.robots]
-
-
-def test_updates_conform_to_our_schema_and_encode_as_json() -> None:
-    assert json.loads(schema_bytes()) == SCENE_UPDATE_SCHEMA
-    for scenario in (FIG13, BUILTIN["fig7"]):
-        update = scene_update(world_state(3), scenario)
-        assert schema_errors(SCENE_UPDATE_SCHEMA, update) == []
-        assert json.loads(encode_scene(update)) == update
-    broken = scene_update(world_state(3), FIG13)
-    del broken["entities"][0]["arrows"][0]["head_length"]
-    broken["entities"][1]["frame_id"] = 7
-    assert len(schema_errors(SCENE_UPDATE_SCHEMA, broken)) == 2  # the checker does check
-
-
-def test_schema_is_valid_json_schema_when_jsonschema_is_installed() -> None:
-    jsonschema = pytest.importorskip("jsonschema")
-    jsonschema.Draft7Validator.check_schema(SCENE_UPDATE_SCHEMA)
-    jsonschema.validate(scene_update(world_state(3), FIG13), SCENE_UPDATE_SCHEMA)
 
 
 @pytest.mark.parametrize(
@@ -120,7 +161,7 @@ def test_schema_is_valid_json_schema_when_jsonschema_is_installed() -> None:
 )
 def test_sim_time(t_s: float, expected: tuple[int, int]) -> None:
     stamp = sim_time(t_s)
-    assert (stamp["sec"], stamp["nsec"]) == expected
+    assert (stamp.sec, stamp.nsec) == expected
 
 
 def test_sampler_lets_through_at_most_20_hz_of_simulated_time() -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import json
 import logging
 import queue
 import threading
@@ -16,11 +15,14 @@ from mcap.reader import NonSeekingReader
 from mcap.writer import Writer
 
 from recorder.node import Inbox, drain, pump
-from recorder.recording import SCENE_TOPIC, Recording
+from recorder.recording import Recording
+from swarm.foxglove.scene import SCENE_SCHEMA
+from swarm.logs.names import SCENE_TOPIC
 from swarm.logs.writer import McapLog, close_chunk_and_flush
 from swarm.protocol import keys
 from swarm.protocol.messages import Command, WorldState, WorldStep
 from swarm.protocol.scenario import BUILTIN, scenario_from_dict
+from tests.foxglove_decode import decoder
 from tests.recorder.recorder_testlib import (
     TRUNCATION_ERRORS,
     read_finished,
@@ -157,10 +159,11 @@ def test_world_state_feeds_a_downsampled_scene(tmp_path: Path) -> None:
     scenes = rec.on(SCENE_TOPIC)
     assert [m.log_time for m in scenes] == [10_000, 10_010, 10_020]
     assert [m.publish_time for m in scenes] == [states[k].wall_ns for k in (0, 10, 20)]
-    assert [json.loads(m.data)["entities"][0]["timestamp"]["nsec"] for m in scenes] == [
-        0,
-        50_000_000,
-        100_000_000,
+    decode = decoder(SCENE_SCHEMA.name, SCENE_SCHEMA.encoding, SCENE_SCHEMA.data)
+    assert [decode(m.data)["entities"][0]["timestamp"] for m in scenes] == [
+        "1970-01-01T00:00:00Z",
+        "1970-01-01T00:00:00.050Z",
+        "1970-01-01T00:00:00.100Z",
     ]
 
 

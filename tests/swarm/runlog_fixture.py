@@ -123,8 +123,7 @@ def write_run_log(
     frame(steps + 1, ground_truth(steps + 1), [], [])
     if extra:
         event(2, "finished", f"completed {steps} steps")
-    counts = dict(recording.counts())
-    counts["/scene"] = recording.scene_updates
+    counts = recording.topic_counts()
     recording.finish()
     return FixtureRun(path=path, scenario=sc, run=run, steps=steps, counts=counts)
 

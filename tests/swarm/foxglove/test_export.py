@@ -14,10 +14,9 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from swarm.errors import LogError
-from swarm.foxglove import scene_schema
 from swarm.foxglove.export import export_foxglove
 from swarm.foxglove.message_schemas import SCHEMAS
-from swarm.foxglove.scene import encode_scene, scene_update
+from swarm.foxglove.scene import SCENE_SCHEMA, scene_update
 from swarm.logs.writer import close_chunk_and_flush
 from swarm.protocol import keys
 from swarm.protocol.messages import (
@@ -34,7 +33,6 @@ from swarm.protocol.messages import (
 from swarm.protocol.scenario import load_scenario
 from tests.swarm.runlog_fixture import (
     MALFORMED_PAYLOAD,
-    RUN_ID,
     FixtureRun,
     cut_file,
     write_run_log,
@@ -110,7 +108,8 @@ UNKNOWN_TOPIC_MAP = msgpack.packb({"hello": "world", "n": 3})
 
 def _write_mixed(path: Path, *, finish: bool = True) -> tuple[dict[str, int], bytes]:
     """A small MCAP written with mcap.writer directly: one channel per kind, malformed payloads,
-    a /scene channel and metadata, as the recorder lays them out. Returns the messages written
+    a /scene channel and metadata, as the recorder laid them out before topic names were
+    stable (full keys, ``swarm/<run>/...``). Returns the messages written
     per input topic and the /scene schema bytes."""
     scenario = load_scenario("fig7")
     stream = path.open("wb")
@@ -118,11 +117,9 @@ def _write_mixed(path: Path, *, finish: bool = True) -> tuple[dict[str, int], by
     writer.start(profile="", library="test")
     writer.add_metadata("scenario", {"name": "fig7", "toml": "", "json": scenario.to_json()})
     writer.add_metadata("run", {"run": RUN, "swarm_version": "0", "started_wall_ns": str(T0)})
-    scene_data = scene_schema.schema_bytes()
-    scene_schema_id = writer.register_schema(
-        scene_schema.SCHEMA_NAME, scene_schema.SCHEMA_ENCODING, scene_data
-    )
-    scene_channel = writer.register_channel("/scene", "json", scene_schema_id)
+    scene_data = SCENE_SCHEMA.data
+    scene_schema_id = writer.register_schema(SCENE_SCHEMA.name, SCENE_SCHEMA.encoding, scene_data)
+    scene_channel = writer.register_channel("/scene", "protobuf", scene_schema_id)
     messages: list[tuple[str, bytes]] = [
         (keys.robot_obs(RUN, 1), OBS.encode()),
         (keys.robot_obs(RUN, 1), OBS_HIDDEN.encode()),
@@ -144,7 +141,7 @@ def _write_mixed(path: Path, *, finish: bool = True) -> tuple[dict[str, int], by
             channels[topic] = writer.register_channel(topic, "msgpack", 0)
         writer.add_message(channels[topic], T0 + 1000 * k, payload, T0 + 1000 * k - 7, k)
         counts[topic] += 1
-    scene = encode_scene(scene_update(STATE, scenario))
+    scene = scene_update(STATE, scenario).encode()
     writer.add_message(scene_channel, T0 + 99_000, scene, T0 + 99_000, 0)
     counts["/scene"] += 1
     if finish:
@@ -167,7 +164,8 @@ def _read_back(path: Path) -> tuple[list[tuple[Any, Any, Any]], dict[str, dict[s
 def _by_topic(messages: list[tuple[Any, Any, Any]]) -> dict[str, list[dict[str, Any]]]:
     out: dict[str, list[dict[str, Any]]] = {}
     for _, channel, message in messages:
-        out.setdefault(channel.topic, []).append(json.loads(message.data))
+        if channel.message_encoding == "json":
+            out.setdefault(channel.topic, []).append(json.loads(message.data))
     return out
 
 
@@ -177,7 +175,7 @@ def test_every_channel_gets_json_and_a_json_schema(tmp_path: Path) -> None:
     out = tmp_path / "foxglove.mcap"
     counts = export_foxglove([source], out)
 
-    prefix = f"swarm/{RUN}/"
+    prefix = "/"  # exported under the stable names, also from an older recording
     assert counts == {
         "/scene": 1,
         prefix + "custom/thing": 1,
@@ -202,13 +200,14 @@ def test_every_channel_gets_json_and_a_json_schema(tmp_path: Path) -> None:
     schema_names = {}
     for schema, channel, message in messages:
         assert schema is not None, channel.topic
+        schema_names[channel.topic] = schema.name
+        if channel.topic == "/scene":
+            assert schema.data == scene_data  # kept as it was
+            continue
         assert schema.encoding == "jsonschema"
         assert channel.message_encoding == "json"
         value = json.loads(message.data)
         jsonschema.validate(value, json.loads(schema.data))
-        schema_names[channel.topic] = schema.name
-        if channel.topic == "/scene":
-            assert schema.data == scene_data  # kept as it was
     assert schema_names == {
         "/scene": "foxglove.SceneUpdate",
         prefix + "custom/thing": "swarm.Msgpack",
@@ -231,7 +230,7 @@ def test_json_forms(tmp_path: Path) -> None:
     export_foxglove([source], out)
     messages, _, _ = _read_back(out)
     topics = _by_topic(messages)
-    prefix = f"swarm/{RUN}/"
+    prefix = "/"  # exported under the stable names, also from an older recording
 
     seen, hidden = topics[prefix + "robot/1/obs"]
     assert seen["encoders_rad"] == {"phi1": 0.5, "phi2": -0.25}
@@ -300,15 +299,17 @@ def test_times_and_sequences_are_kept(tmp_path: Path) -> None:
 def test_a_recorded_run(fig7_run: FixtureRun, tmp_path: Path) -> None:
     out = tmp_path / "foxglove.mcap"
     counts = export_foxglove([fig7_run.path], out)
-    malformed = f"swarm/{RUN_ID}/robot/1/cmd/malformed"
-    expected = dict(fig7_run.counts)
-    expected[f"swarm/{RUN_ID}/robot/1/cmd"] -= 1
+    malformed = "/robot/1/cmd/malformed"
+    expected = {topic: count for topic, count in fig7_run.counts.items() if count}
+    expected["/robot/1/cmd"] -= 1
     expected[malformed] = 1
     assert counts == dict(sorted(expected.items()))
     messages, metadata, _ = _read_back(out)
     assert metadata["scenario"]["name"] == "fig7"
     validators: dict[str, jsonschema.Draft202012Validator] = {}
     for schema, channel, message in messages:
+        if schema.encoding == "protobuf":
+            continue  # the Foxglove views, copied as they are
         assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
         if schema.name not in validators:
             validators[schema.name] = jsonschema.Draft202012Validator(json.loads(schema.data))

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from swarm.errors import LogError
-from swarm.foxglove import scene_schema
+from swarm.foxglove.scene import SCENE_SCHEMA
 from swarm.logs.info import run_info
 from swarm.logs.mcapfile import MAGIC
 from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, cut_file
@@ -31,11 +31,11 @@ def test_describes_a_recorded_run(fig7_run: FixtureRun) -> None:
     by_topic = {c["topic"]: c for c in info["channels"]}
     scene = by_topic["/scene"]
     assert (scene["message_encoding"], scene["schema"], scene["schema_encoding"]) == (
-        "json",
-        scene_schema.SCHEMA_NAME,
-        "jsonschema",
+        "protobuf",
+        SCENE_SCHEMA.name,
+        "protobuf",
     )
-    state = by_topic[f"swarm/{RUN_ID}/world/state"]
+    state = by_topic["/world/state"]
     assert (state["message_encoding"], state["schema"], state["schema_encoding"]) == (
         "msgpack",
         "",
@@ -130,7 +130,7 @@ def test_swarm_info_prints_a_table_and_json_on_request(fig7_run: FixtureRun) -> 
     assert table.exit_code == 0, table.output
     assert "Duration:" in table.output and "Start:" in table.output
     state = next(line for line in table.output.splitlines() if "/world/state" in line)
-    assert f"count {fig7_run.counts[f'swarm/{RUN_ID}/world/state']:>7}" in state
+    assert f"count {fig7_run.counts['/world/state']:>7}" in state
     assert "Hz | msgpack" in state
     as_json = CliRunner().invoke(app, ["info", "--json", str(fig7_run.path)])
     assert as_json.exit_code == 0

@@ -21,7 +21,7 @@ def test_each_state_goes_out_with_its_frame_rebuilt(fig7_run: FixtureRun) -> Non
     steps = list(batches(messages))
     assert [m for b in steps for m in b.messages] == messages  # nothing lost, nothing moved
     framed = [b for b in steps if b.frame is not None]
-    assert len(framed) == fig7_run.counts[f"swarm/{RUN_ID}/world/state"]
+    assert len(framed) == fig7_run.counts["/world/state"]
     for batch in framed:
         assert batch.frame is not None
         frame = decode_world_step(batch.frame.payload)
@@ -54,5 +54,5 @@ def test_the_run_id_moves_and_the_diff_counts_what_differs() -> None:
 
 def test_one_robots_track(fig7_run: FixtureRun) -> None:
     track = robot_track(recorded_messages(fig7_run.path), 2)
-    assert len(track.observations) == fig7_run.counts[f"swarm/{RUN_ID}/robot/2/obs"]
+    assert len(track.observations) == fig7_run.counts["/robot/2/obs"]
     assert track.commands and all(c.step == s for s, c in track.commands.items())

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swarm.logs.names import run_relative
 from swarm.logs.runlog import read_run
-from swarm.protocol import keys
 from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, cut_file, write_run_log
 
 
@@ -30,7 +30,7 @@ def test_read_run_reads_the_fixture(fig7_run: FixtureRun) -> None:
     assert len(log.faults) == 1
     # the metadata and the counts are the recorder's own
     assert set(log.metadata) == {"scenario", "run"}
-    expected = {keys.relative(RUN_ID, t): c for t, c in fig7_run.counts.items()}
+    expected = {run_relative(t): c for t, c in fig7_run.counts.items() if c}
     assert log.message_counts() == expected
 
 

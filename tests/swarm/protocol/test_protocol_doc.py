@@ -28,12 +28,14 @@ RECORDS: tuple[type[Any], ...] = (
     messages.WorldEvent,
     messages.FaultReport,
     messages.FaultItem,
+    messages.LogLine,
 )
 ENUMERATIONS: dict[str, type[Named]] = {
     "Roles": messages.Role,
     "Event kinds": messages.EventKind,
     "Counts": messages.Count,
     "Fault actions": messages.FaultAction,
+    "Log levels": messages.LogLevel,
 }
 ENVELOPE = "Messages"
 
