@@ -222,6 +222,9 @@ class Recording:
         topic.bytes += len(payload)
 
     def _count_missed(self, frame: WorldStep) -> None:
+        """A frame carries the commands answering the step before it: step 0's has none."""
+        if frame.step == 0:
+            return
         heard = {robot_id for robot_id, _ in frame.commands}
         for robot_id in self._missed:
             if robot_id not in heard:
