@@ -222,12 +222,12 @@ class Recording:
         topic.bytes += len(payload)
 
     def _count_missed(self, frame: WorldStep) -> None:
-        """A frame carries the commands answering the step before it: step 0's has none."""
-        if frame.step == 0:
-            return
+        """A robot sent an observation in a frame that carries no command of it (lockstep: the
+        world's step ran without its answer) misses one; the final state, sent to no robot,
+        counts for none."""
         heard = {robot_id for robot_id, _ in frame.commands}
-        for robot_id in self._missed:
-            if robot_id not in heard:
+        for robot_id, _ in frame.observations:
+            if robot_id in self._missed and robot_id not in heard:
                 self._missed[robot_id] += 1
 
     def _world_state(self, frame: WorldStep, state: WorldState, recv_ns: int) -> None:

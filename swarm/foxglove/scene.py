@@ -272,8 +272,8 @@ PLOT_SCHEMA: Json = {
         "live": {"type": "boolean", "description": "the robot's liveliness token is up"},
         "missed_commands": {
             "type": "integer",
-            "description": "world steps after the first so far whose frame carried no command "
-            "of this robot",
+            "description": "steps so far whose world frame sent this robot an observation "
+            "but carried no command of it",
         },
         "v_desired_mps": _number("|v~|, the desired speed of eq. (1) (m/s); null: no telemetry"),
         "v_desired_x_mps": _number("v~ along the robot's x axis (m/s)"),

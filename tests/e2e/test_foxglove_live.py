@@ -1,8 +1,11 @@
-"""swarm up --foxglove: a Foxglove WebSocket client receives scenes that match world/state."""
+"""swarm up --foxglove: a Foxglove WebSocket client receives scenes that match world/state,
+decoded from the schema the server advertises (protobuf foxglove.SceneUpdate)."""
 
 from __future__ import annotations
 
 import asyncio
+import base64
+import datetime
 import json
 import struct
 import threading
@@ -15,6 +18,7 @@ import websockets
 from swarm.launch.supervisor import free_tcp_port
 from swarm.logs.runlog import read_run
 from tests.e2e.helpers import swarm_up
+from tests.foxglove_decode import decoder
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
@@ -30,16 +34,21 @@ async def _receive_scenes(url: str, count: int, timeout_s: float) -> list[dict[s
                 raise
             await asyncio.sleep(0.2)
     scenes: list[dict[str, Any]] = []
+    decode: Any = None
     async with ws:
         while len(scenes) < count:
             frame = await asyncio.wait_for(ws.recv(), max(0.1, deadline - time.monotonic()))
             if isinstance(frame, str):
                 message = json.loads(frame)
                 if message.get("op") == "advertise":
-                    ids = [c["id"] for c in message["channels"] if c["topic"] == "/scene"]
-                    assert [
-                        c["schemaName"] for c in message["channels"] if c["topic"] == "/scene"
-                    ] == ["foxglove.SceneUpdate"]
+                    (scene,) = [c for c in message["channels"] if c["topic"] == "/scene"]
+                    assert (scene["schemaName"], scene["encoding"]) == (
+                        "foxglove.SceneUpdate",
+                        "protobuf",
+                    )
+                    ids = [scene["id"]]
+                    schema = base64.b64decode(scene["schema"])
+                    decode = decoder(scene["schemaName"], "protobuf", schema)
                     await ws.send(
                         json.dumps(
                             {"op": "subscribe", "subscriptions": [{"id": 7, "channelId": ids[0]}]}
@@ -48,7 +57,7 @@ async def _receive_scenes(url: str, count: int, timeout_s: float) -> list[dict[s
             elif frame[0] == 0x01:  # message data: opcode, subscription id, log time, payload
                 (subscription,) = struct.unpack_from("<I", frame, 1)
                 assert subscription == 7
-                scenes.append(json.loads(frame[13:]))
+                scenes.append(decode(frame[13:]))
     return scenes
 
 
@@ -74,18 +83,19 @@ def test_foxglove_client_sees_the_world(tmp_path: Path, run_id: str) -> None:
     for scene in scenes:
         robots = {e["id"]: e for e in scene["entities"] if e["id"].startswith("robot/")}
         assert len(robots) == 8
-        stamp = robots["robot/1"]["timestamp"]
-        t = round(stamp["sec"] + stamp["nsec"] / 1e9, 6)
+        stamp = datetime.datetime.fromisoformat(robots["robot/1"]["timestamp"])
+        t = round((stamp - datetime.datetime(1970, 1, 1, tzinfo=datetime.UTC)).total_seconds(), 6)
         k = index.get(t)
         if k is None:
             continue
-        for i in range(1, 9):
-            body = robots[f"robot/{i}"]["cylinders"][0]["pose"]["position"]
-            assert abs(body["x"] - log.poses[i - 1, k, 0]) < 1e-9
-            assert abs(body["y"] - log.poses[i - 1, k, 1]) < 1e-9
+        (chain,) = [e for e in scene["entities"] if e["id"] == "chain"]
+        for i, point in enumerate(chain["lines"][0]["points"], start=1):
+            assert abs(point["x"] - log.poses[i - 1, k, 0]) < 1e-9
+            assert abs(point["y"] - log.poses[i - 1, k, 1]) < 1e-9
+        assert robots["robot/1"]["frame_id"] == "robot1"
         checked += 1
         if t > 0.5:  # the first scenes can come before the robots' first telemetry
-            assert any(e["id"] == "vectors/1" for e in scene["entities"])
+            assert len(robots["robot/1"]["arrows"]) == 3  # heading, v~, d
     assert checked >= 10
 
 
