@@ -75,6 +75,8 @@ def publisher_role(relative: str) -> str:
         return "world"
     if relative == "faults":
         return "supervisor"
+    if len(parts) == 2 and parts[0] == "log":
+        return parts[1]  # log/<identity>: each process its own
     return "?"
 
 

@@ -123,7 +123,5 @@ def test_malformed_input_is_counted_and_never_crashes(tmp_path: Path, run_id: st
     assert finished.counts["malformed_commands"] >= len(BAD_PAYLOADS) - 1
     assert max(t.rx_malformed for t in log.telemetry[2]) >= len(BAD_PAYLOADS) - 1
     # the bad payloads themselves are in the log, byte for byte
-    assert log.topics[keys.robot_cmd(run_id, 2)].count >= log.topics[
-        keys.robot_cmd(run_id, 1)
-    ].count + len(BAD_PAYLOADS)
+    assert log.topics["/robot/2/cmd"].count >= log.topics["/robot/1/cmd"].count + len(BAD_PAYLOADS)
     assert log.held_commands == 0

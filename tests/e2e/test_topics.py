@@ -114,9 +114,7 @@ def test_topic_tools_on_a_live_run(tmp_path: Path, run_id: str) -> None:
     # hz: within 10 % of the world's step rate over the same stretch of wall time
     record = results[0].record_paths[0]
     steps = [
-        t
-        for t in _log_times(record, f"swarm/{run_id}/world/state")
-        if rate["first_ns"] <= t <= rate["last_ns"]
+        t for t in _log_times(record, "/world/state") if rate["first_ns"] <= t <= rate["last_ns"]
     ]
     recorded_hz = (len(steps) - 1) / ((steps[-1] - steps[0]) / 1e9)
     assert rate["mean_hz"] == pytest.approx(recorded_hz, rel=0.10)
@@ -126,7 +124,7 @@ def test_topic_tools_on_a_live_run(tmp_path: Path, run_id: str) -> None:
         faults = [
             decode_fault_report(m.data)
             for _, c, m in make_reader(stream).iter_messages()
-            if c.topic == f"swarm/{run_id}/faults"
+            if c.topic == "/faults"
         ]
     assert [f.source for f in faults] == ["topic-pub-test"]
 

@@ -61,6 +61,7 @@ def test_the_state_is_heard_inside_the_step_frame() -> None:
 def test_publishers_by_the_protocol() -> None:
     assert publisher_role("robot/4/cmd") == "robot/4"
     assert publisher_role("robot/4/obs") == "world"
+    assert publisher_role("log/robot4") == "robot4"
     assert publisher_role("world/step") == "world"
     assert publisher_role("faults") == "supervisor"
     assert publisher_role("something/else") == "?"
