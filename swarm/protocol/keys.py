@@ -31,8 +31,9 @@ def run_all(run: str) -> str:
 
 
 def recorded(run: str) -> tuple[str, ...]:
-    """What the recorder subscribes to: the world's keys and fault reports. Observations and
-    commands reach it inside ``world/step``, so that each travels the bus once."""
+    """What the recorder subscribes to: the world's keys, fault reports and every process's
+    log lines. Observations and commands reach it inside ``world/step``, so that each
+    travels the bus once."""
     return (f"{ROOT}/{run}/world/**", faults(run), log_all(run))
 
 
@@ -48,8 +49,8 @@ def world_state(run: str) -> str:
 
 def unverified(run: str, key: str) -> str:
     """The recorder's channel for ``key`` heard under the run but not from the world's own step
-    frames and events (a put on ``world/state``, a forged frame): ``swarm/<run>/unverified/...``.
-    No process publishes on it."""
+    frames and events (a put on ``world/state``, a forged frame): ``swarm/<run>/unverified/...``,
+    recorded on ``/unverified/...``. No process publishes on it."""
     return f"{ROOT}/{run}/unverified/{relative(run, key)}"
 
 
