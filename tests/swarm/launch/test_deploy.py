@@ -111,3 +111,16 @@ def test_a_run_s_own_secrets_name_loopback_and_keep_no_ca_key(tmp_path: Path) ->
         names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
         assert [str(ip) for ip in names.get_values_for_type(x509.IPAddress)] == ["127.0.0.1"]
     assert json.loads(secrets.acl_file.read_text()) == access_control(2, "cert_common_names", "r1")
+
+
+def test_each_identity_may_put_its_log_lines_on_its_own_log_key_only() -> None:
+    acl = access_control(3, "usernames", "r1")
+    rules = {rule["id"]: rule for rule in acl["rules"]}
+    for policy in acl["policies"]:
+        for rule_id in policy["rules"]:
+            rule = rules[rule_id]
+            if "put" in rule["messages"] and any("/log/" in k for k in rule["key_exprs"]):
+                (who,) = policy["subjects"]
+                assert rule["key_exprs"] == [f"swarm/r1/log/{who}"], rule
+    log_rules = [r for r in acl["rules"] if r["id"].endswith("_logs")]
+    assert sorted(r["id"] for r in log_rules) == sorted(f"{who}_logs" for who in identities(3))
