@@ -35,7 +35,14 @@ def _echo(node: Node[None]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(ECHO, argv, identity=lambda _args: "echo", prepare=nothing, body=_echo)
+    return run_node(
+        ECHO,
+        argv,
+        identity=lambda _args: "echo",
+        prepare=nothing,
+        body=_echo,
+        logs_on_bus=False,  # a benchmark peer: nothing but the echoes on the bus
+    )
 
 
 if __name__ == "__main__":

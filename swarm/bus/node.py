@@ -61,10 +61,12 @@ def run_node(
     prepare: Callable[[argparse.Namespace], Prepared],
     body: Callable[[Node[Prepared]], int],
     bus: Callable[[argparse.Namespace, str], BusConfig] = bus_config_from_args,
+    logs_on_bus: bool = True,
 ) -> int:
     """Run one process to its exit code. ``identity`` names it in the log and on a secured bus;
     ``prepare`` may raise SwarmError or ValueError for input it cannot take (exit 2, one line
-    logged, no session opened)."""
+    logged, no session opened). With ``logs_on_bus`` (a part of the run: world, recorder,
+    robots) its log lines also go on ``log/<identity>`` for the recording."""
     args = process.parse(argv)
     name = identity(args)
     log = setup_logging(name)
@@ -79,7 +81,7 @@ def run_node(
         log.error("%s", exc)
         return EXIT_BAD_START
     on_bus = None
-    if process.has("run") and args.run is not None:
+    if logs_on_bus and process.has("run") and args.run is not None:
         on_bus = BusLogHandler(session, keys.log(args.run, name))
         logging.getLogger().addHandler(on_bus)
     try:

@@ -111,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         prepare=log_refusals,
         body=_serve,
         bus=_config_from_args,
+        logs_on_bus=False,  # not a part of the run, nor an identity its access control knows
     )
 
 
