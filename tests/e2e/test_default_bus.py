@@ -18,6 +18,7 @@ import zenoh
 from swarm.bus.session import BusConfig, BusError, LivelinessWatch, open_session
 from swarm.launch.deploy import write_run_secrets
 from swarm.launch.supervisor import RunResult, RunSpec, make_spec, run_swarm
+from swarm.logs.names import is_view_topic
 from swarm.logs.runlog import RunLog, read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import Command
@@ -166,9 +167,14 @@ def test_strangers_and_robot_2_cannot_steer_or_forge_the_run(
     assert np.array_equal(attacked.poses, clean.poses)
     assert np.array_equal(attacked.wheels, clean.wheels)
     assert not np.any(np.all(attacked.wheels[2] == FORGED_WHEELS, axis=1))
-    # no forged or replayed message got in, on any key (the recorder takes world/** as heard)
-    assert attacked.message_counts() == clean.message_counts()
+    # no forged or replayed message got in, on any key (the recorder takes world/** as heard);
+    # the Foxglove views differ by what the processes logged about the attack
+    assert _wire_counts(attacked) == _wire_counts(clean)
     assert attacked.malformed == 0
+
+
+def _wire_counts(log: RunLog) -> dict[str, int]:
+    return {k: c for k, c in log.message_counts().items() if not is_view_topic("/" + k)}
 
 
 def test_the_secrets_are_the_users_own(tmp_path: Path, run_id: str) -> None:
