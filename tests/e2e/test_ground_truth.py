@@ -1,5 +1,9 @@
 """Ground truth comes only from the world: forged states, frames, events and commands heard on a
-real run change neither the recorded ground truth nor its analysis (issue 15, holes 4 and 6)."""
+real run change neither the recorded ground truth nor its analysis (issue 15, holes 4 and 6).
+
+The runs are on an open bus (``--insecure``), so the forger's session gets in and the
+recorder's own checks are what stand in its way; the default bus lets no stranger in at all
+(test_default_bus.py)."""
 
 from __future__ import annotations
 
@@ -52,7 +56,7 @@ SAME_IN_BOTH = (
 
 def _run(scenario: Scenario, tmp_path: Path, run: str, attack: bool) -> Path:
     record = tmp_path / f"{run}.mcap"
-    spec = make_spec(scenario, record, tmp_path / "runs", run)
+    spec = make_spec(scenario, record, tmp_path / "runs", run, secure=False)
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
