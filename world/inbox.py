@@ -12,6 +12,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Set as AbstractSet
 
 from swarm.bus.process import RateLimitedLog
 from swarm.protocol.digest import PayloadDigest
@@ -83,12 +84,19 @@ class CommandInbox:
             self._cond.notify()
         return None
 
-    def expect(self, answers: dict[int, set[int]]) -> None:
-        """The fresh steps about to be sent to each robot (in lockstep: the answers awaited)."""
+    def expect(
+        self, answers: dict[int, set[int]], unawaited: AbstractSet[int] = frozenset()
+    ) -> None:
+        """The fresh steps about to be sent to each robot; in lockstep, the answers awaited
+        from all but the ``unawaited`` robots."""
         with self._cond:
             self._screen.sent(answers)
             if self.lockstep:
-                self._waiting = {robot: set(steps) for robot, steps in answers.items() if steps}
+                self._waiting = {
+                    robot: set(steps)
+                    for robot, steps in answers.items()
+                    if steps and robot not in unawaited
+                }
                 self._received = []
 
     def follow(self, lost: list[int], joined: list[int], step: int) -> None:

@@ -55,6 +55,19 @@ class _Mark:
     sent_step: int = -1
     seq: int = 0
     step: int = -1
+    before: _Mark | None = None
+    """After a rejoin, until its first command is admitted: the mark from before, which the
+    same process coming back over a healed link continues (a restarted one counts afresh)."""
+
+    def seq_fault(self, command: Command) -> tuple[str, str] | None:
+        """Why ``command``'s seq cannot follow this mark: (kind, detail), or None if it can."""
+        if command.seq <= self.seq:
+            return "old_seq", f"seq {command.seq} <= {self.seq}, already heard"
+        most = 2 * max(0, command.step - self.step) + 1
+        if command.seq - self.seq > most:
+            jump = command.seq - self.seq
+            return "seq_jump", f"seq {command.seq} jumps {jump} past {self.seq}; at most {most}"
+        return None
 
 
 def sender_of_key(key: str) -> str:
@@ -98,8 +111,12 @@ class CommandScreen:
             mark.sent_step = max(mark.sent_step, *steps)
 
     def rejoin(self, robot_id: int, step: int) -> None:
-        """A robot (re)joined at ``step``: it counts its steps and sequence numbers afresh."""
-        self._marks[robot_id] = _Mark(step=step - 1)
+        """A robot (re)joined at ``step``: a new process counts its steps and sequence numbers
+        afresh, the same one (a healed cut) goes on from its mark."""
+        old = self._marks[robot_id]
+        self._marks[robot_id] = _Mark(
+            sent_step=old.sent_step, step=step - 1, before=old.before or old
+        )
 
     def read(self, key: str, payload: bytes) -> tuple[int, Command] | Rejection:
         """The checks of one command on its own: key, size, decoding, range, step."""
@@ -131,15 +148,10 @@ class CommandScreen:
     def admit(self, robot_id: int, command: Command) -> Rejection | None:
         """The sequence check; an admitted command moves the robot's high-water mark."""
         mark = self._marks[robot_id]
-        sender = f"robot/{robot_id}"
-        if command.seq <= mark.seq:
-            return self.reject("old_seq", sender, f"seq {command.seq} <= {mark.seq}, already heard")
-        most = 2 * max(0, command.step - mark.step) + 1
-        if command.seq - mark.seq > most:
-            return self.reject(
-                "seq_jump",
-                sender,
-                f"seq {command.seq} jumps {command.seq - mark.seq} past {mark.seq}; at most {most}",
-            )
-        mark.seq, mark.step = command.seq, command.step
+        fault = mark.seq_fault(command)
+        if fault is not None and mark.before is not None and mark.before.seq_fault(command) is None:
+            fault = None  # the same process, back over a healed link
+        if fault is not None:
+            return self.reject(fault[0], f"robot/{robot_id}", fault[1])
+        mark.seq, mark.step, mark.before = command.seq, command.step, None
         return None

@@ -53,7 +53,9 @@ class WorldNode:
         report = self.rules.fault_report()
         if report is not None:
             self._fault_pub.put(report.encode())
-        self._step_pub.put(self.rules.step_frame(state, self.inbox.take_heard()).encode())
+        heard = self.inbox.take_heard()
+        self.rules.heard_from({robot_id for robot_id, _ in heard})
+        self._step_pub.put(self.rules.step_frame(state, heard).encode())
 
     def _await_parts(self, watch: LivelinessWatch, stop: threading.Event, timeout_s: float) -> bool:
         """Lockstep holds the simulation while an awaited part (the recorder) is down, until
@@ -83,7 +85,8 @@ class WorldNode:
         state = self.rules.ground_truth()
         now = time.monotonic() if self.rules.realtime else float(self.sim.step)
         sends = self.rules.send_observations(now)
-        self.inbox.expect(sends.answers)  # before sending: an answer can come before put() returns
+        # before sending: an answer can come before put() returns
+        self.inbox.expect(sends.answers, sends.unawaited)
         for robot_id, payload in sends.observations:
             self._obs_pubs[robot_id].put(payload)
         if self.rules.realtime:
@@ -91,7 +94,7 @@ class WorldNode:
         else:
             received, missing = self.inbox.wait(timeout_s)
             self.rules.apply_commands(now, received)
-            self.report(*self.rules.hold_missing(missing, timeout_s))
+            self.report(*self.rules.hold_missing(missing, timeout_s, sends.unawaited))
         self.report(*self.rules.enforce_hold_limit())
         self.publish_step(state)
         self.sim.integrate()

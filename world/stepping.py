@@ -10,6 +10,13 @@ apply those now due; stop a robot whose last applied command is older than
 commands heard, for the recorder and live views); integrate. Fault delays are counted in
 steps, every decision comes from the plan's seed, so a run is reproducible bit for bit.
 
+A robot that let a step's timeout pass is silent: it is still sent its observations but not
+waited for (its command held, counted) until a command of its is heard again or it rejoins,
+so one cut-off host costs the others one timeout, not one per step. A fault plan's
+partitions never make a robot silent (the world drops those messages itself and waits for
+no answer), so they replay exactly; a real cut is recorded as it happened (held commands,
+``robot_lost`` / ``robot_joined`` with its length).
+
 Real time: the same, on the wall clock at the scenario's step, without waiting: robots act
 on the newest observation and the world applies the newest command.
 
@@ -66,6 +73,8 @@ class Sends:
 
     observations: list[Carried]
     answers: dict[int, set[int]]
+    unawaited: frozenset[int] = frozenset()
+    """Silent robots among them: sent their observations, their answers not waited for."""
 
 
 def pace(tick_s: float, now_s: float, period_s: float) -> tuple[float, float, bool]:
@@ -120,6 +129,10 @@ class WorldRules:
         self.last_applied_t = dict.fromkeys(robots, 0.0)
         self.stopped: set[int] = set()
         self.live: set[int] = set()
+        self.silent: set[int] = set()
+        """Robots not waited for: they let a timeout pass and have not been heard since."""
+        self.lost_at: dict[int, float] = {}
+        """Simulated time each robot now lost was lost at."""
         self._faults: list[FaultItem] = []
         self._sent: list[Carried] = []
 
@@ -228,6 +241,8 @@ class WorldRules:
         for robot_id in lost:
             self.sim.set_wheels(robot_id, 0.0, 0.0)
             self.stopped.add(robot_id)
+            self.silent.discard(robot_id)
+            self.lost_at[robot_id] = self.sim.t_s
             happenings.append(
                 Happening(
                     EventKind.ROBOT_LOST, robot_id, "liveliness token gone; body stays, stopped"
@@ -239,14 +254,20 @@ class WorldRules:
             self.last_sent_step[robot_id] = -1
             self.last_applied_seq[robot_id] = 0
             self.last_applied_t[robot_id] = self.sim.t_s
+            self.silent.discard(robot_id)
             if self.sim.step > 0:
-                happenings.append(
-                    Happening(
-                        EventKind.ROBOT_JOINED, robot_id, "liveliness token back; waited for again"
-                    )
-                )
+                happenings.append(Happening(EventKind.ROBOT_JOINED, robot_id, self._back(robot_id)))
         self.live = alive
         return Membership(lost, joined, happenings)
+
+    def _back(self, robot_id: int) -> str:
+        lost_at = self.lost_at.pop(robot_id, None)
+        if lost_at is None:
+            return "liveliness token back; waited for again"
+        return (
+            f"liveliness token back after {self.sim.t_s - lost_at:.2f} s simulated "
+            f"(lost at t = {lost_at:.2f} s); waited for again"
+        )
 
     def send_observations(self, now: float) -> Sends:
         """Pass this step's observations through the fault plan; return those due now."""
@@ -268,7 +289,7 @@ class WorldRules:
                 answers.setdefault(robot_id, set()).add(step)
         sends = [(robot_id, payload) for robot_id, _, payload in due]
         self._sent.extend(sends)
-        return Sends(sends, answers)
+        return Sends(sends, answers, frozenset(self.silent & set(answers)))
 
     def apply_commands(self, now: float, received: list[Received]) -> None:
         """Pass the commands received through the fault plan; apply those due now."""
@@ -292,19 +313,29 @@ class WorldRules:
             self.sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
             self.stopped.discard(robot_id)
 
-    def hold_missing(self, missing: set[int], timeout_s: float) -> list[Happening]:
-        """Lockstep: the robots that owed a command at the timeout keep their last one."""
+    def hold_missing(
+        self, missing: set[int], timeout_s: float, unawaited: AbstractSet[int] = frozenset()
+    ) -> list[Happening]:
+        """Lockstep: the robots that owed a command at the timeout keep their last one and go
+        silent; silent robots (``unawaited``) keep theirs too, counted without an event."""
+        self.held_commands += len(unawaited & self.silent & self.live)
         happenings = []
         for robot_id in sorted(missing & self.live):
             self.held_commands += 1
+            self.silent.add(robot_id)
             happenings.append(
                 Happening(
                     EventKind.HELD_COMMAND,
                     robot_id,
-                    f"no command for step {self.sim.step} within {timeout_s} s; holding the last",
+                    f"no command for step {self.sim.step} within {timeout_s} s; holding the "
+                    "last, not waited for again until it is heard",
                 )
             )
         return happenings
+
+    def heard_from(self, robots: AbstractSet[int]) -> None:
+        """Commands of these robots were heard (in time or not): wait for them again."""
+        self.silent -= robots
 
     def enforce_hold_limit(self) -> list[Happening]:
         """Stop every robot whose last applied command is older than ``command_hold_s``."""

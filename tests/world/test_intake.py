@@ -116,6 +116,23 @@ def test_a_rejoined_robot_counts_afresh_from_the_step_it_joined():
     assert _kind(_take(screen, KEY3, _payload(1, 450))) == "accepted"
 
 
+def test_the_same_robot_back_over_a_healed_link_goes_on_from_its_mark():
+    screen = _screen(sent_step=2000)
+    assert _kind(_take(screen, KEY3, _payload(1500, 1400))) == "accepted"
+    screen.rejoin(3, 1900)
+    screen.sent({3: {1900}})
+    assert _kind(_take(screen, KEY3, _payload(1501, 1900))) == "accepted"
+    assert _kind(_take(screen, KEY3, _payload(1, 1901))) == "old_seq"  # decided: no going back
+
+
+def test_a_forged_jump_after_a_rejoin_is_still_rejected():
+    screen = _screen(sent_step=2000)
+    _take(screen, KEY3, _payload(1500, 1400))
+    screen.rejoin(3, 1900)
+    assert _kind(_take(screen, KEY3, _payload(2**62, 1900))) == "seq_jump"
+    assert _kind(_take(screen, KEY3, _payload(1, 1900))) == "accepted"  # a restarted robot
+
+
 def test_senders_are_counted_one_by_one_up_to_a_limit():
     screen = _screen()
     for k in range(MAX_SENDERS + 10):

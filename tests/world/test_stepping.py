@@ -98,6 +98,43 @@ def test_missing_answers_are_held_for_live_robots_only():
     assert rules.counts()["held_commands"] == 1
 
 
+def test_a_robot_that_let_a_timeout_pass_is_not_waited_for_until_heard():
+    """One cut-off robot costs the others one timeout, not one per step: it is still sent
+    its observations, its commands are held (counted), and once heard it is awaited again."""
+    rules = _rules()
+    rules.send_observations(0.0)
+    rules.hold_missing({5}, 1.0)
+    rules.sim.integrate()
+    sends = rules.send_observations(1.0)
+    assert 5 in sends.answers and sends.unawaited == {5}
+    assert rules.hold_missing(set(), 1.0, sends.unawaited) == []
+    assert rules.held_commands == 2
+    rules.heard_from({5})
+    rules.sim.integrate()
+    assert rules.send_observations(2.0).unawaited == frozenset()
+
+
+def test_a_fault_plan_partition_makes_no_robot_silent():
+    plan = plan_from_dict({"partitions": [{"robots": [5], "from_s": 0.0, "until_s": 1.0}]}, "t")
+    rules = _rules(plan)
+    sends = rules.send_observations(0.0)
+    assert 5 not in sends.answers and sends.unawaited == frozenset()
+    assert rules.silent == set()
+
+
+def test_a_robot_back_after_a_cut_is_reported_with_the_cut_s_length():
+    rules = _rules()
+    rules.hold_missing({3}, 1.0)
+    rules.update_live(ALL - {"robot/3"})
+    for _ in range(200):
+        rules.sim.integrate()
+    change = rules.update_live(ALL)
+    (joined,) = change.happenings
+    assert joined.kind == "robot_joined"
+    assert "after 1.00 s simulated (lost at t = 0.00 s)" in joined.detail
+    assert 3 not in rules.silent
+
+
 def test_a_robot_without_commands_is_stopped_after_the_hold_limit():
     rules = _rules()
     rules.apply_commands(0.0, [(i, _command(1, 0)) for i in range(1, 9)])
