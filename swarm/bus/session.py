@@ -173,12 +173,14 @@ RECONNECT = {
 """Redial a lost router every 0.1-0.5 s, so a restarted router is back within a second."""
 
 ACROSS_HOSTS = {
-    "transport/link/tx/lease": "2000",
+    "transport/link/tx/lease": "1500",
+    "transport/link/tx/keep_alive": "4",
     "transport/link/tx/queue/congestion_control/block/wait_before_close": "500000",
 }
 """Sessions of a run split over hosts (clients and routers) give up on a silent link after
-2 s, and on a link that cannot take a message for 0.5 s: with Zenoh's defaults (10 s, 5 s)
-one unreachable host stalls the router's pipeline, and with it every other host."""
+1.5 s (a keep-alive every 0.375 s keeps a quiet one open), and on a link that cannot take a
+message for 0.5 s: with Zenoh's defaults (10 s, 5 s) one unreachable host stalls the router's
+pipeline, and with it every other host; a cut is noticed within 3 s even under load."""
 
 
 def _read_text(path: str) -> str:

@@ -149,6 +149,14 @@ def up(
         str | None,
         typer.Option(help="This host's name in --inventory.", rich_help_panel="Several hosts"),
     ] = None,
+    partition_timeout: Annotated[
+        float | None,
+        typer.Option(
+            help="Wall seconds a host cut off from the world keeps its processes waiting for "
+            "the link to heal (default: the scenario's duration).",
+            rich_help_panel="Several hosts",
+        ),
+    ] = None,
 ) -> None:
     """Start the world, the recorder and one process per robot; run the scenario to its end.
 
@@ -205,6 +213,7 @@ def up(
             topology=topology,
             secure=not insecure,
             memory_check=not no_memory_check,
+            partition_timeout_s=partition_timeout,
             own_secrets=OwnSecrets(
                 credentials_file=str(credentials) if credentials else None,
                 tls_dir=str(tls) if tls else None,
@@ -224,7 +233,7 @@ def up(
         console.print(describe_security(spec), highlight=False)
     monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
     try:
-        result = run_swarm(spec, monitor=monitor)
+        result = run_swarm(spec, monitor=monitor, on_notice=_notice)
     finally:
         stop_views()
     _report(result)
@@ -284,10 +293,22 @@ def _print_banner(spec: RunSpec, chosen: Scenario, realtime: bool) -> None:
     console.print(f"bus {shown}", highlight=False)
 
 
+EXIT_ROBOTS_LOST = 4
+"""The world's host: the run completed, but some robot was away for longer than a quarter
+of it (``swarm.launch.linkwatch.LOST_LIMIT_FRACTION``)."""
+
+
+def _notice(line: str) -> None:
+    """A line about this host's link, as it happens (shown even with --quiet)."""
+    err.print(f"link: {line}", highlight=False, soft_wrap=True)
+
+
 def _report(result: RunResult) -> None:
     """The run's outcome on the terminal, and the exit code that says it."""
     for line in result.restarts:
         err.print(f"note: {line}", highlight=False)
+    for line in result.robots_lost:
+        err.print(f"lost: {line}", highlight=False)
     if result.failures:
         for line in result.failures:
             err.print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
@@ -304,6 +325,13 @@ def _report(result: RunResult) -> None:
         raise typer.Exit(130)
     if not result.completed:
         raise typer.Exit(1)
+    if result.robots_lost_too_long:
+        err.print(
+            "[bold yellow]warning:[/] robots were lost for more than a quarter of the run: "
+            f"exit {EXIT_ROBOTS_LOST}",
+            highlight=False,
+        )
+        raise typer.Exit(EXIT_ROBOTS_LOST)
 
 
 def fault_flags_plan(

@@ -38,6 +38,13 @@ from swarm.bus.session import (
 from swarm.errors import LaunchError, MessageError, SwarmError
 from swarm.launch.capacity import check_memory, mem_available_mb
 from swarm.launch.deploy import RunSecrets, write_acl, write_run_secrets
+from swarm.launch.linkwatch import (
+    LOST_LIMIT_FRACTION,
+    WORLD_GONE_S,
+    AbsentRobots,
+    LinkWatch,
+    Sight,
+)
 from swarm.launch.rundir import remove_run_bus, write_run_bus
 from swarm.logs.mcapfile import has_footer, part_path
 from swarm.protocol import keys
@@ -56,7 +63,6 @@ from swarm.protocol.scenario import Scenario, scenario_from_toml
 STOP_GRACE_S = 5.0
 RESTART_POLICIES = ("never", "on-failure")
 TOPOLOGIES = ("auto", "mesh", "router")
-WORLD_GONE_S = 2.0
 ROUTER_FROM_N = 48
 """From this many robots on one host, processes are clients of a router rather than a peer
 mesh: a robot in a mesh holds a link to every other process, and its resident memory grows
@@ -239,6 +245,9 @@ class RunSpec:
     """This host's share of a run split over hosts; None runs everything here."""
     secrets: RunSecrets | None = None
     """One host: the run's own certificates and access control (None: an open bus)."""
+    partition_timeout_s: float | None = None
+    """Split over hosts: how long (wall seconds) a host cut off from the world keeps its
+    processes waiting for the link to heal; None: the scenario's duration."""
 
     @property
     def here(self) -> Parts:
@@ -346,6 +355,12 @@ class RunResult:
     interrupted: bool = False
     stepping_s: float | None = None
     """Wall time the world spent stepping (from its ``finished`` event), start-up excluded."""
+    notices: list[str] = field(default_factory=list)
+    """What this host saw of its link to the run: cuts, heals (see linkwatch.LinkWatch)."""
+    robots_lost: list[str] = field(default_factory=list)
+    """The world's host: a line per robot the world lost, and for how long."""
+    robots_lost_too_long: bool = False
+    """Some robot was away longer than LOST_LIMIT_FRACTION of the run."""
 
     @property
     def record_path(self) -> Path:
@@ -353,6 +368,7 @@ class RunResult:
 
 
 ProgressFn = Callable[[float], None]
+NoticeFn = Callable[[str], None]
 
 
 def check_events(scenario: Scenario) -> None:
@@ -432,6 +448,12 @@ class Supervisor:
         self.stepping_s: float | None = None
         self._event_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
         self._sim_moved_at = time.monotonic()
+        self.link = LinkWatch(
+            spec.partition_timeout_s
+            if spec.partition_timeout_s is not None
+            else spec.scenario.duration_s
+        )
+        self.absent = AbsentRobots()
 
     @property
     def session(self) -> zenoh.Session | None:
@@ -475,7 +497,11 @@ class Supervisor:
             event = decode_world_event(sample.payload.to_bytes())
         except MessageError:
             return
-        if event.kind == EventKind.FINISHED:
+        if event.kind == EventKind.ROBOT_LOST:
+            self.absent.lost(event.robot, event.t_s)
+        elif event.kind == EventKind.ROBOT_JOINED:
+            self.absent.joined(event.robot, event.t_s)
+        elif event.kind == EventKind.FINISHED:
             self.world_finished = Count.STEPS in event.counts
             if Count.STEPPING_US in event.counts:
                 self.stepping_s = event.counts[Count.STEPPING_US] / 1e6
@@ -581,21 +607,35 @@ class Supervisor:
         )
 
     def world_done(self) -> bool | None:
-        """True once the world has run every step, False if it stopped early, None while it
-        runs. A world on another host is followed through its ``finished`` event."""
+        """True once the world has run every step, False if it stopped early (or this host
+        was cut off from it for too long), None while it runs. A world on another host is
+        followed through its ``finished`` event, and through a cut by ``self.link``."""
         if self.world is not None:
             return True if self.world.poll() == 0 else None
         if self.world_finished is not None:
             return self.world_finished
+        if self._watch is None:
+            return None
+        sight = Sight(
+            time.monotonic(), self.sim_t_s, self._router_in_sight(), "world" in self._watch.alive()
+        )
+        self.link.look(sight)
+        if sight.world or sight.router is False:
+            self._world_seen_at = sight.now_s
         # Its finished event can be lost (real time drops late messages): a world that has
         # left the bus after its last step has finished too.
-        alive = self._watch is not None and "world" in self._watch.alive()
-        now = time.monotonic()
-        if alive:
-            self._world_seen_at = now
-        elif self._world_seen_at is not None and now - self._world_seen_at > WORLD_GONE_S:
+        gone_s = sight.now_s - (self._world_seen_at or sight.now_s)
+        if gone_s > WORLD_GONE_S and self.sim_step >= self.spec.scenario.steps:
+            return True
+        if self.link.ended is not None:
             return self.sim_step >= self.spec.scenario.steps
         return None
+
+    def _router_in_sight(self) -> bool | None:
+        """Whether this host's session has a router now (None: it has none to lose)."""
+        if not self.spec.distributed or self._session is None:
+            return None
+        return bool(self._session.info.routers_zid())
 
     def unexpected_exits(self) -> list[Child]:
         out = []
@@ -687,8 +727,11 @@ def run_swarm(
     on_progress: ProgressFn | None = None,
     poll_s: float = 0.02,
     monitor: Callable[[Supervisor], None] | None = None,
+    on_notice: NoticeFn | None = None,
 ) -> RunResult:
-    """Run to the end (world exits 0), to a child's unexpected death, or to Ctrl-C/SIGTERM."""
+    """Run to the end (world exits 0), to a child's unexpected death, to a cut longer than
+    the partition timeout, or to Ctrl-C/SIGTERM. ``on_notice`` gets each line about this
+    host's link (lost the router, cut off from the world, rejoined) as it happens."""
     check_events(spec.scenario)
     supervisor = Supervisor(spec)
     events = _Events(spec.scenario.faults.events)
@@ -702,12 +745,19 @@ def run_swarm(
             supervisor.start()
         except SwarmError as exc:  # this host's own session: e.g. the router is not there
             failures.append(str(exc))
+        told = 0
         while not failures:
             failures, world_done = _look_once(supervisor, events, on_progress, monitor)
+            for line in supervisor.link.notices[told:]:
+                if on_notice:
+                    on_notice(line)
+            told = len(supervisor.link.notices)
             if world_done is not None:
                 completed = world_done
                 if not completed:
-                    failures.append("the world stopped before the end of the scenario")
+                    failures.append(
+                        supervisor.link.ended or "the world stopped before the end of the scenario"
+                    )
                 elif on_progress:
                     on_progress(spec.scenario.duration_s)
                 break
@@ -720,6 +770,7 @@ def run_swarm(
         lost_at_stop = supervisor.stop()
         supervisor.close()
     failures = _with_log_tails(supervisor, failures + lost_at_stop)
+    robots_lost, lost_too_long = _absent_robots(supervisor)
     return RunResult(
         run=spec.run,
         record_paths=supervisor.record_parts,
@@ -730,7 +781,20 @@ def run_swarm(
         restarts=supervisor.restarts,
         interrupted=interrupted,
         stepping_s=supervisor.stepping_s,
+        notices=list(supervisor.link.notices),
+        robots_lost=robots_lost,
+        robots_lost_too_long=lost_too_long,
     )
+
+
+def _absent_robots(supervisor: Supervisor) -> tuple[list[str], bool]:
+    """The world's host: every robot the world lost and for how long, and whether one was
+    away longer than LOST_LIMIT_FRACTION of the run (other hosts report their own cuts)."""
+    if supervisor.world is None:
+        return [], False
+    end_t_s = supervisor.sim_t_s
+    limit_s = LOST_LIMIT_FRACTION * supervisor.spec.scenario.duration_s
+    return supervisor.absent.summary(end_t_s), supervisor.absent.longest_s(end_t_s) > limit_s
 
 
 def _look_once(
@@ -817,6 +881,7 @@ def make_spec(
     secure: bool = True,
     own_secrets: OwnSecrets | None = None,
     memory_check: bool = True,
+    partition_timeout_s: float | None = None,
 ) -> RunSpec:
     """``topology`` (one host): ``mesh`` makes every process a peer of every other; ``router``
     makes them clients of one local router; ``auto`` takes the router from ROUTER_FROM_N
@@ -829,11 +894,16 @@ def make_spec(
     over hosts brings its own (``swarm deploy``).
 
     ``memory_check``: refuse (LaunchError, with the figures) a share of robots this machine's
-    available memory cannot hold, before anything is written."""
+    available memory cannot hold, before anything is written.
+
+    ``partition_timeout_s`` (split over hosts): how long a host cut off from the world waits
+    for the link to heal (default: the scenario's duration)."""
     if restart not in RESTART_POLICIES:
         raise LaunchError(f"--restart {restart!r}: expected one of {', '.join(RESTART_POLICIES)}")
     if topology not in TOPOLOGIES:
         raise LaunchError(f"--topology {topology!r}: expected one of {', '.join(TOPOLOGIES)}")
+    if partition_timeout_s is not None and not partition_timeout_s > 0:
+        raise LaunchError(f"--partition-timeout {partition_timeout_s}: must be positive seconds")
     check_events(scenario)
     if placement is not None:
         placement.check()
@@ -875,6 +945,7 @@ def make_spec(
         record=record_log,
         placement=placement,
         secrets=secrets,
+        partition_timeout_s=partition_timeout_s,
     )
 
 

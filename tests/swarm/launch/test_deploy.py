@@ -37,7 +37,7 @@ def test_the_committed_router_configs_are_what_swarm_deploy_writes(
 
 def test_the_client_example_is_a_zenoh_config() -> None:
     config = zenoh.Config.from_file(str(DEPLOY / "client.json5"))
-    assert json.loads(config.get_json("transport/link/tx/lease")) == 2000
+    assert json.loads(config.get_json("transport/link/tx/lease")) == 1500
 
 
 def test_the_usrpwd_profile_has_one_private_password_per_identity(tmp_path: Path) -> None:
