@@ -94,7 +94,7 @@ class WorldNode:
         else:
             received, missing = self.inbox.wait(timeout_s)
             self.rules.apply_commands(now, received)
-            self.report(*self.rules.hold_missing(missing, timeout_s, sends.unawaited))
+            self.report(*self.rules.hold_missing(missing, timeout_s))
         self.report(*self.rules.enforce_hold_limit())
         self.publish_step(state)
         self.sim.integrate()

@@ -10,9 +10,11 @@ apply those now due; stop a robot whose last applied command is older than
 commands heard, for the recorder and live views); integrate. Fault delays are counted in
 steps, every decision comes from the plan's seed, so a run is reproducible bit for bit.
 
-A robot that let a step's timeout pass is silent: it is still sent its observations but not
-waited for (its command held, counted) until a command of its is heard again or it rejoins,
-so one cut-off host costs the others one timeout, not one per step. A fault plan's
+A robot that let a step's timeout pass is silent: it is not waited for (its command held,
+counted each step) until a command of its is heard again or it rejoins, so one cut-off host
+costs the others one timeout, not one per step; it is sent an observation only every
+``SILENT_PROBE_S`` (one to answer, not a backlog that fills the router's queue to a cut-off
+host and stalls the router when it drops that host). A fault plan's
 partitions never make a robot silent (the world drops those messages itself and waits for
 no answer), so they replay exactly; a real cut is recorded as it happened (held commands,
 ``robot_lost`` / ``robot_joined`` with its length).
@@ -87,6 +89,9 @@ def pace(tick_s: float, now_s: float, period_s: float) -> tuple[float, float, bo
         return next_tick_s, -lag_s, False
     return (now_s if lag_s > period_s else next_tick_s), 0.0, True
 
+
+SILENT_PROBE_S = 0.1
+"""How often (simulated) a silent robot is sent an observation."""
 
 SUMMARY_SENDERS = 10  # (kind, sender) pairs named in the finished event; the rest counted
 
@@ -272,8 +277,10 @@ class WorldRules:
     def send_observations(self, now: float) -> Sends:
         """Pass this step's observations through the fault plan; return those due now."""
         t_s = self.sim.t_s
+        probe_steps = max(1, round(SILENT_PROBE_S / self.sim.scenario.dt_s))
+        probing = self.sim.step % probe_steps == 0
         for robot_id, obs in enumerate(self.sim.observations(), start=1):
-            if robot_id not in self.live:
+            if robot_id not in self.live or (robot_id in self.silent and not probing):
                 continue
             decision = self.obs_faults[robot_id].decide(t_s)
             if decision.reasons:
@@ -313,12 +320,10 @@ class WorldRules:
             self.sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
             self.stopped.discard(robot_id)
 
-    def hold_missing(
-        self, missing: set[int], timeout_s: float, unawaited: AbstractSet[int] = frozenset()
-    ) -> list[Happening]:
+    def hold_missing(self, missing: set[int], timeout_s: float) -> list[Happening]:
         """Lockstep: the robots that owed a command at the timeout keep their last one and go
-        silent; silent robots (``unawaited``) keep theirs too, counted without an event."""
-        self.held_commands += len(unawaited & self.silent & self.live)
+        silent; silent robots keep theirs too, counted (without an event) each step."""
+        self.held_commands += len(self.silent & self.live)
         happenings = []
         for robot_id in sorted(missing & self.live):
             self.held_commands += 1

@@ -114,6 +114,10 @@ class BusConfig:
             if self.mode != "peer":
                 for path, value in ACROSS_HOSTS.items():
                     config.insert_json5(path, value)
+                config.insert_json5(
+                    "transport/link/tx/queue/congestion_control/block/wait_before_close",
+                    str(WAIT_BEFORE_CLOSE_US[self.mode]),
+                )
             for path, value in self._security_json5().items():
                 config.insert_json5(path, value)
             for path, value in self.extra_json5.items():
@@ -175,12 +179,18 @@ RECONNECT = {
 ACROSS_HOSTS = {
     "transport/link/tx/lease": "1500",
     "transport/link/tx/keep_alive": "4",
-    "transport/link/tx/queue/congestion_control/block/wait_before_close": "500000",
 }
 """Sessions of a run split over hosts (clients and routers) give up on a silent link after
-1.5 s (a keep-alive every 0.375 s keeps a quiet one open), and on a link that cannot take a
-message for 0.5 s: with Zenoh's defaults (10 s, 5 s) one unreachable host stalls the router's
-pipeline, and with it every other host; a cut is noticed within 3 s even under load."""
+1.5 s (a keep-alive every 0.375 s keeps a quiet one open): a cut is noticed within 3 s even
+under a full lockstep load (Zenoh's default lease is 10 s)."""
+
+WAIT_BEFORE_CLOSE_US = {"router": 500_000, "client": 3_000_000}
+"""How long a session waits for room in a link's queue before it closes that link. The router
+gives up on a host that cannot take a message after 0.5 s (with Zenoh's default of 5 s one
+unreachable host stalls the router's forwarding, and with it every other host). A client
+waits longer, 3 s: while the router is stalled on a cut-off host, the world's own link to it
+must not be the one closed (the world would lose every robot, and its frames of those
+moments)."""
 
 
 def _read_text(path: str) -> str:

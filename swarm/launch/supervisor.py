@@ -54,6 +54,9 @@ from swarm.protocol.messages import (
     EventKind,
     FaultItem,
     FaultReport,
+    Observation,
+    WorldStep,
+    decode_observation,
     decode_world_event,
     decode_world_step,
     wall_ns,
@@ -480,7 +483,7 @@ class Supervisor:
             self.router.start(env)
         self._session = open_session(self.spec.hub_bus())
         self._step_sub = self._session.declare_subscriber(
-            keys.world_step(self.spec.run), zenoh.handlers.RingChannel(1)
+            self._clock_key(), zenoh.handlers.RingChannel(1)
         )
         self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
         self._watch = LivelinessWatch(self._session, self.spec.run)
@@ -506,15 +509,29 @@ class Supervisor:
             if Count.STEPPING_US in event.counts:
                 self.stepping_s = event.counts[Count.STEPPING_US] / 1e6
 
+    def _clock_key(self) -> str:
+        """Where this host follows simulated time: ``world/step``, or on a host with robots
+        but no world its first robot's observations. A step frame is kilobytes: every robot
+        host following them would double what crosses its link, and a cut-off host's backlog
+        of them stalls the router for every host."""
+        if self.world is None and self.robots:
+            return keys.robot_obs(self.spec.run, min(self.robots))
+        return keys.world_step(self.spec.run)
+
     def poll_sim_time(self) -> float | None:
-        """The newest simulated time seen on ``world/step``, or None if nothing new."""
+        """The newest simulated time seen on the clock key, or None if nothing new."""
         if self._step_sub is None:
             return None
         sample = self._step_sub.try_recv()
         if sample is None:
             return None
         try:
-            frame = decode_world_step(sample.payload.to_bytes())
+            payload = sample.payload.to_bytes()
+            frame: WorldStep | Observation = (
+                decode_world_step(payload)
+                if str(sample.key_expr).endswith("/world/step")
+                else decode_observation(payload)
+            )
         except MessageError:
             return None
         if frame.step != self.sim_step:

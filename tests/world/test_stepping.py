@@ -9,7 +9,7 @@ import pytest
 from swarm.protocol.faults import FaultPlan, plan_from_dict
 from swarm.protocol.messages import Command, decode_observation, decode_world_state
 from swarm.protocol.scenario import BUILTIN, Scenario
-from world.stepping import WorldRules, pace
+from world.stepping import SILENT_PROBE_S, WorldRules, pace
 
 ALL = {f"robot/{i}" for i in range(1, 9)}
 
@@ -99,19 +99,27 @@ def test_missing_answers_are_held_for_live_robots_only():
 
 
 def test_a_robot_that_let_a_timeout_pass_is_not_waited_for_until_heard():
-    """One cut-off robot costs the others one timeout, not one per step: it is still sent
-    its observations, its commands are held (counted), and once heard it is awaited again."""
+    """One cut-off robot costs the others one timeout, not one per step: its command is held
+    (counted each step), it is sent an observation only every SILENT_PROBE_S, and once heard
+    it is awaited again."""
     rules = _rules()
     rules.send_observations(0.0)
     rules.hold_missing({5}, 1.0)
-    rules.sim.integrate()
-    sends = rules.send_observations(1.0)
-    assert 5 in sends.answers and sends.unawaited == {5}
-    assert rules.hold_missing(set(), 1.0, sends.unawaited) == []
-    assert rules.held_commands == 2
+    probe_steps = round(SILENT_PROBE_S / rules.sim.scenario.dt_s)
+    sent = []
+    for step in range(1, 2 * probe_steps + 1):
+        rules.sim.integrate()
+        sends = rules.send_observations(float(step))
+        assert rules.hold_missing(set(), 1.0) == []
+        if 5 in sends.answers:
+            assert sends.unawaited == {5}
+            sent.append(step)
+    assert sent == [probe_steps, 2 * probe_steps]
+    assert rules.held_commands == 1 + 2 * probe_steps
     rules.heard_from({5})
     rules.sim.integrate()
-    assert rules.send_observations(2.0).unawaited == frozenset()
+    sends = rules.send_observations(0.0)
+    assert 5 in sends.answers and sends.unawaited == frozenset()
 
 
 def test_a_fault_plan_partition_makes_no_robot_silent():
