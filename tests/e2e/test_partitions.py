@@ -1,0 +1,143 @@
+"""Partitions over three "hosts" (network namespaces, as in test_multihost): the router, world
+and recorder on a, robots 1-4 on b, 5-8 on c. A host cut off keeps its processes and rejoins
+when the link heals; the others are not held hostage; every host says what happened."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from swarm.logs.runlog import read_run
+from tests.e2e.helpers import analyze_json
+from tests.e2e.netns import SKIP_REASON, Hosts, can_make_namespaces
+from tests.e2e.test_multihost import RUN_TIMEOUT_S, start_hosts
+
+pytestmark = pytest.mark.skipif(not can_make_namespaces(), reason=SKIP_REASON)
+
+UNDER_WAY_BYTES = 6_000_000
+"""Recorded this much, fig7 is about 15 s (of 60) into its run."""
+
+
+def _wait_under_way(record: Path, started: dict[str, subprocess.Popen[bytes]]) -> None:
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    while not (record.exists() and record.stat().st_size > UNDER_WAY_BYTES):
+        assert all(p.poll() is None for p in started.values()), "a host ended before the cut"
+        assert time.monotonic() < deadline, "the run never got under way"
+        time.sleep(0.2)
+
+
+def _finish(
+    started: dict[str, subprocess.Popen[bytes]], tmp_path: Path
+) -> dict[str, tuple[int, str]]:
+    out = {}
+    for host, process in started.items():
+        code = process.wait(RUN_TIMEOUT_S)
+        out[host] = (code, (tmp_path / f"{host}.log").read_text(errors="replace"))
+    return out
+
+
+def _left_in_namespaces(hosts: Hosts) -> dict[str, list[str]]:
+    left = {}
+    for name, ns in hosts.namespaces.items():
+        pids = subprocess.run(
+            ["ip", "netns", "pids", ns], capture_output=True, text=True, check=False
+        ).stdout.split()
+        if pids:
+            left[name] = pids
+    return left
+
+
+def _first_line_after(log: Path, pattern: str, since_s: float, timeout_s: float) -> float:
+    """Seconds from ``since_s`` (monotonic) until ``pattern`` shows in ``log``, or inf."""
+    while time.monotonic() - since_s < timeout_s:
+        if re.search(pattern, log.read_text(errors="replace")):
+            return time.monotonic() - since_s
+        time.sleep(0.05)
+    return float("inf")
+
+
+def _router_pid(hosts: Hosts) -> int:
+    ns = hosts.namespaces["a"]
+    for pid in subprocess.run(
+        ["ip", "netns", "pids", ns], capture_output=True, text=True, check=True
+    ).stdout.split():
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        if b"swarm.bus.router" in cmdline:
+            return int(pid)
+    raise AssertionError("no router process on host a")
+
+
+def test_the_router_dying_is_named_on_every_host_within_3_s(tmp_path: Path, run_id: str) -> None:
+    record = tmp_path / "router-dies.mcap"
+    with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
+        started = start_hosts(hosts, tmp_path, run_id, record, "--partition-timeout", "4")
+        _wait_under_way(record, started)
+        killed_at = time.monotonic()
+        subprocess.run(["kill", "-KILL", str(_router_pid(hosts))], check=True)
+        noticed = {
+            host: _first_line_after(
+                tmp_path / f"{host}.log", r"lost the router at t = \d", killed_at, 10.0
+            )
+            for host in ("b", "c")
+        }
+        print(f"router death noticed after {noticed} s")
+        results = _finish(started, tmp_path)
+        assert _left_in_namespaces(hosts) == {}
+    assert all(s <= 3.0 for s in noticed.values()), noticed
+    code, output = results["a"]
+    assert code == 1 and "router (pid" in output, output
+    for host in ("b", "c"):
+        code, output = results[host]
+        assert code == 1, output
+        assert "longer than the partition timeout (4 s)" in output, output
+        assert "the world stopped" not in output, output
+
+
+@pytest.mark.xfail(
+    reason="Zenoh 1.10 sets a fixed 10 s SO_LINGER on TCP links: the router, closing the cut "
+    "host's sessions, blocks for up to 10 s per socket and holds every host (deploy/README.md)",
+    strict=False,
+)
+def test_a_host_cut_off_for_5_s_rejoins_and_holds_no_one_else(tmp_path: Path, run_id: str) -> None:
+    """Lockstep, c's link down for 5 s of wall time mid-run: c's robots are lost and rejoin,
+    b's robots are never held, the troop still ends on the paper's arc."""
+    record = tmp_path / "cut.mcap"
+    with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
+        started = start_hosts(hosts, tmp_path, run_id, record)
+        _wait_under_way(record, started)
+        hosts.link_down("a", "c")
+        cut_at = time.monotonic()
+        noticed_s = _first_line_after(tmp_path / "c.log", "lost the router", cut_at, 5.0)
+        time.sleep(max(0.0, cut_at + 5.0 - time.monotonic()))
+        hosts.link_up("a", "c")
+        results = _finish(started, tmp_path)
+        assert _left_in_namespaces(hosts) == {}
+    for host, (code, output) in results.items():
+        print(f"--- host {host} exited {code}:\n{output}")
+    print(f"c noticed the cut after {noticed_s:.2f} s")
+    log = read_run([record])
+    for e in log.events:
+        if e.kind in ("held_command", "robot_lost", "robot_joined"):
+            print(f"{e.kind} robot {e.robot} step {e.step}: {e.detail}")
+    assert noticed_s <= 3.0
+    assert results["a"][0] == 0 and results["b"][0] == 0, results
+    code, output = results["c"]
+    assert code == 0, output
+    assert "lost the router at t = " in output
+    assert re.search(r"cut off from the world for \d+\.\d s .*rejoined", output), output
+    for robot in range(5, 9):
+        assert f"robot {robot} was lost for" in results["a"][1], results["a"][1]
+
+    lost = {e.robot for e in log.events if e.kind == "robot_lost"}
+    joined = [e for e in log.events if e.kind == "robot_joined"]
+    assert lost == {5, 6, 7, 8} and {e.robot for e in joined} == {5, 6, 7, 8}
+    assert all("after" in e.detail for e in joined), [e.detail for e in joined]
+    held_b = [e for e in log.events if e.kind == "held_command" and e.robot <= 4]
+    assert held_b == [], [(e.robot, e.step, e.detail) for e in held_b]
+    report = analyze_json(record)
+    print(f"paper max_error_rotated_m {report['paper']['max_error_rotated_m']:.4f}")
+    assert report["paper"]["max_error_rotated_m"] < 0.03, report
