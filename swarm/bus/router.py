@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import threading
 
 import zenoh
@@ -27,6 +28,20 @@ refuses (``Invalid password.``, ``Invalid user.``), and every session whose iden
 access-control subject names. Zenoh 1.10 logs each access-control decision (allowed and
 denied alike) only at trace level, and counts none:
 ``RUST_LOG=error,zenoh::net::routing::interceptor::access_control=trace`` shows them all."""
+
+RX_THREADS = 32
+"""Threads of the router's receiving runtime (Zenoh's default: a few, 4 here). Zenoh 1.10
+sets a fixed 10 s SO_LINGER on TCP and TLS links: when the router drops the sessions of a
+cut-off host, closing each socket (with unacknowledged data in it) blocks the thread that
+closes it for up to 10 s, or until the link heals. With the default pool a host of four
+robots and a supervisor took every thread and the router forwarded nothing for the whole
+cut (every other host's robots held); with 32, a cut-off host of up to 31 processes leaves
+the rest running. ``ZENOH_RUNTIME`` in the environment, if set, wins."""
+
+
+def reserve_rx_threads() -> None:
+    """Before the router's session opens (Zenoh reads ``ZENOH_RUNTIME`` when it starts)."""
+    os.environ.setdefault("ZENOH_RUNTIME", f"(rx: (worker_threads: {RX_THREADS}))")
 
 
 def router_config(
@@ -57,6 +72,7 @@ def router_config(
 def serve(config: BusConfig, stop: threading.Event, log: logging.Logger) -> None:
     """Run the router until ``stop`` is set, logging every session that joins or leaves."""
     log_refusals()
+    reserve_rx_threads()
     session = open_session(config)
     try:
         serve_on(session, config, stop, log)
@@ -98,6 +114,11 @@ def log_refusals(_args: argparse.Namespace | None = None) -> None:
     zenoh.init_log_from_env_or(REFUSALS_LOG)
 
 
+def _prepare(args: argparse.Namespace) -> None:
+    log_refusals(args)
+    reserve_rx_threads()
+
+
 def _serve(node: Node[None]) -> int:
     serve_on(node.session, _config_from_args(node.args, "router"), node.stop, node.log)
     return 0
@@ -108,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         ROUTER,
         argv,
         identity=lambda _args: "router",
-        prepare=log_refusals,
+        prepare=_prepare,
         body=_serve,
         bus=_config_from_args,
     )

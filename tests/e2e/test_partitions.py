@@ -97,11 +97,6 @@ def test_the_router_dying_is_named_on_every_host_within_3_s(tmp_path: Path, run_
         assert "the world stopped" not in output, output
 
 
-@pytest.mark.xfail(
-    reason="Zenoh 1.10 sets a fixed 10 s SO_LINGER on TCP links: the router, closing the cut "
-    "host's sessions, blocks for up to 10 s per socket and holds every host (deploy/README.md)",
-    strict=False,
-)
 def test_a_host_cut_off_for_5_s_rejoins_and_holds_no_one_else(tmp_path: Path, run_id: str) -> None:
     """Lockstep, c's link down for 5 s of wall time mid-run: c's robots are lost and rejoin,
     b's robots are never held, the troop still ends on the paper's arc."""
