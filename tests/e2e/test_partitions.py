@@ -97,12 +97,15 @@ def test_the_router_dying_is_named_on_every_host_within_3_s(tmp_path: Path, run_
         assert "the world stopped" not in output, output
 
 
-def test_a_host_cut_off_for_5_s_rejoins_and_holds_no_one_else(tmp_path: Path, run_id: str) -> None:
-    """Lockstep, c's link down for 5 s of wall time mid-run: c's robots are lost and rejoin,
-    b's robots are never held, the troop still ends on the paper's arc."""
+@pytest.mark.parametrize("mode", [(), ("--realtime",)], ids=["lockstep", "realtime"])
+def test_a_host_cut_off_for_5_s_rejoins_and_holds_no_one_else(
+    tmp_path: Path, run_id: str, mode: tuple[str, ...]
+) -> None:
+    """c's link down for 5 s of wall time mid-run: c's robots are lost and rejoin, b's
+    robots are never held, the troop still ends on the paper's arc."""
     record = tmp_path / "cut.mcap"
     with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
-        started = start_hosts(hosts, tmp_path, run_id, record)
+        started = start_hosts(hosts, tmp_path, run_id, record, *mode)
         _wait_under_way(record, started)
         hosts.link_down("a", "c")
         cut_at = time.monotonic()
