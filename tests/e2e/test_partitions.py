@@ -4,6 +4,7 @@ when the link heals; the others are not held hostage; every host says what happe
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import subprocess
 import time
@@ -11,8 +12,10 @@ from pathlib import Path
 
 import pytest
 
+from swarm.logs.mcapfile import McapRecords
 from swarm.logs.runlog import read_run
-from tests.e2e.helpers import analyze_json
+from swarm.protocol.messages import WorldState, decode_world_state
+from tests.e2e.helpers import analyze_json, swarm_up
 from tests.e2e.netns import SKIP_REASON, Hosts, can_make_namespaces
 from tests.e2e.test_multihost import RUN_TIMEOUT_S, start_hosts
 
@@ -139,3 +142,27 @@ def test_a_host_cut_off_for_5_s_rejoins_and_holds_no_one_else(
     report = analyze_json(record)
     print(f"paper max_error_rotated_m {report['paper']['max_error_rotated_m']:.4f}")
     assert report["paper"]["max_error_rotated_m"] < 0.03, report
+
+
+def _states(record: Path) -> list[WorldState]:
+    """Every recorded ground truth, its wall clock stamp left out (the only field that is
+    the machine's, not the simulation's)."""
+    return [
+        dataclasses.replace(decode_world_state(message.data), wall_ns=0)
+        for topic, message in McapRecords(record).messages()
+        if topic.endswith("/world/state")
+    ]
+
+
+def test_the_split_run_s_world_state_is_the_single_host_run_s(tmp_path: Path, run_id: str) -> None:
+    """Not only the final positions: every step's ground truth, field by field."""
+    record = tmp_path / "split.mcap"
+    with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
+        results = _finish(start_hosts(hosts, tmp_path, run_id, record), tmp_path)
+    assert all(code == 0 for code, _ in results.values()), results
+    code, output, single = swarm_up(tmp_path, run_id + "one", "--scenario", "fig7")
+    assert code == 0, output
+    split, alone = _states(record), _states(single)
+    assert len(split) == len(alone) == 6001
+    differ = [k for k, (a, b) in enumerate(zip(split, alone, strict=True)) if a != b]
+    assert differ == [], f"{len(differ)} states differ, the first at step {differ[0]}"
