@@ -166,3 +166,34 @@ def test_the_split_run_s_world_state_is_the_single_host_run_s(tmp_path: Path, ru
     assert len(split) == len(alone) == 6001
     differ = [k for k, (a, b) in enumerate(zip(split, alone, strict=True)) if a != b]
     assert differ == [], f"{len(differ)} states differ, the first at step {differ[0]}"
+
+
+def test_a_cut_outlasting_the_run_ends_every_host_truthfully(tmp_path: Path, run_id: str) -> None:
+    """c cut off for 30 s of wall time from mid-run: the world finishes without robots 5-8;
+    a says which robots it lost and for how long (exit 4: away more than a quarter of the
+    run), b completes, and c, whose router has gone with the run, gives up at its partition
+    timeout (exit 1) saying how long it was cut off."""
+    record = tmp_path / "long-cut.mcap"
+    with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
+        started = start_hosts(hosts, tmp_path, run_id, record, "--partition-timeout", "35")
+        _wait_under_way(record, started)
+        hosts.link_down("a", "c")
+        time.sleep(30.0)
+        hosts.link_up("a", "c")
+        results = _finish(started, tmp_path)
+        assert _left_in_namespaces(hosts) == {}
+    for host, (code, output) in results.items():
+        print(f"--- host {host} exited {code}:\n{output}")
+    code, output = results["a"]
+    assert code == 4, output
+    for robot in range(5, 9):
+        lost = rf"robot {robot} was lost for \d+\.\d+ s simulated, never came back"
+        assert re.search(lost, output), output
+    assert results["b"][0] == 0, results["b"][1]
+    code, output = results["c"]
+    assert code == 1, output
+    assert "lost the router at t = " in output, output
+    assert re.search(r"cut off from the world for 35\.\d s .*partition timeout \(35 s\)", output)
+    log = read_run([record])
+    assert {e.robot for e in log.events if e.kind == "robot_lost"} == {5, 6, 7, 8}
+    assert not [e for e in log.events if e.kind == "held_command" and e.robot <= 4]
