@@ -16,6 +16,15 @@ in lockstep: before step round(at_s / dt) the world announces the event it holds
 liveliness tokens show it (the killed robot's gone, the restarted one's up); then it takes the
 new membership at that step. So kills and restarts replay bit for bit too.
 
+A robot that let a step's timeout pass is silent: it is not waited for (its command held,
+counted each step) until a command of its is heard again or it rejoins, so one cut-off host
+costs the others one timeout, not one per step; it is sent an observation only every
+``SILENT_PROBE_S`` (one to answer, not a backlog that fills the router's queue to a cut-off
+host and stalls the router when it drops that host). A fault plan's
+partitions never make a robot silent (the world drops those messages itself and waits for
+no answer), so they replay exactly; a real cut is recorded as it happened (held commands,
+``robot_lost`` / ``robot_joined`` with its length).
+
 Real time: the same, on the wall clock at the scenario's step, without waiting: robots act
 on the newest observation and the world applies the newest command; the supervisor carries
 out process events when it sees the world's simulated time reach them.
@@ -107,6 +116,8 @@ class Sends:
 
     observations: list[Carried]
     answers: dict[int, set[int]]
+    unawaited: frozenset[int] = frozenset()
+    """Silent robots among them: sent their observations, their answers not waited for."""
 
 
 def pace(tick_s: float, now_s: float, period_s: float) -> tuple[float, float, bool]:
@@ -119,6 +130,9 @@ def pace(tick_s: float, now_s: float, period_s: float) -> tuple[float, float, bo
         return next_tick_s, -lag_s, False
     return (now_s if lag_s > period_s else next_tick_s), 0.0, True
 
+
+SILENT_PROBE_S = 0.1
+"""How often (simulated) a silent robot is sent an observation."""
 
 SUMMARY_SENDERS = 10  # (kind, sender) pairs named in the finished event; the rest counted
 
@@ -166,6 +180,10 @@ class WorldRules:
         self.last_applied_t = dict.fromkeys(robots, 0.0)
         self.stopped: set[int] = set()
         self.live: set[int] = set()
+        self.silent: set[int] = set()
+        """Robots not waited for: they let a timeout pass and have not been heard since."""
+        self.lost_at: dict[int, float] = {}
+        """Simulated time each robot now lost was lost at."""
         self._faults: list[FaultItem] = []
         self._sent: list[Carried] = []
 
@@ -276,19 +294,21 @@ class WorldRules:
         for robot_id in lost:
             self.sim.set_wheels(robot_id, 0.0, 0.0)
             self.stopped.add(robot_id)
+            self.silent.discard(robot_id)
+            self.lost_at[robot_id] = self.sim.t_s
             happenings.append(
                 Happening(
                     EventKind.ROBOT_LOST, robot_id, "liveliness token gone; body stays, stopped"
                 )
             )
         joined = sorted(alive - self.live)
-        back = "liveliness token back; waited for again"
         in_place = sorted(self._restarted_in_place(alive) - set(joined))
-        for robot_id, detail in [(i, back) for i in joined] + [
+        for robot_id, detail in [(i, self._back(i)) for i in joined] + [
             (i, "restarted within this step; waited for afresh, its body never stopped")
             for i in in_place
         ]:
             self._count_afresh(robot_id)
+            self.silent.discard(robot_id)
             if self.sim.step > 0:
                 happenings.append(Happening(EventKind.ROBOT_JOINED, robot_id, detail))
         self.live = alive
@@ -340,11 +360,22 @@ class WorldRules:
         if hold.role.startswith("robot/"):
             self._carried.append(hold)
 
+    def _back(self, robot_id: int) -> str:
+        lost_at = self.lost_at.pop(robot_id, None)
+        if lost_at is None:
+            return "liveliness token back; waited for again"
+        return (
+            f"liveliness token back after {self.sim.t_s - lost_at:.2f} s simulated "
+            f"(lost at t = {lost_at:.2f} s); waited for again"
+        )
+
     def send_observations(self, now: float) -> Sends:
         """Pass this step's observations through the fault plan; return those due now."""
         t_s = self.sim.t_s
+        probe_steps = max(1, round(SILENT_PROBE_S / self.sim.scenario.dt_s))
+        probing = self.sim.step % probe_steps == 0
         for robot_id, obs in enumerate(self.sim.observations(), start=1):
-            if robot_id not in self.live:
+            if robot_id not in self.live or (robot_id in self.silent and not probing):
                 continue
             decision = self.obs_faults[robot_id].decide(t_s)
             if decision.reasons:
@@ -360,7 +391,7 @@ class WorldRules:
                 answers.setdefault(robot_id, set()).add(step)
         sends = [(robot_id, payload) for robot_id, _, payload in due]
         self._sent.extend(sends)
-        return Sends(sends, answers)
+        return Sends(sends, answers, frozenset(self.silent & set(answers)))
 
     def apply_commands(self, now: float, received: list[Received]) -> None:
         """Pass the commands received through the fault plan; apply those due now."""
@@ -385,18 +416,26 @@ class WorldRules:
             self.stopped.discard(robot_id)
 
     def hold_missing(self, missing: set[int], timeout_s: float) -> list[Happening]:
-        """Lockstep: the robots that owed a command at the timeout keep their last one."""
+        """Lockstep: the robots that owed a command at the timeout keep their last one and go
+        silent; silent robots keep theirs too, counted (without an event) each step."""
+        self.held_commands += len(self.silent & self.live)
         happenings = []
         for robot_id in sorted(missing & self.live):
             self.held_commands += 1
+            self.silent.add(robot_id)
             happenings.append(
                 Happening(
                     EventKind.HELD_COMMAND,
                     robot_id,
-                    f"no command for step {self.sim.step} within {timeout_s} s; holding the last",
+                    f"no command for step {self.sim.step} within {timeout_s} s; holding the "
+                    "last, not waited for again until it is heard",
                 )
             )
         return happenings
+
+    def heard_from(self, robots: AbstractSet[int]) -> None:
+        """Commands of these robots were heard (in time or not): wait for them again."""
+        self.silent -= robots
 
     def enforce_hold_limit(self) -> list[Happening]:
         """Stop every robot whose last applied command is older than ``command_hold_s``."""

@@ -188,6 +188,14 @@ def up(
         str | None,
         typer.Option(metavar="NAME", help="This host's name in --inventory."),
     ] = None,
+    partition_timeout: Annotated[
+        float | None,
+        typer.Option(
+            metavar="S",
+            help="Split over hosts: wall seconds a host cut off from the world keeps its "
+            "processes waiting for the link to heal (default: the scenario's duration).",
+        ),
+    ] = None,
 ) -> None:
     """Start the world, the recorder and one process per robot; run the scenario to its end.
 
@@ -250,6 +258,7 @@ def up(
             topology=topology,
             secure=not insecure,
             memory_check=not no_memory_check,
+            partition_timeout_s=partition_timeout,
             own_secrets=OwnSecrets(
                 credentials_file=str(credentials) if credentials else None,
                 tls_dir=str(tls) if tls else None,
@@ -267,7 +276,7 @@ def up(
         stdout().print(describe_security(spec), highlight=False)
     monitor, stop_views = _live_view(chosen, spec.run, quiet, foxglove_port if foxglove else None)
     try:
-        result = run_swarm(spec, monitor=monitor)
+        result = run_swarm(spec, monitor=monitor, on_notice=_notice)
     except KeyboardInterrupt:  # before run_swarm took over Ctrl-C: no process was started
         stderr().print(
             f"interrupted before the run started: nothing recorded to {spec.record_path}"
@@ -394,10 +403,22 @@ def recording_lines(record_paths: list[Path], interrupted: bool) -> list[str]:
     return lines
 
 
+EXIT_ROBOTS_LOST = 4
+"""The world's host: the run completed, but some robot was away for longer than a quarter
+of it (``swarm.launch.linkwatch.LOST_LIMIT_FRACTION``)."""
+
+
+def _notice(line: str) -> None:
+    """A line about this host's link, as it happens (shown even with --quiet)."""
+    stderr().print(f"link: {line}", highlight=False, soft_wrap=True)
+
+
 def _report(result: RunResult) -> None:
     """The run's outcome on the terminal, and the exit code that says it."""
     for line in result.restarts:
         stderr().print(f"note: {line}", highlight=False)
+    for line in result.robots_lost:
+        stderr().print(f"lost: {line}", highlight=False)
     if result.failures:
         for line in result.failures:
             stderr().print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
@@ -416,6 +437,13 @@ def _report(result: RunResult) -> None:
         raise typer.Exit(130)
     if not result.completed:
         raise typer.Exit(1)
+    if result.robots_lost_too_long:
+        stderr().print(
+            "[bold yellow]warning:[/] robots were lost for more than a quarter of the run: "
+            f"exit {EXIT_ROBOTS_LOST}",
+            highlight=False,
+        )
+        raise typer.Exit(EXIT_ROBOTS_LOST)
 
 
 def fault_flags_plan(

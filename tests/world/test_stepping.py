@@ -9,7 +9,7 @@ import pytest
 from swarm.protocol.faults import FaultPlan, plan_from_dict
 from swarm.protocol.messages import Command, decode_observation, decode_world_state, first_seq
 from swarm.protocol.scenario import BUILTIN, Scenario
-from world.stepping import WorldRules, pace
+from world.stepping import SILENT_PROBE_S, WorldRules, pace
 
 ALL = {f"robot/{i}" for i in range(1, 9)}
 
@@ -96,6 +96,51 @@ def test_missing_answers_are_held_for_live_robots_only():
     assert [(h.kind, h.robot) for h in happenings] == [("held_command", 1)]
     assert rules.held_commands == 1
     assert rules.counts()["held_commands"] == 1
+
+
+def test_a_robot_that_let_a_timeout_pass_is_not_waited_for_until_heard():
+    """One cut-off robot costs the others one timeout, not one per step: its command is held
+    (counted each step), it is sent an observation only every SILENT_PROBE_S, and once heard
+    it is awaited again."""
+    rules = _rules()
+    rules.send_observations(0.0)
+    rules.hold_missing({5}, 1.0)
+    probe_steps = round(SILENT_PROBE_S / rules.sim.scenario.dt_s)
+    sent = []
+    for step in range(1, 2 * probe_steps + 1):
+        rules.sim.integrate()
+        sends = rules.send_observations(float(step))
+        assert rules.hold_missing(set(), 1.0) == []
+        if 5 in sends.answers:
+            assert sends.unawaited == {5}
+            sent.append(step)
+    assert sent == [probe_steps, 2 * probe_steps]
+    assert rules.held_commands == 1 + 2 * probe_steps
+    rules.heard_from({5})
+    rules.sim.integrate()
+    sends = rules.send_observations(0.0)
+    assert 5 in sends.answers and sends.unawaited == frozenset()
+
+
+def test_a_fault_plan_partition_makes_no_robot_silent():
+    plan = plan_from_dict({"partitions": [{"robots": [5], "from_s": 0.0, "until_s": 1.0}]}, "t")
+    rules = _rules(plan)
+    sends = rules.send_observations(0.0)
+    assert 5 not in sends.answers and sends.unawaited == frozenset()
+    assert rules.silent == set()
+
+
+def test_a_robot_back_after_a_cut_is_reported_with_the_cut_s_length():
+    rules = _rules()
+    rules.hold_missing({3}, 1.0)
+    rules.update_live(ALL - {"robot/3"})
+    for _ in range(200):
+        rules.sim.integrate()
+    change = rules.update_live(ALL)
+    (joined,) = change.happenings
+    assert joined.kind == "robot_joined"
+    assert "after 1.00 s simulated (lost at t = 0.00 s)" in joined.detail
+    assert 3 not in rules.silent
 
 
 def test_a_robot_without_commands_is_stopped_after_the_hold_limit():
