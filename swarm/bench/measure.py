@@ -198,13 +198,16 @@ class _CpuMeter:
 def _unrecorded(path: Path, run: str, n: int, steps: int) -> int:
     """Messages the run published on its per-step channels that the log does not hold."""
     from swarm.logs.info import run_info
+    from swarm.logs.names import recorded_topic, stable_topic
 
-    counts = {c["topic"]: c["messages"] for c in run_info(path)["channels"]}
+    counts = {stable_topic(c["topic"]): c["messages"] for c in run_info(path)["channels"]}
     expected = {keys.world_state(run): steps + 1}
     for i in range(1, n + 1):
         for key in (keys.robot_obs(run, i), keys.robot_cmd(run, i)):
             expected[key] = steps
-    return sum(max(0, want - counts.get(key, 0)) for key, want in expected.items())
+    return sum(
+        max(0, want - counts.get(recorded_topic(run, key), 0)) for key, want in expected.items()
+    )
 
 
 def measure_lockstep(
