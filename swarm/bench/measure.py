@@ -373,11 +373,21 @@ def run_bench(
                 out["lockstep"].append(row)
         # the topology auto did not pick, at the smallest and largest n, recorder on
         out["other_topology"] = []
+        out["other_topology_failed"] = []
         for n in sorted({sizes[0], sizes[-1]}):
             picked = next(r["topology"] for r in out["lockstep"] if r["n"] == n)
             other = "mesh" if picked == "router" else "router"
             say(f"lockstep n={n} recorder on, {other}")
-            row = measure_lockstep(n, True, sim_s, workdir, topology=other, secure=secure)
+            try:
+                row = measure_lockstep(n, True, sim_s, workdir, topology=other, secure=secure)
+            except RuntimeError as exc:
+                # A topology auto did not pick may not start here at all (a secured mesh of 64
+                # robots does not finish its TLS handshakes within the 30 s start wait on 2
+                # cores): said, not fatal, since no run would use it.
+                reason = str(exc).split("\n", 1)[0]
+                say(f"lockstep n={n} {other}: {reason}")
+                out["other_topology_failed"].append({"n": n, "topology": other, "why": reason})
+                continue
             row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
             out["other_topology"].append(row)
         say("real time n=8 at 200 Hz")
