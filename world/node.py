@@ -6,65 +6,17 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
 
 import zenoh
 
 from swarm.bus.args import WORLD
 from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.session import LivelinessWatch, publisher
-from swarm.errors import MessageError
 from swarm.protocol import keys
-from swarm.protocol.limits import MAX_FAULT_REPORT_BYTES
-from swarm.protocol.messages import decode_fault_report
 from swarm.protocol.scenario import Scenario, load_scenario
+from world.holds import CarriedOut, wait_until_settled
 from world.inbox import CommandInbox
-from world.stepping import Happening, Hold, WorldRules, pace
-
-HOLD_POLL_S = 0.005
-"""How often a world held for a process event looks at the supervisor's reports and tokens."""
-
-
-class CarriedOut:
-    """What the supervisor reports it carried out, as (step, process, action), from its
-    reports on ``faults`` (the world's own and anything undecodable are ignored)."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._done: set[tuple[int, str, str]] = set()
-
-    def on_report(self, payload: bytes) -> None:
-        if len(payload) > MAX_FAULT_REPORT_BYTES:
-            return
-        try:
-            report = decode_fault_report(payload)
-        except MessageError:
-            return
-        if not report.source.startswith("supervisor"):
-            return
-        with self._lock:
-            self._done.update((report.step, item.key, item.action) for item in report.items)
-
-    def has(self, hold: Hold) -> bool:
-        with self._lock:
-            return (hold.step, hold.event.target, hold.event.action) in self._done
-
-
-def wait_until_settled(
-    hold: Hold,
-    carried_out: CarriedOut,
-    alive: Callable[[], set[str]],
-    stop: threading.Event,
-    timeout_s: float,
-) -> bool:
-    """Whether ``hold`` settled (reported and shown by the tokens ``alive`` returns) before
-    the stop signal or ``timeout_s`` of wall time."""
-    deadline = time.monotonic() + timeout_s
-    while not hold.settled(carried_out.has(hold), alive()):
-        if stop.is_set() or time.monotonic() > deadline:
-            return False
-        time.sleep(HOLD_POLL_S)
-    return True
+from world.stepping import Happening, WorldRules, pace
 
 
 class WorldNode:
@@ -137,13 +89,10 @@ class WorldNode:
             self.report(self.rules.awaiting(hold))
             settled = wait_until_settled(hold, self.carried_out, watch.alive, stop, timeout_s)
             if not settled:
+                what = f"{hold.event.action} {hold.role} at step {hold.step}"
                 if not stop.is_set():
                     self.log.error(
-                        "gave up after %.0f s waiting for the supervisor to %s %s at step %d",
-                        timeout_s,
-                        hold.event.action,
-                        hold.role,
-                        hold.step,
+                        "gave up after %.0f s waiting for the supervisor to %s", timeout_s, what
                     )
                 return False
             self.rules.carried_out(hold)
@@ -231,14 +180,7 @@ def _serve(node: Node[Scenario]) -> int:
     started = time.monotonic()
     completed = world.run_scenario(watch, node.stop, args.start_timeout)
     wall_s = time.monotonic() - started
-    log.info(
-        "%s %d steps in %.2f s wall (%.0f steps/s), %d held commands",
-        "completed" if completed else "stopped",
-        world.sim.step,
-        wall_s,
-        world.sim.step / max(wall_s, 1e-9),
-        world.rules.held_commands,
-    )
+    log.info("%s", world.rules.summary(completed, wall_s))
     token.undeclare()
     queryable.undeclare()
     return 0 if completed else 1

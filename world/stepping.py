@@ -360,6 +360,14 @@ class WorldRules:
         if hold.role.startswith("robot/"):
             self._carried.append(hold)
 
+    def summary(self, completed: bool, wall_s: float) -> str:
+        """The world's last log line: how far it got, how fast, and how many commands it held."""
+        rate = self.sim.step / max(wall_s, 1e-9)
+        return (
+            f"{'completed' if completed else 'stopped'} {self.sim.step} steps in {wall_s:.2f} s "
+            f"wall ({rate:.0f} steps/s), {self.held_commands} held commands"
+        )
+
     def _back(self, robot_id: int) -> str:
         lost_at = self.lost_at.pop(robot_id, None)
         if lost_at is None:

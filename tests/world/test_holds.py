@@ -9,7 +9,7 @@ import threading
 from swarm.protocol.faults import ProcessEvent
 from swarm.protocol.limits import MAX_FAULT_REPORT_BYTES
 from swarm.protocol.messages import FaultItem, FaultReport
-from world.node import CarriedOut, wait_until_settled
+from world.holds import CarriedOut, wait_until_settled
 from world.stepping import Hold
 
 KILL = Hold(0, ProcessEvent("kill", "robot/4", 5.0), 1000)
