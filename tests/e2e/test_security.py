@@ -230,7 +230,8 @@ def test_a_profile_on_one_host_is_checked_by_a_local_router(run_id: str, tmp_pat
 
     credentials, _ = write_usrpwd_profile(tmp_path / "secure", 8, ["tcp/0.0.0.0:7447"], run_id)
     spec = make_spec(
-        load_scenario("fig7").with_duration(3.0), tmp_path / "run.mcap", tmp_path / "runs",
+        # long enough that the intruder is still sending when a loaded machine's start is slow
+        load_scenario("fig7").with_duration(8.0), tmp_path / "run.mcap", tmp_path / "runs",
         run_id, own_secrets=OwnSecrets(credentials_file=str(credentials)),
     )  # fmt: skip
     assert spec.distributed and spec.here.router and spec.secrets is None
