@@ -94,6 +94,15 @@ def floats(text: str, what: str) -> list[float]:
         raise fail(f"{what} {text!r}: expected comma-separated numbers") from None
 
 
+Foxglove = Annotated[
+    bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
+]
+FoxglovePort = Annotated[
+    int,
+    typer.Option(
+        metavar="PORT", help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any)."
+    ),
+]
 Connect = Annotated[
     list[str],
     typer.Option(

@@ -12,6 +12,8 @@ import typer
 from swarm.cli.common import (
     Command,
     Connect,
+    Foxglove,
+    FoxglovePort,
     RunsDir,
     ViewerCredentials,
     ViewerTls,
@@ -86,15 +88,8 @@ def view(
         typer.Option(metavar="ID", help="Run id to watch (default: the latest started here)."),
     ] = None,
     connect: Connect = [],  # noqa: B006
-    foxglove: Annotated[
-        bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
-    ] = False,
-    foxglove_port: Annotated[
-        int,
-        typer.Option(
-            metavar="PORT", help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any)."
-        ),
-    ] = 8765,
+    foxglove: Foxglove = False,
+    foxglove_port: FoxglovePort = 8765,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No dashboard.")] = False,
     runs_dir: RunsDir = Path("runs"),
     credentials: ViewerCredentials = None,

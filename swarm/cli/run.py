@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from swarm.cli.common import Command, fail, stderr, stdout
+from swarm.cli.common import Command, Foxglove, FoxglovePort, fail, stderr, stdout
 
 if TYPE_CHECKING:
     from swarm.launch.supervisor import Placement, RunResult, RunSpec, Supervisor
@@ -80,15 +80,8 @@ def up(
             "router; less memory for many robots) or auto (router from 48 robots).",
         ),
     ] = "auto",
-    foxglove: Annotated[
-        bool, typer.Option("--foxglove", help="Serve the live scene to Foxglove (WebSocket).")
-    ] = False,
-    foxglove_port: Annotated[
-        int,
-        typer.Option(
-            metavar="PORT", help="Port of the Foxglove WebSocket server on 127.0.0.1 (0: any)."
-        ),
-    ] = 8765,
+    foxglove: Foxglove = False,
+    foxglove_port: FoxglovePort = 8765,
     runs_dir: Annotated[Path, typer.Option(metavar="DIR", help="Where run folders go.")] = Path(
         "runs"
     ),
