@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm.analysis.absences import absences_section, absent_between, ignored_absence_lines
 from swarm.analysis.averaging import (
     constant_heading_robots,
     det_m_hat_series,
@@ -250,6 +251,24 @@ def convergence(
     }
 
 
+def judged_with_absences(
+    judgement: dict[str, Any], absences: dict[str, Any], end_t_s: float, period_s: float
+) -> dict[str, Any]:
+    """The convergence judgement, told which robots were absent while it was made: in the
+    positions its period averages rest on, from a period before its settle time (or before its
+    last period) to the end. A robot lost is a body stopped, not the law at work, so a troop
+    judged with one absent is not called converged (``absent_while_judged`` says who); what
+    the present robots did is kept (``shape_settled``, the drift, the settle time)."""
+    since_s = end_t_s - period_s
+    if judgement["convergence_time_s"] is not None:
+        since_s = min(since_s, judgement["convergence_time_s"])
+    absent = absent_between(absences, since_s - period_s, end_t_s)
+    return judgement | {
+        "converged": judgement["converged"] and not absent,
+        "absent_while_judged": absent,
+    }
+
+
 def moving_target(log: RunLog, final: FloatArray, predicted: FloatArray) -> dict[str, Any]:
     """Section 5: a troop chasing TARGET sits where eq. (20) puts it for a static TARGET (the
     arc's static offset), shifted by a lag that grows with TARGET's velocity. The lag is the
@@ -286,16 +305,20 @@ def convergence_line(report: dict[str, Any]) -> str:
     rate = f"{drift['distance']} changing {drift['max_mps']} m/s"
     limit = f"tolerance {drift['tolerance_mps']} m/s over {drift['over_s']} s"
     residual = f"residual |v~| {report['residual_speed_mps']} m/s"
+    absent = report.get("absent_while_judged") or []
+    absent_note = f"judged with {', '.join(absent)} absent (lost, bodies stopped)"
     if not report["shape_settled"]:
-        return f"converged: False (not settled: {rate}, {limit}; {residual})"
+        note = f"; {absent_note}" if absent else ""
+        return f"converged: False (not settled: {rate}, {limit}; {residual}{note})"
     settled = f"settled at {report['convergence_time_s']} s, at most {rate}, {limit}"
     if report["converged"]:
         return f"converged: True ({settled}; {residual})"
-    why = (
-        f"det M^ near zero for {', '.join(report['cannot_converge'])}"
-        if report["cannot_converge"]
-        else f"{residual} over {report['residual_limit_mps']} m/s"
-    )
+    if absent:
+        why = absent_note
+    elif report["cannot_converge"]:
+        why = f"det M^ near zero for {', '.join(report['cannot_converge'])}"
+    else:
+        why = f"{residual} over {report['residual_limit_mps']} m/s"
     return f"converged: False ({settled}; but {why})"
 
 
@@ -316,6 +339,8 @@ def surprise_lines(report: dict[str, Any]) -> list[str]:
     if unverified:
         listed = ", ".join(f"{count} {why}" for why, count in unverified.items())
         lines.append(f"not the world's, kept aside on unverified/ by the recorder: {listed}")
+    if "absences" in report:
+        lines += ignored_absence_lines(report["absences"])
     return lines
 
 
@@ -331,11 +356,14 @@ def analyze(log: RunLog) -> dict[str, Any]:
     formation = final_formation_vectors(log)
     predicted = predicted_relative_positions(formation, s.control.tau_chain, s.control.tau_target)
     pair_m, pair_t, pair = min_pair_distance(log)
+    end_t_s = float(log.t_s[-1])
+    absences = absences_section(log.events, s.n, end_t_s, int(log.steps[-1]))
+    judgement = convergence(log, averaged_t, averaged, period_s)
     report: dict[str, Any] = {
         "scenario": s.name,
         "run": log.run,
         "n": s.n,
-        "duration_s": round(float(log.t_s[-1]), 4),
+        "duration_s": round(end_t_s, 4),
         "steps": int(log.steps[-1]),
         "truncated": log.truncated,
         "skipped_chunks": [line for _, line in log.skipped_chunks],
@@ -347,7 +375,8 @@ def analyze(log: RunLog) -> dict[str, Any]:
             "relative_positions": _labelled(predicted),
             "max_error_m": round(max_coordinate_error(final, predicted), 4),
         },
-        **convergence(log, averaged_t, averaged, period_s),
+        **judged_with_absences(judgement, absences, end_t_s, period_s),
+        "absences": absences,
         "rotation_drift_deg_per_s": round(rotation_drift_deg_per_s(averaged, averaged_t), 4),
         "averaging_period_s": round(period_s, 4),
         "min_pair_distance_m": round(pair_m, 4),

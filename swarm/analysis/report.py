@@ -6,6 +6,7 @@ from typing import Any
 
 from rich.table import Table
 
+from swarm.analysis.absences import absence_lines
 from swarm.analysis.check import convergence_line, surprise_lines
 
 
@@ -14,6 +15,7 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
     lines = [
         f"error against eq. (20): {predicted['max_error_m']} m",
         convergence_line(report),
+        *absence_lines(report["absences"]),
         f"min pair distance: {report['min_pair_distance_m']} m "
         f"(R{report['min_pair']['robots'][0]}-R{report['min_pair']['robots'][1]} "
         f"at {report['min_pair']['t_s']} s)",
