@@ -255,14 +255,12 @@ def judged_with_absences(
     judgement: dict[str, Any], absences: dict[str, Any], end_t_s: float, period_s: float
 ) -> dict[str, Any]:
     """The convergence judgement, told which robots were absent while it was made: in the
-    positions its period averages rest on, from a period before its settle time (or before its
-    last period) to the end. A robot lost is a body stopped, not the law at work, so a troop
-    judged with one absent is not called converged (``absent_while_judged`` says who); what
-    the present robots did is kept (``shape_settled``, the drift, the settle time)."""
-    since_s = end_t_s - period_s
-    if judgement["convergence_time_s"] is not None:
-        since_s = min(since_s, judgement["convergence_time_s"])
-    absent = absent_between(absences, since_s - period_s, end_t_s)
+    positions its last period averages rest on (the run's last two heading periods). A robot
+    lost is a body stopped, not the law at work, so a troop judged with one absent is not
+    called converged (``absent_while_judged`` says who); what the present robots did is kept
+    (``shape_settled``, the drift, the settle time). A robot back before that stretch leaves
+    the judgement alone: the troop it judges is whole (the absences say when it was not)."""
+    absent = absent_between(absences, end_t_s - 2 * period_s, end_t_s)
     return judgement | {
         "converged": judgement["converged"] and not absent,
         "absent_while_judged": absent,

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from swarm.cli import app
 from swarm.logs.mcapfile import McapRecords
 from swarm.logs.runlog import read_run
 from swarm.protocol.messages import WorldState, decode_world_state
-from tests.e2e.helpers import analyze_json, swarm_up
+from tests.e2e.helpers import RUNNER, analyze_json, swarm_up
 from tests.e2e.netns import SKIP_REASON, Hosts, can_make_namespaces
 from tests.e2e.test_multihost import RUN_TIMEOUT_S, start_hosts
 
@@ -141,6 +142,10 @@ def test_a_host_cut_off_for_5_s_rejoins_and_holds_no_one_else(
     assert held_b == [], [(e.robot, e.step, e.detail) for e in held_b]
     report = analyze_json(record)
     print(f"paper max_error_rotated_m {report['paper']['max_error_rotated_m']:.4f}")
+    absences = report["absences"]["robots"]
+    print(f"absences {absences}")
+    assert sorted(absences) == ["R5", "R6", "R7", "R8"], absences
+    assert all(robot["back_by_end"] for robot in absences.values()), absences
     assert report["paper"]["max_error_rotated_m"] < 0.03, report
 
 
@@ -172,11 +177,13 @@ def test_a_cut_outlasting_the_run_ends_every_host_truthfully(tmp_path: Path, run
     """c cut off for 30 s of wall time from mid-run: the world finishes without robots 5-8;
     a says which robots it lost and for how long (exit 4: away more than a quarter of the
     run), b completes, and c, whose router has gone with the run, gives up at its partition
-    timeout (exit 1) saying how long it was cut off."""
+    timeout (exit 1) saying how long it was cut off; ``swarm analyze`` names robots 5-8 absent
+    from the cut to the end of the run, and no other."""
     record = tmp_path / "long-cut.mcap"
     with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
         started = start_hosts(hosts, tmp_path, run_id, record, "--partition-timeout", "35")
         _wait_under_way(record, started)
+        cut_wall_ns = time.time_ns()
         hosts.link_down("a", "c")
         time.sleep(30.0)
         hosts.link_up("a", "c")
@@ -197,3 +204,43 @@ def test_a_cut_outlasting_the_run_ends_every_host_truthfully(tmp_path: Path, run
     log = read_run([record])
     assert {e.robot for e in log.events if e.kind == "robot_lost"} == {5, 6, 7, 8}
     assert not [e for e in log.events if e.kind == "held_command" and e.robot <= 4]
+    _assert_analyze_names_the_absent(record, cut_wall_ns)
+
+
+def _assert_analyze_names_the_absent(record: Path, cut_wall_ns: int) -> None:
+    """``swarm analyze`` says robots 5-8 were absent from the cut to the end of the run, and
+    robots 1-4 never, against the ground truth's own account: the simulated time the world had
+    reached when the link went down, and the step from which each robot's ``live`` is false."""
+    states = [
+        decode_world_state(message.data)
+        for topic, message in McapRecords(record).messages()
+        if topic.endswith("/world/state")
+    ]
+    cut_t_s = max(s.t_s for s in states if s.wall_ns <= cut_wall_ns)
+    not_live_from = {
+        robot: min(s.step for s in states if not s.robots[robot - 1].live) for robot in range(5, 9)
+    }
+    report = analyze_json(record)
+    absences = report["absences"]["robots"]
+    print(f"cut at t = {cut_t_s:.2f} s; not live from steps {not_live_from}; absences {absences}")
+    assert sorted(absences) == ["R5", "R6", "R7", "R8"], absences
+    for robot, first_step in not_live_from.items():
+        (interval,) = absences[f"R{robot}"]["intervals"]
+        assert cut_t_s <= interval["from_t_s"], (cut_t_s, interval)
+        assert abs(interval["from_step"] - first_step) <= 1, (first_step, interval)
+        assert not interval["back"] and not absences[f"R{robot}"]["back_by_end"]
+        assert (interval["to_t_s"], interval["to_step"]) == (
+            report["duration_s"],
+            report["steps"],
+        )
+    assert report["absent_while_judged"] == ["R5", "R6", "R7", "R8"]
+    assert not report["converged"]
+    result = RUNNER.invoke(app, ["analyze", str(record)])
+    assert result.exit_code == 0, result.output
+    print(result.output)
+    said = " ".join(result.output.split())  # as read, whatever the terminal's width
+    for robot in range(5, 9):
+        absent = rf"absent: R{robot} at t = [\d.]+-[\d.]+ s \(steps \d+-\d+\), to the end of"
+        assert len(re.findall(absent, said)) == 1, said
+    assert not re.search(r"absent: R[1-4] ", said), said
+    assert "judged with R5, R6, R7, R8 absent" in said, said

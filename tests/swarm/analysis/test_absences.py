@@ -179,11 +179,11 @@ def test_a_troop_judged_with_robots_absent_is_not_called_converged() -> None:
 
 
 def test_a_robot_back_before_the_judged_stretch_leaves_the_judgement_alone() -> None:
-    # settled at 40 s: the averages it rests on start a period earlier, at 37.5 s
-    back_early = _Events().lost(2, 1000).joined(2, 3700).section()
+    # the last period's averages rest on the last two periods: from 55 s on
+    back_early = _Events().lost(2, 1000).joined(2, 5450).section()
     judged = judged_with_absences(_judgement(), back_early, END_T_S, 2.5)
     assert judged["converged"] and judged["absent_while_judged"] == []
-    back_late = _Events().lost(2, 1000).joined(2, 3800).section()
+    back_late = _Events().lost(2, 1000).joined(2, 5550).section()
     assert judged_with_absences(_judgement(), back_late, END_T_S, 2.5)["absent_while_judged"] == [
         "R2"
     ]
