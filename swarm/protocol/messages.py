@@ -278,6 +278,27 @@ def decode_world_step(payload: bytes) -> WorldStep:
     return decode_message(WorldStep, payload)
 
 
+@dataclass(frozen=True, slots=True)
+class WorldClock(Message):
+    """Where the world is in simulated time: the header alone (``step``, ``t_s``), put at most
+    every ``CLOCK_PERIOD_S`` of wall time and after the last step. Who only follows progress
+    (``swarm up``) listens to this instead of every ``world/step`` frame."""
+
+    KIND: ClassVar[str] = "world/clock"
+
+    seq: int
+    step: int
+    t_s: float
+    wall_ns: int = 0
+
+
+CLOCK_PERIOD_S = 0.01
+
+
+def decode_world_clock(payload: bytes) -> WorldClock:
+    return decode_message(WorldClock, payload)
+
+
 def readable(payload: bytes) -> object:
     """A payload as plain data for display (``swarm echo``): the msgpack map, with the
     messages a ``world/step`` carries unpacked in place; a payload that is not msgpack as
@@ -386,7 +407,7 @@ def decode_world_event(payload: bytes) -> WorldEvent:
 def peek_wall_ns(payload: bytes) -> int | None:
     """The sender's ``wall_ns`` of any message, or None when the payload is not one of ours."""
     try:
-        return int(HEADER[WALL_NS].type.decode(unpack_map(payload, "?").get(WALL_NS), "", {}))
+        return int(HEADER[WALL_NS].type.decode(unpack_map(payload, "?").get(WALL_NS), {}))
     except MessageError:
         return None
 

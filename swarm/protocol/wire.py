@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import operator
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
@@ -51,7 +50,49 @@ class WireType(Protocol):
 
     def encode(self, value: Any) -> Any: ...
 
-    def decode(self, raw: Any, where: str, header: Header) -> Any: ...
+    def decode(self, raw: Any, header: Header) -> Any:
+        """The checked value; raises :class:`FieldError` (located by the caller) if it is not."""
+        ...
+
+    def fast(self, raw: str, me: str) -> Fast | None:
+        """Source code of the common case, for the compiled decoders: a condition on the
+        variable named ``raw`` under which it is valid, and the expression of its value then
+        (``me`` names this type in that code). Anything else goes to :meth:`decode`, which
+        stays the one definition of what is valid."""
+        ...
+
+
+class Fast(NamedTuple):
+    condition: str
+    value: str
+
+
+class FieldError(MessageError):
+    """A value that failed its check. It is located from the inside out as it unwinds
+    (``.neighbors``, ``[0]``), so a message that decodes builds no location strings."""
+
+    def __init__(self, detail: str, path: str = "") -> None:
+        super().__init__(f"{path}: {detail}")
+        self.detail, self.path = detail, path
+
+    def within(self, segment: str) -> FieldError:
+        return FieldError(self.detail, segment + self.path)
+
+
+def located(decode: Callable[[Any, Header], Any], raw: Any, key: str, header: Header) -> Any:
+    """``decode(raw)``, a failure located at ``.key``."""
+    try:
+        return decode(raw, header)
+    except FieldError as exc:
+        raise exc.within(f".{key}") from None
+
+
+def _fails(decode: Callable[[Any, Header], Any], raw: Any, header: Header) -> bool:
+    try:
+        decode(raw, header)
+    except FieldError:
+        return True
+    return False
 
 
 def as_is(value: Any) -> Any:
@@ -69,9 +110,14 @@ def _is_number(raw: Any) -> bool:
     return kind is float or kind is int
 
 
-def _check_minimum(value: float, minimum: float | None, where: str) -> None:
+def _finite_float(raw: str) -> str:
+    """A condition: ``raw`` is a finite float (inf - inf and nan - nan are nan, never 0)."""
+    return f"type({raw}) is float and {raw} - {raw} == 0.0"
+
+
+def _check_minimum(value: float, minimum: float | None) -> None:
     if minimum is not None and value < minimum:
-        raise MessageError(f"{where}: {value!r} is below the minimum {minimum!r}")
+        raise FieldError(f"{value!r} is below the minimum {minimum!r}")
 
 
 @dataclass(frozen=True)
@@ -81,10 +127,14 @@ class Integer:
 
     encode = staticmethod(as_is)
 
-    def decode(self, raw: Any, where: str, header: Header) -> int:
-        if isinstance(raw, bool) or not isinstance(raw, int):
-            raise MessageError(f"{where}: expected an integer, got {_type_name(raw)}")
-        _check_minimum(raw, self.minimum, where)
+    def fast(self, raw: str, me: str) -> Fast:
+        above = "" if self.minimum is None else f" and {raw} >= {me}.minimum"
+        return Fast(f"type({raw}) is int{above}", raw)
+
+    def decode(self, raw: Any, header: Header) -> int:
+        if type(raw) is not int:  # msgpack gives exactly int (a bool is not one)
+            raise FieldError(f"expected an integer, got {_type_name(raw)}")
+        _check_minimum(raw, self.minimum)
         return raw
 
 
@@ -98,12 +148,16 @@ class Number:
 
     encode = staticmethod(as_is)
 
-    def decode(self, raw: Any, where: str, header: Header) -> float:
+    def fast(self, raw: str, me: str) -> Fast:
+        above = "" if self.minimum is None else f" and {raw} >= {me}.minimum"
+        return Fast(f"{_finite_float(raw)}{above}", raw)
+
+    def decode(self, raw: Any, header: Header) -> float:
         if not _is_number(raw):
-            raise MessageError(f"{where}: expected a number, got {_type_name(raw)}")
+            raise FieldError(f"expected a number, got {_type_name(raw)}")
         if not math.isfinite(raw):
-            raise MessageError(f"{where}: not finite ({raw})")
-        _check_minimum(raw, self.minimum, where)
+            raise FieldError(f"not finite ({raw})")
+        _check_minimum(raw, self.minimum)
         return float(raw)
 
 
@@ -117,11 +171,16 @@ class Exactly:
 
     encode = staticmethod(as_is)
 
-    def decode(self, raw: Any, where: str, header: Header) -> Any:
+    def fast(self, raw: str, me: str) -> Fast:
+        return Fast(f"type({raw}) is {me}.py_type", raw)
+
+    def decode(self, raw: Any, header: Header) -> Any:
         if not isinstance(raw, self.py_type):
-            raise MessageError(f"{where}: expected {self.noun}, got {_type_name(raw)}")
+            raise FieldError(f"expected {self.noun}, got {_type_name(raw)}")
         return raw
 
+
+_NUMBER = Number()
 
 BOOLEAN = Exactly(bool, "bool", "a boolean")
 BYTES = Exactly(bytes, "bytes", "bytes")
@@ -136,11 +195,15 @@ class Text:
 
     encode = staticmethod(as_is)
 
-    def decode(self, raw: Any, where: str, header: Header) -> str:
+    def fast(self, raw: str, me: str) -> Fast:
+        among = f" and {raw} in {me}.choices" if self.choices else ""
+        return Fast(f"type({raw}) is str{among}", raw)
+
+    def decode(self, raw: Any, header: Header) -> str:
         if not isinstance(raw, str):
-            raise MessageError(f"{where}: expected a string, got {_type_name(raw)}")
+            raise FieldError(f"expected a string, got {_type_name(raw)}")
         if self.choices and raw not in self.choices:
-            raise MessageError(f"{where}: {raw!r} is not one of {', '.join(self.choices)}")
+            raise FieldError(f"{raw!r} is not one of {', '.join(self.choices)}")
         return raw
 
 
@@ -158,12 +221,17 @@ class Pair:
     def encode(self, value: tuple[float, float]) -> list[float]:
         return list(value)
 
-    def decode(self, raw: Any, where: str, header: Header) -> tuple[float, float]:
+    def fast(self, raw: str, me: str) -> Fast:
+        a, b = f"{raw}[0]", f"{raw}[1]"
+        shape = f"type({raw}) is list and len({raw}) == 2"
+        return Fast(f"{shape} and {_finite_float(a)} and {_finite_float(b)}", f"({a}, {b})")
+
+    def decode(self, raw: Any, header: Header) -> tuple[float, float]:
         if not isinstance(raw, (list, tuple)) or len(raw) != 2:
-            raise MessageError(f"{where}: expected {self.doc}")
+            raise FieldError(f"expected {self.doc}")
         a, b = raw
         if not (_is_number(a) and _is_number(b) and math.isfinite(a) and math.isfinite(b)):
-            raise MessageError(f"{where}: expected two finite numbers")
+            raise FieldError("expected two finite numbers")
         return (float(a), float(b))
 
 
@@ -181,11 +249,16 @@ class PairInMap:
     def encode(self, value: tuple[float, float]) -> dict[str, float]:
         return dict(zip(self.labels, value, strict=True))
 
-    def decode(self, raw: Any, where: str, header: Header) -> tuple[float, float]:
-        a, b = (
-            Number().decode(raw.get(label), f"{where}.{label}", header) for label in self.labels
+    def fast(self, raw: str, me: str) -> None:
+        return None
+
+    def decode(self, raw: Any, header: Header) -> tuple[float, float]:
+        first, second = self.labels
+        number = _NUMBER.decode
+        return (
+            located(number, raw.get(first), first, header),
+            located(number, raw.get(second), second, header),
         )
-        return (a, b)
 
 
 @dataclass(frozen=True)
@@ -201,8 +274,16 @@ class Nullable:
     def encode(self, value: Any) -> Any:
         return None if value is None else self.inner.encode(value)
 
-    def decode(self, raw: Any, where: str, header: Header) -> Any:
-        return None if raw is None else self.inner.decode(raw, where, header)
+    def fast(self, raw: str, me: str) -> Fast | None:
+        inner = self.inner.fast(raw, f"{me}.inner")
+        if inner is None:
+            return None
+        return Fast(
+            f"{raw} is None or ({inner.condition})", f"None if {raw} is None else {inner.value}"
+        )
+
+    def decode(self, raw: Any, header: Header) -> Any:
+        return None if raw is None else self.inner.decode(raw, header)
 
 
 @dataclass(frozen=True)
@@ -217,11 +298,18 @@ class ListOf:
         encode = self.item.encode
         return list(value) if encode is as_is else list(map(encode, value))
 
-    def decode(self, raw: Any, where: str, header: Header) -> list[Any]:
+    def fast(self, raw: str, me: str) -> None:
+        return None
+
+    def decode(self, raw: Any, header: Header) -> list[Any]:
         if not isinstance(raw, list):
-            raise MessageError(f"{where}: expected a list of {self.item.doc}")
-        decode = self.item.decode
-        return [decode(v, f"{where}[{k}]", header) for k, v in enumerate(raw)]
+            raise FieldError(f"expected a list of {self.item.doc}")
+        decode = value_decoder(self.item)
+        try:
+            return [decode(v, header) for v in raw]
+        except FieldError as exc:
+            index = next(k for k, v in enumerate(raw) if _fails(decode, v, header))
+            raise exc.within(f"[{index}]") from None
 
 
 @dataclass(frozen=True)
@@ -233,7 +321,15 @@ class RobotPayload:
     def encode(self, value: tuple[int, bytes]) -> list[Any]:
         return list(value)
 
-    def decode(self, raw: Any, where: str, header: Header) -> tuple[int, bytes]:
+    def fast(self, raw: str, me: str) -> Fast:
+        robot, payload = f"{raw}[0]", f"{raw}[1]"
+        shape = f"type({raw}) is list and len({raw}) == 2"
+        return Fast(
+            f"{shape} and type({robot}) is int and {robot} >= 1 and type({payload}) is bytes",
+            f"({robot}, {payload})",
+        )
+
+    def decode(self, raw: Any, header: Header) -> tuple[int, bytes]:
         if (
             not isinstance(raw, list)
             or len(raw) != 2
@@ -242,7 +338,7 @@ class RobotPayload:
             or raw[0] < 1
             or not isinstance(raw[1], bytes)
         ):
-            raise MessageError(f"{where}: expected [robot id >= 1, payload bytes]")
+            raise FieldError("expected [robot id >= 1, payload bytes]")
         return (raw[0], raw[1])
 
 
@@ -256,12 +352,15 @@ class Counts:
 
     encode = staticmethod(as_is)
 
-    def decode(self, raw: Any, where: str, header: Header) -> dict[str, int]:
+    def fast(self, raw: str, me: str) -> None:
+        return None
+
+    def decode(self, raw: Any, header: Header) -> dict[str, int]:
         if not isinstance(raw, dict) or not all(
             isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool)
             for k, v in raw.items()
         ):
-            raise MessageError(f"{where}: expected a map of string to integer")
+            raise FieldError("expected a map of string to integer")
         return dict(raw)
 
 
@@ -279,11 +378,13 @@ class Record:
     def encode(self, value: Any) -> dict[str, Any]:
         return encode_fields(value)
 
-    def decode(self, raw: Any, where: str, header: Header) -> Any:
+    def fast(self, raw: str, me: str) -> None:
+        return None
+
+    def decode(self, raw: Any, header: Header) -> Any:
         if not isinstance(raw, dict):
-            raise MessageError(f"{where}: expected a map")
-        shared = {name: header[name] for name in header_fields_of(self.cls)}
-        return self.cls(**shared, **decode_fields(self.cls, raw, where, header))
+            raise FieldError("expected a map")
+        return record_decoder(self.cls)(raw, header)
 
 
 @dataclass(frozen=True)
@@ -329,7 +430,6 @@ HEADER: dict[str, Wire] = {
 """The fields every message starts with, after ``v``; a message's dataclass names them as
 plain attributes, without a :class:`Wire`."""
 
-_header_values = operator.attrgetter(*HEADER)
 
 VERSION = Wire(
     Integer(),
@@ -346,7 +446,7 @@ class Slot(NamedTuple):
     key: str
     wire: Wire
     encode: Callable[[Any], Any]
-    decode: Callable[[Any, str, Header], Any]
+    decode: Callable[[Any, Header], Any]
 
 
 _SLOTS: dict[type[Any], tuple[Slot, ...]] = {}
@@ -383,32 +483,166 @@ def header_fields_of(cls: type[Any]) -> tuple[str, ...]:
     return found
 
 
+# -- compiled codecs ---------------------------------------------------------------------
+# Every message on the bus is encoded and decoded here, several per robot per step, so each
+# class's declarations are compiled once into one function that reads or writes its fields
+# without a loop over them: a field's common case (a finite float, an int, a list of two
+# floats) is checked inline from its type's ``fast`` source, anything else goes to the type's
+# own ``decode``, which stays the definition of what is valid and of every error message.
+
+_Decoder = Callable[[Any, Header], Any]
+_VALUE_DECODERS: dict[WireType, _Decoder] = {}
+_RECORD_DECODERS: dict[type[Any], Callable[[dict[str, Any], Header], Any]] = {}
+_MESSAGE_DECODERS: dict[type[Any], Callable[[dict[str, Any]], Any]] = {}
+_RECORD_ENCODERS: dict[type[Any], Callable[[Any], dict[str, Any]]] = {}
+_MESSAGE_ENCODERS: dict[type[Any], Callable[[Any], dict[str, Any]]] = {}
+
+
+def _compiled(source: str, namespace: dict[str, Any], name: str) -> Any:
+    exec(compile(source, f"<swarm.protocol.wire {name}>", "exec"), namespace)
+    return namespace[name]
+
+
+def value_decoder(item: WireType) -> _Decoder:
+    """``item.decode`` with its common case inline (for the items of a list)."""
+    found = _VALUE_DECODERS.get(item)
+    if found is None:
+        fast = item.fast("raw", "item")
+        if fast is None:
+            found = item.decode
+        else:
+            source = (
+                "def decode(raw, header):\n"
+                f"    if {fast.condition}:\n"
+                f"        return {fast.value}\n"
+                "    return item.decode(raw, header)\n"
+            )
+            found = _compiled(source, {"item": item}, "decode")
+        _VALUE_DECODERS[item] = found
+    return found
+
+
+def _field_lines(
+    key: str, spec: Wire, var: str, default: str | None, namespace: dict[str, Any]
+) -> list[str]:
+    """Source that reads the field ``key`` of ``obj`` into ``var``, checked."""
+    me = f"type_{var}"
+    namespace[me] = spec.type
+    lines = [f"at = {key!r}", f"v = get({key!r})"]
+    indent = ""
+    if default is not None:
+        lines += [f"if v is None and {key!r} not in obj:", f"    {var} = {default}()", "else:"]
+        indent = "    "
+    if spec.into:
+        lines.append(f"{indent}if type(v) is not dict: raise FieldError('expected a map')")
+    fast = spec.type.fast("v", me)
+    decode = f"{me}.decode(v, header)"
+    value = decode if fast is None else f"{fast.value} if {fast.condition} else {decode}"
+    return [*lines, f"{indent}{var} = {value}"]
+
+
+def _default_of(cls: type[Any], attr: str) -> Callable[[], Any]:
+    declared = next(f for f in dataclasses.fields(cls) if f.name == attr)
+    if declared.default_factory is not dataclasses.MISSING:
+        return declared.default_factory
+    value = declared.default
+    return lambda: value
+
+
+def _decoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str:
+    body = ["get = obj.get"]
+    if top:
+        body.append("header = {}")
+        for name, spec in HEADER.items():
+            body += _field_lines(name, spec, f"h_{name}", None, namespace)
+        body.append("header = {" + ", ".join(f"{n!r}: h_{n}" for n in HEADER) + "}")
+        args = [f"{name}=h_{name}" for name in header_fields_of(cls)]
+    else:
+        args = [f"{name}=header[{name!r}]" for name in header_fields_of(cls)]
+    for index, slot in enumerate(slots_of(cls)):
+        default = None
+        if slot.wire.optional:
+            default = f"default_{index}"
+            namespace[default] = _default_of(cls, slot.attr)
+        body += _field_lines(slot.key, slot.wire, f"f{index}", default, namespace)
+        args.append(f"{slot.attr}=f{index}")
+    # Built the way the dataclass's __init__ would, without its frozen __setattr__ per field
+    # (that cost more than reading the fields).
+    body.append("value = new(cls)")
+    for arg in args:
+        attr, expr = arg.split("=", 1)
+        namespace[f"set_{attr}"] = cls.__dict__[attr].__set__
+        body.append(f"set_{attr}(value, {expr})")
+    inner = "\n".join(f"        {line}" for line in body)
+    signature = "obj" if top else "obj, header"
+    return (
+        f"def decode({signature}):\n"
+        "    at = ''\n"
+        "    try:\n"
+        f"{inner}\n"
+        "    except FieldError as exc:\n"
+        "        raise exc.within('.' + at) from None\n"
+        "    return value\n"
+    )
+
+
+def record_decoder(cls: type[Any]) -> Callable[[dict[str, Any], Header], Any]:
+    """A nested map's decoder: its fields from ``obj``, its header fields from ``header``."""
+    found = _RECORD_DECODERS.get(cls)
+    if found is None:
+        namespace = {"cls": cls, "FieldError": FieldError, "new": object.__new__}
+        found = _compiled(_decoder_source(cls, False, namespace), namespace, "decode")
+        _RECORD_DECODERS[cls] = found
+    return found
+
+
+def _message_decoder(cls: type[Any]) -> Callable[[dict[str, Any]], Any]:
+    found = _MESSAGE_DECODERS.get(cls)
+    if found is None:
+        namespace = {"cls": cls, "FieldError": FieldError, "new": object.__new__}
+        found = _compiled(_decoder_source(cls, True, namespace), namespace, "decode")
+        _MESSAGE_DECODERS[cls] = found
+    return found
+
+
+def _encoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str:
+    items = [f"{VERSION.key!r}: {FORMAT_VERSION}"] if top else []
+    items += [f"{name!r}: value.{name}" for name in HEADER] if top else []
+    groups: dict[str, list[str]] = {}
+    for index, slot in enumerate(slots_of(cls)):
+        attr = f"value.{slot.attr}"
+        if slot.encode is not as_is:
+            namespace[f"encode_{index}"] = slot.encode
+            attr = f"encode_{index}({attr})"
+        groups.setdefault(slot.key, []).append(f"**{attr}" if slot.wire.into else attr)
+    for key, parts in groups.items():
+        merged = parts[0] if len(parts) == 1 and not parts[0].startswith("**") else None
+        items.append(f"{key!r}: {merged or '{' + ', '.join(parts) + '}'}")
+    return "def encode(value):\n    return {" + ", ".join(items) + "}\n"
+
+
 def encode_fields(value: Any) -> dict[str, Any]:
     """The declared fields of ``value`` as the map that goes on the wire."""
-    out: dict[str, Any] = {}
-    for attr, key, spec, encode, _ in slots_of(type(value)):
-        if encode is as_is:
-            out[key] = getattr(value, attr)
-        elif spec.into:
-            out.setdefault(key, {}).update(encode(getattr(value, attr)))
-        else:
-            out[key] = encode(getattr(value, attr))
-    return out
+    cls = type(value)
+    found = _RECORD_ENCODERS.get(cls)
+    if found is None:
+        namespace: dict[str, Any] = {}
+        found = _RECORD_ENCODERS[cls] = _compiled(
+            _encoder_source(cls, False, namespace), namespace, "encode"
+        )
+    return found(value)
 
 
-def decode_fields(
-    cls: type[Any], obj: dict[str, Any], where: str, header: Header
-) -> dict[str, Any]:
-    """The declared fields of ``cls`` read and checked from ``obj``, by attribute name."""
-    out: dict[str, Any] = {}
-    for attr, key, spec, _, decode in slots_of(cls):
-        raw = obj.get(key)
-        if raw is None and spec.optional and key not in obj:
-            continue  # the attribute's default
-        if spec.into and not isinstance(raw, dict):
-            raise MessageError(f"{where}.{key}: expected a map")
-        out[attr] = decode(raw, f"{where}.{key}", header)
-    return out
+def _message_map(value: Any) -> dict[str, Any]:
+    """A message as the map that goes on the wire: ``v``, the header, the fields."""
+    cls = type(value)
+    found = _MESSAGE_ENCODERS.get(cls)
+    if found is None:
+        namespace: dict[str, Any] = {}
+        found = _MESSAGE_ENCODERS[cls] = _compiled(
+            _encoder_source(cls, True, namespace), namespace, "encode"
+        )
+    return found(value)
 
 
 class Message:
@@ -419,10 +653,7 @@ class Message:
     KIND: ClassVar[str]
 
     def encode(self) -> bytes:
-        obj: dict[str, Any] = {VERSION.key: FORMAT_VERSION}
-        obj.update(zip(HEADER, _header_values(self), strict=True))
-        obj.update(encode_fields(self))
-        return msgpack.packb(obj, use_bin_type=True)  # type: ignore[no-any-return]
+        return msgpack.packb(_message_map(self), use_bin_type=True)  # type: ignore[no-any-return]
 
 
 M = TypeVar("M", bound=Message)
@@ -451,11 +682,10 @@ def unpack(payload: bytes, kind: str) -> dict[str, Any]:
 def decode_map(cls: type[M], obj: dict[str, Any]) -> M:
     """A message of class ``cls`` from its unpacked map (see :func:`unpack`), every field
     checked."""
-    kind = cls.KIND
-    header = {
-        name: spec.type.decode(obj.get(name), f"{kind}.{name}", {}) for name, spec in HEADER.items()
-    }
-    return cls(**header, **decode_fields(cls, obj, kind, header))
+    try:
+        return _message_decoder(cls)(obj)  # type: ignore[no-any-return]
+    except FieldError as exc:
+        raise MessageError(f"{cls.KIND}{exc.path}: {exc.detail}") from None
 
 
 def decode_message(cls: type[M], payload: bytes) -> M:
