@@ -130,6 +130,7 @@ class Recording:
         self._world_state_key = keys.world_state(run)
         self._world_step_key = keys.world_step(run)
         self._world_event_key = keys.world_event(run)
+        self._world_clock_key = keys.world_clock(run)
         self._faults_key = keys.faults(run)
         self._gate: WorldGate[_Offered] = WorldGate(scenario)
         self._sampler = SceneSampler()
@@ -159,6 +160,8 @@ class Recording:
             self._world_event(payload, recv_ns)
         elif key == self._faults_key:
             self._write(key, payload, recv_ns)
+        elif key == self._world_clock_key:
+            return  # progress for whoever follows the run; world/state has every step
         elif (process := keys.identity_of_log_key(self.run, key)) is not None:
             self._log_line(process, payload, recv_ns)
         else:

@@ -13,6 +13,7 @@ from swarm.bus.args import WORLD
 from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.session import LivelinessWatch, publisher
 from swarm.protocol import keys
+from swarm.protocol.messages import CLOCK_PERIOD_S, WorldClock, wall_ns
 from swarm.protocol.scenario import Scenario, load_scenario
 from world.holds import CarriedOut, wait_until_settled
 from world.inbox import CommandInbox
@@ -36,6 +37,8 @@ class WorldNode:
         self.inbox = CommandInbox(log, scenario, lockstep=not realtime)
         lossy = realtime  # events and fault reports are rare and the log needs every one
         self._step_pub = publisher(session, keys.world_step(run), lossy=lossy)
+        self._clock_pub = publisher(session, keys.world_clock(run), lossy=True)
+        self._clock_due_s = 0.0
         self._event_pub = publisher(session, keys.world_event(run), express=False)
         self._fault_pub = publisher(session, keys.faults(run), express=False)
         self._obs_pubs = {
@@ -60,7 +63,17 @@ class WorldNode:
             self._fault_pub.put(report.encode())
         heard = self.inbox.take_heard()
         self.rules.heard_from({robot_id for robot_id, _ in heard})
-        self._step_pub.put(self.rules.step_frame(state, heard).encode())
+        frame = self.rules.step_frame(state, heard)
+        self._step_pub.put(frame.encode())
+        self._tell_time(frame.seq, frame.step, frame.t_s)
+
+    def _tell_time(self, seq: int, step: int, t_s: float) -> None:
+        """``world/clock`` when due: progress without the step frames' kilobytes per step;
+        the last state is always told."""
+        now_s = time.monotonic()
+        if now_s >= self._clock_due_s or step >= self.sim.scenario.steps:
+            self._clock_due_s = now_s + CLOCK_PERIOD_S
+            self._clock_pub.put(WorldClock(seq, step, t_s, wall_ns()).encode())
 
     def _await_parts(self, watch: LivelinessWatch, stop: threading.Event, timeout_s: float) -> bool:
         """Lockstep holds the simulation while an awaited part (the recorder) is down, until

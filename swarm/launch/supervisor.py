@@ -4,14 +4,14 @@ them all: the library behind ``swarm up``.
 Every child runs in its own session (process group) with SWARM_PARENT_PID set, so it gets
 SIGTERM if this supervisor dies, and is killed with its group when the run stops. The
 supervisor's own Zenoh session is the hub the children connect to; it follows
-``world/step`` (newest sample only) for progress, and publishes the process faults it injects
+``world/clock`` (newest sample only) for progress, and publishes the process faults it injects
 on ``faults``.
 
 The fault plan's process events: in lockstep, a robot's kill or restart (and the recorder's
 kill) is carried out when the world asks for it (its ``awaiting_fault`` event, at the event's
 step; the world holds until the report on ``faults`` and the tokens show it done), so they
 replay bit for bit. The rest (real time, the world's own events, a recorder's restart) are
-carried out on the wall clock once ``world/step`` shows their simulated time (or, a recorder
+carried out on the wall clock once ``world/clock`` shows their simulated time (or, a recorder
 restart in lockstep, once the world is seen waiting for its recorder).
 """
 
@@ -62,11 +62,11 @@ from swarm.protocol.messages import (
     FaultItem,
     FaultReport,
     Observation,
+    WorldClock,
     WorldEvent,
-    WorldStep,
     decode_observation,
+    decode_world_clock,
     decode_world_event,
-    decode_world_step,
     wall_ns,
 )
 from swarm.protocol.scenario import Scenario, scenario_from_toml
@@ -551,13 +551,12 @@ class Supervisor:
             self.asked_events[index] = event.step
 
     def _clock_key(self) -> str:
-        """Where this host follows simulated time: ``world/step``, or on a host with robots
-        but no world its first robot's observations. A step frame is kilobytes: every robot
-        host following them would double what crosses its link, and a cut-off host's backlog
-        of them stalls the router for every host."""
+        """Where this host follows simulated time: ``world/clock``, or on a host with robots
+        but no world its first robot's observations (which cross its link anyway, so following
+        them adds nothing to what a cut-off host's link has to carry)."""
         if self.world is None and self.robots:
             return keys.robot_obs(self.spec.run, min(self.robots))
-        return keys.world_step(self.spec.run)
+        return keys.world_clock(self.spec.run)
 
     def poll_sim_time(self) -> float | None:
         """The newest simulated time seen on the clock key, or None if nothing new."""
@@ -568,9 +567,9 @@ class Supervisor:
             return None
         try:
             payload = sample.payload.to_bytes()
-            frame: WorldStep | Observation = (
-                decode_world_step(payload)
-                if str(sample.key_expr).endswith("/world/step")
+            frame: WorldClock | Observation = (
+                decode_world_clock(payload)
+                if str(sample.key_expr).endswith("/world/clock")
                 else decode_observation(payload)
             )
         except MessageError:

@@ -42,6 +42,11 @@ def world_step(run: str) -> str:
     return f"{ROOT}/{run}/world/step"
 
 
+def world_clock(run: str) -> str:
+    """The world's simulated time, at most every 10 ms of wall time (``WorldClock``)."""
+    return f"{ROOT}/{run}/world/clock"
+
+
 def world_state(run: str) -> str:
     """The channel the recorder writes ground truth on (unpacked from ``world/step``)."""
     return f"{ROOT}/{run}/world/state"
