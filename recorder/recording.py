@@ -131,6 +131,7 @@ class Recording:
         self._world_step_key = keys.world_step(run)
         self._world_event_key = keys.world_event(run)
         self._world_clock_key = keys.world_clock(run)
+        self._keys_of_robot: dict[int, tuple[str, str]] = {}
         self._faults_key = keys.faults(run)
         self._gate: WorldGate[_Offered] = WorldGate(scenario)
         self._sampler = SceneSampler()
@@ -184,9 +185,17 @@ class Recording:
             self._count_missed(frame)
             self._world_state(frame, state, recv_ns)
             for robot_id, obs in frame.observations:
-                self._write(keys.robot_obs(self.run, robot_id), obs, recv_ns)
+                self._write(self._robot_keys(robot_id)[0], obs, recv_ns)
             for robot_id, command in frame.commands:
-                self._write(keys.robot_cmd(self.run, robot_id), command, recv_ns)
+                self._write(self._robot_keys(robot_id)[1], command, recv_ns)
+
+    def _robot_keys(self, robot_id: int) -> tuple[str, str]:
+        """``robot/<i>/obs`` and ``robot/<i>/cmd`` of this run, made once per robot."""
+        found = self._keys_of_robot.get(robot_id)
+        if found is None:
+            found = (keys.robot_obs(self.run, robot_id), keys.robot_cmd(self.run, robot_id))
+            self._keys_of_robot[robot_id] = found
+        return found
 
     def _world_event(self, payload: bytes, recv_ns: int) -> None:
         try:

@@ -404,8 +404,25 @@ def decode_world_event(payload: bytes) -> WorldEvent:
     return decode_message(WorldEvent, payload)
 
 
+_HEADER_START = msgpack.packb("v") + msgpack.packb(FORMAT_VERSION)
+_T_S_ENTRY = msgpack.packb("t_s") + b"\xcb"  # the key, then a float64's marker
+_WALL_NS_ENTRY = msgpack.packb(WALL_NS) + b"\xcf"  # the key, then a uint64's marker
+_PEEK_WITHIN = 48
+
+
 def peek_wall_ns(payload: bytes) -> int | None:
-    """The sender's ``wall_ns`` of any message, or None when the payload is not one of ours."""
+    """The sender's ``wall_ns`` of any message, or None when the payload is not one of ours.
+
+    The recorder peeks at every payload it writes. This codec writes the header in order and
+    ``wall_ns`` right after ``t_s`` (a float64), so it is read there without unpacking the
+    map; any other layout is unpacked to find it. (A forged payload can make either read
+    give the time it likes, as it can by putting that time in ``wall_ns``.)"""
+    t_s = payload.find(_T_S_ENTRY, 0, _PEEK_WITHIN)
+    if t_s > 0 and payload.startswith(_HEADER_START, 1):
+        entry = t_s + len(_T_S_ENTRY) + 8
+        value = entry + len(_WALL_NS_ENTRY)
+        if payload.startswith(_WALL_NS_ENTRY, entry) and len(payload) >= value + 8:
+            return int.from_bytes(payload[value : value + 8], "big")
     try:
         return int(HEADER[WALL_NS].type.decode(unpack_map(payload, "?").get(WALL_NS), {}))
     except MessageError:

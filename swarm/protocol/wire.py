@@ -11,6 +11,7 @@ version, wrong type, NaN or infinite number, out of a declared range).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -218,8 +219,7 @@ class Pair:
     def doc(self) -> str:
         return f"[{', '.join(self.labels)}]"
 
-    def encode(self, value: tuple[float, float]) -> list[float]:
-        return list(value)
+    encode = staticmethod(as_is)  # msgpack writes a tuple as the array a list would be
 
     def fast(self, raw: str, me: str) -> Fast:
         a, b = f"{raw}[0]", f"{raw}[1]"
@@ -298,13 +298,28 @@ class ListOf:
         encode = self.item.encode
         return list(value) if encode is as_is else list(map(encode, value))
 
-    def fast(self, raw: str, me: str) -> None:
-        return None
+    @functools.cached_property
+    def common(self) -> Callable[[list[Any], Header], list[Any] | None] | None:
+        """The items that are the item type's common case, decoded in one comprehension
+        (all of them when the list is, None if one failed inside; None if the item type has
+        no common case)."""
+        return list_decoder(self.item)
+
+    @functools.cached_property
+    def each(self) -> _Decoder:
+        return value_decoder(self.item)
+
+    def fast(self, raw: str, me: str) -> Fast | None:
+        if self.common is None:
+            return None
+        items = f"{raw}_items"
+        common = f"({items} := {me}.common({raw}, header)) is not None"
+        return Fast(f"type({raw}) is list and {common} and len({items}) == len({raw})", items)
 
     def decode(self, raw: Any, header: Header) -> list[Any]:
         if not isinstance(raw, list):
             raise FieldError(f"expected a list of {self.item.doc}")
-        decode = value_decoder(self.item)
+        decode = self.each
         try:
             return [decode(v, header) for v in raw]
         except FieldError as exc:
@@ -318,8 +333,7 @@ class RobotPayload:
 
     doc: str = "[i, bytes]"
 
-    def encode(self, value: tuple[int, bytes]) -> list[Any]:
-        return list(value)
+    encode = staticmethod(as_is)  # msgpack writes a tuple as the array a list would be
 
     def fast(self, raw: str, me: str) -> Fast:
         robot, payload = f"{raw}[0]", f"{raw}[1]"
@@ -378,13 +392,17 @@ class Record:
     def encode(self, value: Any) -> dict[str, Any]:
         return encode_fields(value)
 
-    def fast(self, raw: str, me: str) -> None:
-        return None
+    @functools.cached_property
+    def fields(self) -> Callable[[dict[str, Any], Header], Any]:
+        return record_decoder(self.cls)
+
+    def fast(self, raw: str, me: str) -> Fast:
+        return Fast(f"type({raw}) is dict", f"{me}.fields({raw}, header)")
 
     def decode(self, raw: Any, header: Header) -> Any:
         if not isinstance(raw, dict):
             raise FieldError("expected a map")
-        return record_decoder(self.cls)(raw, header)
+        return self.fields(raw, header)
 
 
 @dataclass(frozen=True)
@@ -491,7 +509,6 @@ def header_fields_of(cls: type[Any]) -> tuple[str, ...]:
 # own ``decode``, which stays the definition of what is valid and of every error message.
 
 _Decoder = Callable[[Any, Header], Any]
-_VALUE_DECODERS: dict[WireType, _Decoder] = {}
 _RECORD_DECODERS: dict[type[Any], Callable[[dict[str, Any], Header], Any]] = {}
 _MESSAGE_DECODERS: dict[type[Any], Callable[[dict[str, Any]], Any]] = {}
 _RECORD_ENCODERS: dict[type[Any], Callable[[Any], dict[str, Any]]] = {}
@@ -505,21 +522,34 @@ def _compiled(source: str, namespace: dict[str, Any], name: str) -> Any:
 
 def value_decoder(item: WireType) -> _Decoder:
     """``item.decode`` with its common case inline (for the items of a list)."""
-    found = _VALUE_DECODERS.get(item)
-    if found is None:
-        fast = item.fast("raw", "item")
-        if fast is None:
-            found = item.decode
-        else:
-            source = (
-                "def decode(raw, header):\n"
-                f"    if {fast.condition}:\n"
-                f"        return {fast.value}\n"
-                "    return item.decode(raw, header)\n"
-            )
-            found = _compiled(source, {"item": item}, "decode")
-        _VALUE_DECODERS[item] = found
-    return found
+    fast = item.fast("raw", "item")
+    if fast is None:
+        return item.decode
+    source = (
+        "def decode(raw, header):\n"
+        f"    if {fast.condition}:\n"
+        f"        return {fast.value}\n"
+        "    return item.decode(raw, header)\n"
+    )
+    return _compiled(source, {"item": item}, "decode")  # type: ignore[no-any-return]
+
+
+def list_decoder(item: WireType) -> Callable[[list[Any], Header], list[Any] | None] | None:
+    """The items of a list that are ``item``'s common case, decoded in one comprehension
+    (None if ``item`` has no common case)."""
+    fast = item.fast("raw", "item")
+    if fast is None:
+        return None
+    # An item that fails inside (a record's field) gives None: the caller's slow path then
+    # says which item it was.
+    source = (
+        "def every(items, header):\n"
+        "    try:\n"
+        f"        return [{fast.value} for raw in items if {fast.condition}]\n"
+        "    except FieldError:\n"
+        "        return None\n"
+    )
+    return _compiled(source, {"item": item, "FieldError": FieldError}, "every")  # type: ignore[no-any-return]
 
 
 def _field_lines(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import msgpack
@@ -63,6 +65,25 @@ def test_peek_wall_ns(message, decode):
 def test_peek_wall_ns_on_garbage():
     assert peek_wall_ns(b"\xc1") is None
     assert peek_wall_ns(msgpack.packb([1, 2])) is None
+
+
+@pytest.mark.parametrize("message, decode", CASES)
+@pytest.mark.parametrize("wall_ns", [0, 5, 2**32 - 1, 2**32, 1_797_420_211_205_276_966, 2**64 - 1])
+def test_peek_wall_ns_reads_the_header_as_unpacking_does(message, decode, wall_ns):
+    """The byte-level read of a ``wall_ns`` this codec wrote, and the unpacked map's, agree
+    for every size msgpack gives it (below 2**32 it is not the uint64 the read looks for)."""
+    payload = dataclasses.replace(message, wall_ns=wall_ns).encode()
+    assert peek_wall_ns(payload) == msgpack.unpackb(payload)["wall_ns"] == wall_ns
+
+
+def test_peek_wall_ns_of_another_layout_is_unpacked():
+    """A map not laid out as this codec writes it (keys in another order, or the bytes of a
+    ``wall_ns`` entry inside another value) is read by unpacking it."""
+    other = {"wall_ns": 2**40, "v": 2, "t_s": 0.5}
+    assert peek_wall_ns(msgpack.packb(other)) == 2**40
+    decoy = {"v": 2, "note": b"\xa7wall_ns\xcf" + bytes(8), "t_s": 0.5, "wall_ns": 2**40}
+    assert peek_wall_ns(msgpack.packb(decoy)) == 2**40
+    assert peek_wall_ns(msgpack.packb({"v": 2, "t_s": 0.5, "wall_ns": "late"})) is None
 
 
 def tamper(message, **changes):
