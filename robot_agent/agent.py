@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import replace
 
 import zenoh
 
@@ -13,7 +12,7 @@ from robot_agent.controller import Controller, RobotConfig
 from swarm.bus.args import ROBOT
 from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.process import RateLimitedLog, wait_until_stopped
-from swarm.bus.session import LivelinessWatch, publisher
+from swarm.bus.session import LivelinessWatch, on_each_sample, publisher
 from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.limits import MAX_OBSERVATION_BYTES
@@ -32,8 +31,9 @@ class RobotAgent:
         watchdog_s: float = 0.0,
         incarnation: int = 0,
     ) -> None:
-        self.controller = Controller(config, report=lambda line: log.error("%s", line))
-        self._seq_base = first_seq(incarnation)
+        self.controller = Controller(
+            config, report=lambda line: log.error("%s", line), seq_base=first_seq(incarnation)
+        )
         self.log = log
         self._bad_input = RateLimitedLog(log)
         self._lock = threading.Lock()
@@ -42,7 +42,7 @@ class RobotAgent:
         # With a watchdog the world runs on the wall clock: drop late messages, never queue them
         lossy = watchdog_s > 0
         self._cmd = publisher(session, keys.robot_cmd(run, robot_id), lossy=lossy)
-        self._obs = session.declare_subscriber(keys.robot_obs(run, robot_id), self._on_obs)
+        self._obs = on_each_sample(session, keys.robot_obs(run, robot_id), self._on_obs)
         if watchdog_s > 0:
             threading.Thread(target=self._watchdog, args=(watchdog_s,), daemon=True).start()
 
@@ -73,7 +73,7 @@ class RobotAgent:
             self._send(command)
 
     def _send(self, command: Command) -> None:
-        self._cmd.put(replace(command, seq=self._seq_base + command.seq).encode())
+        self._cmd.put(command.encode())
 
     def _watchdog(self, timeout_s: float) -> None:
         """With no fresh observation for ``timeout_s``, command zero wheel speed (once)."""

@@ -50,9 +50,16 @@ class Controller:
     """
 
     def __init__(
-        self, config: RobotConfig, report: Callable[[str], None] = lambda line: None
+        self,
+        config: RobotConfig,
+        report: Callable[[str], None] = lambda line: None,
+        seq_base: int = 0,
     ) -> None:
+        """``seq_base``: the seq before this incarnation's first command (a restarted robot's
+        commands count on from a new base, ``first_seq``, so the world never takes them for an
+        old one's); telemetry counts from 1 in every incarnation."""
         self.config = config
+        self._seq_base = seq_base
         self.report = report
         self.failure: str | None = None
         self.law: ControlLaw | None = None
@@ -100,7 +107,7 @@ class Controller:
             wall_ns=now,
         )
         return Command(
-            seq=self._seq,
+            seq=self._seq_base + self._seq,
             step=obs.step,
             t_s=obs.t_s,
             phi1_dot=decision.phi1_dot_rad_s,
@@ -150,7 +157,7 @@ class Controller:
         """Zero wheel speed, for when observations stopped coming (a real robot's watchdog)."""
         self._seq += 1
         return Command(
-            seq=self._seq,
+            seq=self._seq_base + self._seq,
             step=self.last_step,
             t_s=0.0,
             phi1_dot=0.0,
