@@ -22,7 +22,6 @@ from recorder.recording import Recording
 from swarm.bus.args import RECORDER
 from swarm.bus.node import EXIT_BAD_START, Node, run_node
 from swarm.bus.process import RateLimitedLog
-from swarm.bus.session import on_each_sample
 from swarm.logs.writer import McapLog
 from swarm.protocol import keys
 from swarm.protocol.scenario import Scenario, load_scenario
@@ -127,7 +126,7 @@ def _record(node: Node[tuple[Scenario, int]]) -> int:
     ok = True
     max_backlog = 0
     on_sample = enqueuer(inbox)
-    subscribers = [on_each_sample(session, k, on_sample) for k in keys.recorded(args.run)]
+    subscribers = [session.declare_subscriber(k, on_sample) for k in keys.recorded(args.run)]
     # Declared only now: whoever waits for this token knows our subscribers are in place,
     # so the first message of the run is recorded.
     token = session.liveliness().declare_token(keys.alive(args.run, ROLE))

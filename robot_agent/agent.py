@@ -12,7 +12,7 @@ from robot_agent.controller import Controller, RobotConfig
 from swarm.bus.args import ROBOT
 from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.process import RateLimitedLog, wait_until_stopped
-from swarm.bus.session import LivelinessWatch, on_each_sample, publisher
+from swarm.bus.session import LivelinessWatch, publisher
 from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.limits import MAX_OBSERVATION_BYTES
@@ -42,7 +42,7 @@ class RobotAgent:
         # With a watchdog the world runs on the wall clock: drop late messages, never queue them
         lossy = watchdog_s > 0
         self._cmd = publisher(session, keys.robot_cmd(run, robot_id), lossy=lossy)
-        self._obs = on_each_sample(session, keys.robot_obs(run, robot_id), self._on_obs)
+        self._obs = session.declare_subscriber(keys.robot_obs(run, robot_id), self._on_obs)
         if watchdog_s > 0:
             threading.Thread(target=self._watchdog, args=(watchdog_s,), daemon=True).start()
 

@@ -11,7 +11,7 @@ import zenoh
 
 from swarm.bus.args import WORLD
 from swarm.bus.node import Node, await_parts, run_node
-from swarm.bus.session import LivelinessWatch, on_each_sample, publisher
+from swarm.bus.session import LivelinessWatch, publisher
 from swarm.protocol import keys
 from swarm.protocol.messages import CLOCK_PERIOD_S, WorldClock, wall_ns
 from swarm.protocol.scenario import Scenario, load_scenario
@@ -48,8 +48,7 @@ class WorldNode:
         self._faults_sub = session.declare_subscriber(
             keys.faults(run), lambda sample: self.carried_out.on_report(sample.payload.to_bytes())
         )
-        self._cmd_sub = on_each_sample(
-            session,
+        self._cmd_sub = session.declare_subscriber(
             keys.robot_cmd_all(run),
             lambda sample: self.inbox.on_command(str(sample.key_expr), sample.payload.to_bytes()),
         )

@@ -10,10 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -258,17 +257,6 @@ def publisher(
     forwarding to every other host too."""
     congestion = zenoh.CongestionControl.DROP if lossy else zenoh.CongestionControl.BLOCK
     return session.declare_publisher(key, congestion_control=congestion, express=express)
-
-
-def on_each_sample(
-    session: zenoh.Session, key: str, callback: Callable[[zenoh.Sample], None]
-) -> zenoh.Subscriber[None]:
-    """A subscriber calling ``callback`` for each sample, on the thread that received it.
-
-    (Zenoh's default hands each sample to a Python thread of its own first: a thread wake-up
-    more per message; the callbacks here only decode, check and queue or answer.)"""
-    direct = os.environ.get("SWARM_DIRECT", "1") == "1"
-    return session.declare_subscriber(key, zenoh.handlers.Callback(callback, indirect=not direct))
 
 
 STOP_POLL_S = 0.1
