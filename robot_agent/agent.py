@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import replace
 
 import zenoh
 
@@ -32,8 +31,9 @@ class RobotAgent:
         watchdog_s: float = 0.0,
         incarnation: int = 0,
     ) -> None:
-        self.controller = Controller(config, report=lambda line: log.error("%s", line))
-        self._seq_base = first_seq(incarnation)
+        self.controller = Controller(
+            config, report=lambda line: log.error("%s", line), seq_base=first_seq(incarnation)
+        )
         self.log = log
         self._bad_input = RateLimitedLog(log)
         self._lock = threading.Lock()
@@ -73,7 +73,7 @@ class RobotAgent:
             self._send(command)
 
     def _send(self, command: Command) -> None:
-        self._cmd.put(replace(command, seq=self._seq_base + command.seq).encode())
+        self._cmd.put(command.encode())
 
     def _watchdog(self, timeout_s: float) -> None:
         """With no fresh observation for ``timeout_s``, command zero wheel speed (once)."""
