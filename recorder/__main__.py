@@ -1,5 +1,4 @@
-import sys
-
 from recorder.node import main
+from swarm.bus.process import exit_process
 
-sys.exit(main())
+exit_process(main())

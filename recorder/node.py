@@ -34,6 +34,18 @@ ROLE = "recorder"
 
 Received = tuple[str, bytes, int]
 Inbox = queue.SimpleQueue[Received]
+WAKE: Received = ("", b"", 0)
+"""Queued when the stop signal comes, so the main loop sees it at once, not at its next flush."""
+
+
+def wake_on(stop: threading.Event, inbox: Inbox) -> None:
+    """Put :data:`WAKE` in ``inbox`` once ``stop`` is set (a thread that only waits)."""
+
+    def wait_then_wake() -> None:
+        stop.wait()
+        inbox.put(WAKE)
+
+    threading.Thread(target=wait_then_wake, name="wake-on-stop", daemon=True).start()
 
 
 def enqueuer(inbox: Inbox) -> Callable[[zenoh.Sample], None]:
@@ -54,8 +66,9 @@ def drain(inbox: Inbox, recording: Recording, limit: int | None = None) -> int:
             key, payload, recv_ns = inbox.get_nowait()
         except queue.Empty:
             break
-        recording.add(key, payload, recv_ns)
-        count += 1
+        if key:  # not WAKE
+            recording.add(key, payload, recv_ns)
+            count += 1
     return count
 
 
@@ -79,6 +92,8 @@ def pump(
         except queue.Empty:
             pass
         else:
+            if not key:  # WAKE: the loop's condition says why
+                continue
             recording.add(key, payload, recv_ns)
             # Let samples gather rather than wake for each: the two cores are the control
             # loop's (recorder CPU per step 0.48 -> 0.39 ms at n = 8).
@@ -126,6 +141,7 @@ def _record(node: Node[tuple[Scenario, int]]) -> int:
     ok = True
     max_backlog = 0
     on_sample = enqueuer(inbox)
+    wake_on(node.stop, inbox)
     subscribers = [session.declare_subscriber(k, on_sample) for k in keys.recorded(args.run)]
     # Declared only now: whoever waits for this token knows our subscribers are in place,
     # so the first message of the run is recorded.

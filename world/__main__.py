@@ -1,5 +1,4 @@
-import sys
-
+from swarm.bus.process import exit_process
 from world.node import main
 
-sys.exit(main())
+exit_process(main())

@@ -19,13 +19,7 @@ from typing import Generic, TypeVar
 import zenoh
 
 from swarm.bus.args import ProcessArgs
-from swarm.bus.process import (
-    STOP_POLL_S,
-    TokenBucket,
-    bind_to_parent,
-    setup_logging,
-    stop_event,
-)
+from swarm.bus.process import TokenBucket, bind_to_parent, setup_logging, stop_event
 from swarm.bus.session import BusConfig, LivelinessWatch, bus_config_from_args, open_session
 from swarm.errors import SwarmError
 from swarm.protocol import keys
@@ -149,17 +143,14 @@ def await_parts(
     the exit code: EXIT_GAVE_UP (one line logged) at the timeout, ``stopped_exit`` if the stop
     signal came first (a part restarted near a run's end may wait for a world that has
     already gone, and must still stop when asked)."""
-    wanted = set(roles)
-    deadline = time.monotonic() + node.args.start_timeout
-    while not node.stop.is_set():
-        missing = watch.wait_for(wanted, min(STOP_POLL_S, max(0.0, deadline - time.monotonic())))
-        if not missing:
-            return None
-        if time.monotonic() >= deadline:
-            node.log.error(
-                "gave up after %.0f s waiting for %s",
-                node.args.start_timeout,
-                ", ".join(sorted(missing)),
-            )
-            return EXIT_GAVE_UP
-    return stopped_exit
+    if node.stop.is_set():
+        return stopped_exit
+    missing = watch.wait_for(roles, node.args.start_timeout, node.stop)
+    if not missing:
+        return None
+    if node.stop.is_set():
+        return stopped_exit
+    node.log.error(
+        "gave up after %.0f s waiting for %s", node.args.start_timeout, ", ".join(sorted(missing))
+    )
+    return EXIT_GAVE_UP

@@ -5,10 +5,12 @@ from __future__ import annotations
 import ctypes
 import logging
 import os
+import select
 import signal
 import sys
 import threading
 import time
+from typing import NoReturn
 
 PARENT_PID_ENV = "SWARM_PARENT_PID"
 _PR_SET_PDEATHSIG = 1
@@ -24,7 +26,13 @@ def setup_logging(name: str, level: str = "INFO") -> logging.Logger:
 
 
 def stop_event() -> threading.Event:
-    """An event set by SIGINT or SIGTERM, so the main loop can finish its work and exit."""
+    """An event set by SIGINT or SIGTERM, so the main loop can finish its work and exit.
+
+    Set at once whichever thread the kernel hands the signal to: Python runs a handler only
+    in the main thread, once it wakes, and one of Zenoh's threads may take the signal while
+    the main thread sleeps (a robot once ignored SIGTERM so). The C-level handler writes the
+    signal's number to a wakeup pipe from any thread, and a thread blocked reading that pipe
+    sets the event: nothing has to wake up now and then to look."""
     event = threading.Event()
 
     def handle(signum: int, _frame: object) -> None:
@@ -32,19 +40,31 @@ def stop_event() -> threading.Event:
 
     signal.signal(signal.SIGINT, handle)
     signal.signal(signal.SIGTERM, handle)
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)  # the C handler must never block on a full pipe
+    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    threading.Thread(
+        target=_set_on_signal, args=(read_fd, event), name="stop-signals", daemon=True
+    ).start()
     return event
 
 
-STOP_POLL_S = 0.1
-"""How often a main thread that waits for its stop signal wakes to look at it."""
+def _set_on_signal(read_fd: int, event: threading.Event) -> None:
+    stopping = {signal.SIGINT.value, signal.SIGTERM.value}
+    while True:
+        received = os.read(read_fd, 64)
+        if any(signum in stopping for signum in received):
+            event.set()
 
 
 def wait_until_stopped(stop: threading.Event) -> None:
-    """Block until ``stop`` is set, in short waits: the kernel may hand SIGTERM to one of
-    Zenoh's threads, and then Python runs the handler (which sets ``stop``) only once the
-    main thread wakes; an untimed wait there never does (a robot ignored SIGTERM so)."""
-    while not stop.wait(STOP_POLL_S):
-        pass
+    """Block until ``stop`` is set (by a stop signal, see :func:`stop_event`, or by the
+    parent's death), without waking before."""
+    stop.wait()
+
+
+PARENT_POLL_S = 0.5
+"""Where a process cannot be watched through a pidfd: how often to look at its parent."""
 
 
 def bind_to_parent(stop: threading.Event) -> None:
@@ -58,15 +78,41 @@ def bind_to_parent(stop: threading.Event) -> None:
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    parent_pid = int(parent)
+    parent_fd = _pidfd(parent_pid)
 
     def watch() -> None:
-        while os.getppid() == int(parent):
-            time.sleep(0.5)
+        if parent_fd is not None:
+            # readable once the parent has exited; checked after opening, so a parent gone
+            # before (its pid maybe reused since) is not waited for
+            if os.getppid() == parent_pid:
+                select.select([parent_fd], [], [])
+        else:
+            while os.getppid() == parent_pid:
+                time.sleep(PARENT_POLL_S)
         stop.set()
         time.sleep(10.0)  # a clean shutdown has had its chance
         os._exit(1)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _pidfd(pid: int) -> int | None:
+    """A file descriptor that becomes readable when ``pid`` exits (Linux 5.3+), else None."""
+    try:
+        return os.pidfd_open(pid)
+    except (AttributeError, OSError):
+        return None
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a process whose work is done and whose session is closed, with ``code``, skipping
+    the interpreter's teardown (its modules, objects and Zenoh's threads): 15-20 ms of CPU a
+    process, which a run of 64 robots on 2 cores otherwise waits for at every stop."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 class RateLimitedLog:

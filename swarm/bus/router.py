@@ -14,7 +14,7 @@ import zenoh
 
 from swarm.bus.args import ROUTER
 from swarm.bus.node import Node, run_node
-from swarm.bus.process import wait_until_stopped
+from swarm.bus.process import exit_process, wait_until_stopped
 from swarm.bus.session import BusConfig, open_session
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -137,4 +137,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_process(main())

@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+import select
 import signal
 import socket
 import subprocess
@@ -189,13 +190,31 @@ def stop_children(children: list[Child], grace_s: float = STOP_GRACE_S) -> list[
     for c in children:
         if c.process is None:
             continue
-        try:
-            c.process.wait(max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
+        if not wait_exit(c.process, max(0.0, deadline - time.monotonic())):
             killed.append(c)
         c.signal_group(signal.SIGKILL)
         c.process.wait()
     return killed
+
+
+def wait_exit(process: subprocess.Popen[bytes], timeout_s: float) -> bool:
+    """Whether ``process`` exits within ``timeout_s`` (then it is reaped). Woken by its exit
+    through a pidfd where there is one: Popen.wait with a timeout sleeps and looks again,
+    up to 50 ms late for each child (a stop of 64 robots waits for the sum of those)."""
+    try:
+        pidfd = os.pidfd_open(process.pid)
+    except (AttributeError, OSError):  # no pidfd here, or already reaped
+        pidfd = None
+    try:
+        if pidfd is not None and process.returncode is None:
+            select.select([pidfd], [], [], timeout_s)
+        process.wait(0.0 if pidfd is not None else timeout_s)
+    except subprocess.TimeoutExpired:
+        return False
+    finally:
+        if pidfd is not None:
+            os.close(pidfd)
+    return True
 
 
 @dataclass(frozen=True)
@@ -459,8 +478,10 @@ class Supervisor:
             self.world = child(
                 "world", WORLD, **common, await_roles=awaited, realtime=spec.realtime
             )
+        # Started in this order: the world has the longest start (numpy) and every robot
+        # waits for it, so it goes first, and the robots last.
         self.children = [
-            c for c in [self.router, self.recorder, *self.robots.values(), self.world] if c
+            c for c in [self.router, self.world, self.recorder, *self.robots.values()] if c
         ]
         self.fault_source = f"supervisor@{spec.host}" if spec.host else "supervisor"
         self._scenario_checked = False

@@ -14,7 +14,7 @@ import msgpack
 from mcap.reader import NonSeekingReader
 from mcap.writer import Writer
 
-from recorder.node import Inbox, drain, pump
+from recorder.node import Inbox, drain, pump, wake_on
 from recorder.recording import Recording
 from swarm.foxglove.scene import SCENE_SCHEMA
 from swarm.logs.names import SCENE_TOPIC
@@ -183,6 +183,22 @@ def test_metadata_is_written_at_start(tmp_path: Path) -> None:
 
 
 # -- the main loop -----------------------------------------------------------------------
+
+
+def test_pump_ends_on_the_stop_signal_without_waiting_for_its_next_flush(tmp_path: Path) -> None:
+    recording = _recording(tmp_path / "w.mcap")
+    inbox: Inbox = queue.SimpleQueue()
+    stop = threading.Event()
+    wake_on(stop, inbox)
+    loop = threading.Thread(target=pump, args=(inbox, recording, stop, LOG, 3600.0))
+    loop.start()
+    inbox.put((keys.faults(RUN), b"before", time.time_ns()))
+    stop.set()
+    loop.join(timeout=60)  # well before its hourly flush
+    assert not loop.is_alive()
+    drain(inbox, recording)  # the wake-up marker is not a sample
+    recording.mcap.finish()
+    assert [m.data for m in read_finished(tmp_path / "w.mcap").on(keys.faults(RUN))] == [b"before"]
 
 
 def test_pump_flushes_while_running_and_drain_empties_the_queue(tmp_path: Path) -> None:
