@@ -54,7 +54,6 @@ from swarm.launch.linkwatch import (
     Sight,
 )
 from swarm.launch.rundir import remove_run_bus, write_run_bus
-from swarm.logs.mcapfile import has_footer, part_path
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
@@ -661,6 +660,8 @@ class Supervisor:
         """Start a child again: a robot as its next incarnation, a recorder continuing the
         run in a new part file."""
         if child is self.recorder:
+            from swarm.logs.mcapfile import part_path  # see unfinished_recordings
+
             part = part_path(self.spec.record_path, len(self.record_parts) + 1)
             self.record_parts.append(part)
             child.argv = _with_flag(child.argv, "--output", str(part))
@@ -759,6 +760,10 @@ class Supervisor:
 
     def unfinished_recordings(self, missing_ok: bool = False) -> list[str]:
         """A line for each record part that lacks its footer, unless the plan cut it."""
+        # Imported here, not at the top: mcap and zstandard are 20 ms of every start's CPU,
+        # and only a run's end (or a recorder's restart) reads a recording.
+        from swarm.logs.mcapfile import has_footer
+
         out = []
         for part in self.record_parts:
             if part in self.cut_on_purpose or has_footer(part):
