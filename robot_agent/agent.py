@@ -94,8 +94,9 @@ def _body(node: Node[RobotConfig]) -> int:
     RobotAgent(
         session, args.run, args.id, node.prepared, node.log, args.watchdog_s, args.incarnation
     )
-    watch = LivelinessWatch(session, args.run)
+    watch = LivelinessWatch(session, args.run, only=args.await_roles)
     exit_code = await_parts(node, watch, args.await_roles, stopped_exit=0)
+    watch.undeclare()  # only the start waits for the parts
     if exit_code is not None:
         return exit_code
     # Declared last: whoever sees this token can already reach our subscriber, and the

@@ -263,14 +263,18 @@ STOP_POLL_S = 0.1
 
 
 class LivelinessWatch:
-    """The roles (``world``, ``recorder``, ``robot/3`` ...) whose tokens are alive in a run."""
+    """The roles (``world``, ``recorder``, ``robot/3`` ...) whose tokens are alive in a run;
+    with ``only``, just those roles' tokens are followed (a robot waiting for the world need
+    not hear every other robot's token come and go: 64 x 64 deliveries at the start of 64)."""
 
-    def __init__(self, session: zenoh.Session, run: str) -> None:
+    def __init__(self, session: zenoh.Session, run: str, only: Iterable[str] | None = None) -> None:
         self._alive: set[str] = set()
         self._changed = threading.Condition()
-        self._subscriber = session.liveliness().declare_subscriber(
-            keys.alive_all(run), self._on_sample, history=True
-        )
+        followed = [keys.alive_all(run)] if only is None else [keys.alive(run, r) for r in only]
+        self._subscribers = [
+            session.liveliness().declare_subscriber(key, self._on_sample, history=True)
+            for key in followed
+        ]
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         role = keys.role_of_alive_key(str(sample.key_expr))
@@ -305,7 +309,9 @@ class LivelinessWatch:
             return wanted - self._alive
 
     def undeclare(self) -> None:
-        self._subscriber.undeclare()
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        self._subscribers = []
 
 
 def query_scenario_toml(session: zenoh.Session, run: str, patience_s: float = 3.0) -> str | None:
