@@ -53,6 +53,8 @@ def _set_on_signal(read_fd: int, event: threading.Event) -> None:
     stopping = {signal.SIGINT.value, signal.SIGTERM.value}
     while True:
         received = os.read(read_fd, 64)
+        if not received:  # the write end closed: no signal can come this way any more
+            return
         if any(signum in stopping for signum in received):
             event.set()
 
