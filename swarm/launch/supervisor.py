@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+import select
 import signal
 import socket
 import subprocess
@@ -53,7 +54,6 @@ from swarm.launch.linkwatch import (
     Sight,
 )
 from swarm.launch.rundir import remove_run_bus, write_run_bus
-from swarm.logs.mcapfile import has_footer, part_path
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError, ProcessEvent
 from swarm.protocol.messages import (
@@ -189,13 +189,31 @@ def stop_children(children: list[Child], grace_s: float = STOP_GRACE_S) -> list[
     for c in children:
         if c.process is None:
             continue
-        try:
-            c.process.wait(max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
+        if not wait_exit(c.process, max(0.0, deadline - time.monotonic())):
             killed.append(c)
         c.signal_group(signal.SIGKILL)
         c.process.wait()
     return killed
+
+
+def wait_exit(process: subprocess.Popen[bytes], timeout_s: float) -> bool:
+    """Whether ``process`` exits within ``timeout_s`` (then it is reaped). Woken by its exit
+    through a pidfd where there is one: Popen.wait with a timeout sleeps and looks again,
+    up to 50 ms late for each child (a stop of 64 robots waits for the sum of those)."""
+    try:
+        pidfd = os.pidfd_open(process.pid)
+    except (AttributeError, OSError):  # no pidfd here, or already reaped
+        pidfd = None
+    try:
+        if pidfd is not None and process.returncode is None:
+            select.select([pidfd], [], [], timeout_s)
+        process.wait(0.0 if pidfd is not None else timeout_s)
+    except subprocess.TimeoutExpired:
+        return False
+    finally:
+        if pidfd is not None:
+            os.close(pidfd)
+    return True
 
 
 @dataclass(frozen=True)
@@ -459,8 +477,10 @@ class Supervisor:
             self.world = child(
                 "world", WORLD, **common, await_roles=awaited, realtime=spec.realtime
             )
+        # Started in this order: the world has the longest start (numpy) and every robot
+        # waits for it, so it goes first, and the robots last.
         self.children = [
-            c for c in [self.router, self.recorder, *self.robots.values(), self.world] if c
+            c for c in [self.router, self.world, self.recorder, *self.robots.values()] if c
         ]
         self.fault_source = f"supervisor@{spec.host}" if spec.host else "supervisor"
         self._scenario_checked = False
@@ -639,6 +659,8 @@ class Supervisor:
         """Start a child again: a robot as its next incarnation, a recorder continuing the
         run in a new part file."""
         if child is self.recorder:
+            from swarm.logs.mcapfile import part_path  # see unfinished_recordings
+
             part = part_path(self.spec.record_path, len(self.record_parts) + 1)
             self.record_parts.append(part)
             child.argv = _with_flag(child.argv, "--output", str(part))
@@ -737,6 +759,10 @@ class Supervisor:
 
     def unfinished_recordings(self, missing_ok: bool = False) -> list[str]:
         """A line for each record part that lacks its footer, unless the plan cut it."""
+        # Imported here, not at the top: mcap and zstandard are 20 ms of every start's CPU,
+        # and only a run's end (or a recorder's restart) reads a recording.
+        from swarm.logs.mcapfile import has_footer
+
         out = []
         for part in self.record_parts:
             if part in self.cut_on_purpose or has_footer(part):
