@@ -21,12 +21,15 @@ import zenoh
 
 from swarm.analysis.check import percentiles_ms
 from swarm.bench.echo_peer import ping_key, pong_key
+from swarm.bench.figures import ROBOT_PREFIX, against_floor, cpu_per_step_ms, ratio, start_stop_s
+from swarm.bench.floor import measure_floor
+from swarm.bench.payloads import typical_command, typical_observation
+from swarm.bench.processes import cpu_hogs, cpu_s, start_child
 from swarm.bus.args import ECHO, RECORDER
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
+from swarm.errors import MessageError
 from swarm.launch.supervisor import (
-    Child,
     Supervisor,
-    child_env,
     free_tcp_port,
     make_spec,
     run_swarm,
@@ -37,12 +40,11 @@ from swarm.logs.names import is_view_topic
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import (
-    Command,
-    Observation,
+    EventKind,
     RobotPose,
-    Telemetry,
     WorldState,
     WorldStep,
+    decode_world_event,
 )
 from swarm.protocol.scenario import Scenario, load_scenario
 
@@ -51,23 +53,6 @@ Report = Callable[[str], None]
 
 def _percentiles_ms(values_s: Sequence[float]) -> dict[str, float] | None:
     return percentiles_ms([v * 1e3 for v in values_s], digits=4)
-
-
-def _typical_command() -> bytes:
-    """A command the size the runtime sends, its telemetry included."""
-    telemetry = Telemetry(
-        seq=1,
-        step=1,
-        t_s=0.005,
-        v_desired=(0.3, -0.2),
-        formation=(-2.68, 1.34),
-        role="non-end",
-        target_seen=True,
-        theta_odom_rad=-1.5,
-        theta_dot_rad_s=2.5,
-        wall_ns=time.time_ns(),
-    )
-    return Command(1, 1, 0.005, 12.5, -3.25, telemetry.wall_ns, telemetry).encode()
 
 
 def _typical_step(scenario: Scenario, step: int, observation: bytes, command: bytes) -> bytes:
@@ -91,33 +76,12 @@ def _typical_step(scenario: Scenario, step: int, observation: bytes, command: by
     return WorldStep(step + 1, step, t_s, state, *carried, time.time_ns()).encode()
 
 
-def _typical_observation() -> bytes:
-    """An observation the size the runtime sends at n = 8 (two neighbours, one other robot)."""
-    return Observation(
-        seq=1,
-        step=1,
-        t_s=0.005,
-        encoders_rad=(1.0, 2.0),
-        neighbors=[(0.5, 0.1), (-0.5, 0.2)],
-        others=[(1.0, 0.0)],
-        obstacles=[],
-        target=(0.1, -2.9),
-        wall_ns=time.time_ns(),
-    ).encode()
-
-
-def _child(name: str, argv: list[str]) -> Child:
-    child = Child(name, argv, Path(os.devnull))
-    child.start(child_env())
-    return child
-
-
 def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
     """Zenoh round trip between this process and an echo process, observation-sized payloads."""
     run = f"bench{os.getpid()}"
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     session = open_session(BusConfig(listen=(endpoint,)))
-    echo = _child("echo", ECHO.command(sys.executable, run=run, **_peer_of(endpoint)))
+    echo = start_child("echo", ECHO.command(sys.executable, run=run, **_peer_of(endpoint)))
     try:
         replies = session.declare_subscriber(pong_key(run), zenoh.handlers.FifoChannel(16))
         ping = publisher(session, ping_key(run))
@@ -125,7 +89,7 @@ def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
         if watch.wait_for({"echo"}, 30.0):
             raise RuntimeError("the echo peer did not come up")
         time.sleep(0.2)
-        payload = _typical_observation()
+        payload = typical_observation()
         rtts = []
         for k in range(samples + 200):
             t0 = time.perf_counter()
@@ -153,20 +117,9 @@ def _robot_rss_mb(supervisor: Supervisor) -> list[float]:
     return out
 
 
-_TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
-
-
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process, all its threads (0 if it is gone)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0.0
-    return (int(fields[11]) + int(fields[12])) * _TICK_S
-
-
 class _CpuMeter:
-    """CPU per part of the run between two marks in simulated time: where a step's time goes."""
+    """CPU per process of the run between two marks in simulated time: where a step's time
+    goes."""
 
     def __init__(self, start_t_s: float, end_t_s: float) -> None:
         self.start_t_s, self.end_t_s = start_t_s, end_t_s
@@ -174,12 +127,12 @@ class _CpuMeter:
 
     def _read(self, supervisor: Supervisor) -> dict[str, float]:
         parts = {
-            "router": _cpu_s(supervisor.router.pid) if supervisor.router else 0.0,
-            "world": _cpu_s(supervisor.world.pid) if supervisor.world else 0.0,
-            "recorder": _cpu_s(supervisor.recorder.pid) if supervisor.recorder else 0.0,
-            "robots": sum(_cpu_s(r.pid) for r in supervisor.robots.values()),
+            "router": cpu_s(supervisor.router.pid) if supervisor.router else 0.0,
+            "world": cpu_s(supervisor.world.pid) if supervisor.world else 0.0,
+            "recorder": cpu_s(supervisor.recorder.pid) if supervisor.recorder else 0.0,
+            "supervisor": cpu_s(os.getpid()),
         }
-        parts["supervisor"] = _cpu_s(os.getpid())
+        parts |= {f"{ROBOT_PREFIX}{i}": cpu_s(r.pid) for i, r in supervisor.robots.items()}
         return parts
 
     def sample(self, supervisor: Supervisor) -> None:
@@ -187,12 +140,38 @@ class _CpuMeter:
         if len(self._marks) < 2 and supervisor.sim_t_s >= due:
             self._marks.append((supervisor.sim_step, self._read(supervisor)))
 
-    def ms_per_step(self) -> dict[str, float] | None:
+    def per_step(self) -> dict[str, Any]:
+        """cpu_per_step_ms's figures (None each when the run ended before the second mark)."""
         if len(self._marks) < 2:
-            return None
+            return dict.fromkeys(
+                ("cpu_ms_per_step", "cpu_ms_per_step_total", "cpu_ms_per_step_robot")
+            )
         (step0, cpu0), (step1, cpu1) = self._marks
-        steps = max(step1 - step0, 1)
-        return {part: round((cpu1[part] - cpu0[part]) * 1e3 / steps, 3) for part in cpu0}
+        return cpu_per_step_ms(cpu0, cpu1, step1 - step0)
+
+
+class _WorldEvents:
+    """The world's ``started`` and ``finished`` events with their wall_ns, heard on the
+    supervisor's session from the first look at the run on (long before the world, which
+    has to start up and wait for every robot, says ``started``)."""
+
+    def __init__(self) -> None:
+        self.heard: list[tuple[str, int]] = []
+        self._subscriber: zenoh.Subscriber[None] | None = None
+
+    def sample(self, supervisor: Supervisor) -> None:
+        if self._subscriber is None and supervisor.session is not None:
+            self._subscriber = supervisor.session.declare_subscriber(
+                keys.world_event(supervisor.spec.run), self._on_event
+            )
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        try:
+            event = decode_world_event(sample.payload.to_bytes())
+        except MessageError:
+            return
+        if event.kind in (EventKind.STARTED, EventKind.FINISHED):
+            self.heard.append((str(event.kind), event.wall_ns))
 
 
 def _unrecorded(path: Path, run: str, n: int, steps: int) -> int:
@@ -214,18 +193,24 @@ def measure_lockstep(
     n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto", secure: bool = True
 ) -> dict[str, Any]:
     scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
+    spec_started = time.perf_counter()
     spec = make_spec(
         scenario, None, workdir / "runs", record_log=record, topology=topology, secure=secure
     )
+    make_spec_s = time.perf_counter() - spec_started
     rss: list[float] = []
     cpu = _CpuMeter(sim_s * 0.2, sim_s * 0.9)
+    world_events = _WorldEvents()
 
     def sample(supervisor: Supervisor) -> None:
+        world_events.sample(supervisor)
         if not rss and supervisor.sim_t_s >= sim_s / 2:
             rss.extend(_robot_rss_mb(supervisor))
         cpu.sample(supervisor)
 
+    up_ns = time.time_ns()
     result = run_swarm(spec, monitor=sample)
+    returned_ns = time.time_ns()
     if not result.completed or result.stepping_s is None:
         raise RuntimeError(f"lockstep n={n} did not complete: {result.failures}")
     steps = scenario.steps
@@ -236,7 +221,7 @@ def measure_lockstep(
         "n": n,
         "topology": "router" if spec.here.router else "mesh",
         "secure": secure,
-        "cpu_ms_per_step": cpu.ms_per_step(),
+        **cpu.per_step(),
         "recorder": record,
         "steps": steps,
         "steps_per_s": round(steps / result.stepping_s, 1),
@@ -244,6 +229,9 @@ def measure_lockstep(
         "ms_per_step_per_robot": round(ms_per_step / n, 5),
         "robot_rss_mb_max": round(max(rss), 1) if rss else None,
         "robot_rss_mb_mean": round(float(np.mean(rss)), 1) if rss else None,
+        "make_spec_s": round(make_spec_s, 3),
+        **start_stop_s(up_ns, returned_ns, world_events.heard),
+        "wall_s": round(result.wall_s, 3),
     }
 
 
@@ -301,7 +289,7 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
     scenario_file = workdir / "recorder-bench.toml"
     scenario_file.write_text(scenario.to_toml(), encoding="utf-8")
     session = open_session(BusConfig(listen=(endpoint,)))
-    recorder = _child(
+    recorder = start_child(
         "recorder",
         RECORDER.command(
             sys.executable,
@@ -317,22 +305,22 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
             raise RuntimeError("the recorder did not come up")
         time.sleep(0.3)
         steps = publisher(session, keys.world_step(run))
-        observation, command = _typical_observation(), _typical_command()
+        observation, command = typical_observation(), typical_command()
         frames = [_typical_step(scenario, k, observation, command) for k in range(count)]
         messages = len(frames) * (2 * n + 1)
-        cpu_before_s = _cpu_s(recorder.pid)
+        cpu_before_s = cpu_s(recorder.pid)
         started = time.perf_counter()
         for frame in frames:
             steps.put(frame)
         publish_s = time.perf_counter() - started
         # The frames arrive faster than they are written: the recorder's CPU time until it
         # goes idle is what writing them took.
-        cpu_s, idle = 0.0, 0
+        writing_s, idle = 0.0, 0
         while idle < 3:
             time.sleep(0.1)
-            now_s = _cpu_s(recorder.pid) - cpu_before_s
-            idle = idle + 1 if now_s - cpu_s < 0.005 else 0
-            cpu_s = now_s
+            now_s = cpu_s(recorder.pid) - cpu_before_s
+            idle = idle + 1 if now_s - writing_s < 0.005 else 0
+            writing_s = now_s
         watch.undeclare()
     finally:
         stop_children([recorder])
@@ -344,8 +332,64 @@ def measure_recorder(messages: int, workdir: Path, n: int = 64) -> dict[str, Any
         "recorded": recorded,
         "lost": messages - recorded,
         "publish_rate_per_s": round(messages / publish_s),
-        "record_rate_per_cpu_s": round(recorded / cpu_s) if cpu_s > 0 else None,
+        "record_rate_per_cpu_s": round(recorded / writing_s) if writing_s > 0 else None,
     }
+
+
+LOAD_N = 8
+LOAD_HOGS = 2
+
+
+def _load_figures(row: dict[str, Any]) -> dict[str, Any]:
+    keep = ("steps_per_s", "ms_per_step", "cpu_ms_per_step_total", "cpu_ms_per_step")
+    return {key: row[key] for key in keep}
+
+
+def measure_load(sim_s: float, workdir: Path, secure: bool, say: Report) -> dict[str, Any]:
+    """The same lockstep run (n = LOAD_N, recorder on) on the machine as it is, then with
+    LOAD_HOGS busy-looping processes beside it, back to back: whether a starved run burns
+    more CPU per step."""
+    say(f"lockstep n={LOAD_N} recorder on, quiet (no hogs)")
+    quiet = measure_lockstep(LOAD_N, True, sim_s, workdir, secure=secure)
+    say(f"lockstep n={LOAD_N} recorder on, beside {LOAD_HOGS} CPU hogs")
+    with cpu_hogs(LOAD_HOGS):
+        loaded = measure_lockstep(LOAD_N, True, sim_s, workdir, secure=secure)
+        load_1m = os.getloadavg()[0]
+    return {
+        "n": LOAD_N,
+        "hogs": LOAD_HOGS,
+        "quiet": _load_figures(quiet),
+        "loaded": _load_figures(loaded),
+        "cpu_loaded_over_quiet": ratio(
+            loaded["cpu_ms_per_step_total"], quiet["cpu_ms_per_step_total"]
+        ),
+        "steps_per_s_loaded_over_quiet": ratio(loaded["steps_per_s"], quiet["steps_per_s"]),
+        "load_average_1m_loaded": round(load_1m, 2),
+    }
+
+
+def _over_round_trip(row: dict[str, Any], rtt: dict[str, Any]) -> dict[str, Any]:
+    row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
+    return row
+
+
+def _by_size(
+    sizes: Sequence[int], sim_s: float, floor_s: float, workdir: Path, secure: bool, say: Report
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """At each n: the lockstep runs (recorder on, off), then the bare floor on the topology
+    the runs took, back to back; the floor row carries the recorder-on run over it."""
+    rows: list[dict[str, Any]] = []
+    floors: list[dict[str, Any]] = []
+    for n in sizes:
+        for record in (True, False):
+            say(f"lockstep n={n} recorder {'on' if record else 'off'}")
+            rows.append(measure_lockstep(n, record, sim_s, workdir, secure=secure))
+        recorded = rows[-2]
+        say(f"bare floor n={n} ({recorded['topology']})")
+        floor = measure_floor(n, workdir, recorded["topology"], secure, floor_s)
+        floor["runtime_over_floor"] = against_floor(recorded, floor)
+        floors.append(floor)
+    return rows, floors
 
 
 def run_bench(
@@ -355,43 +399,62 @@ def run_bench(
     recorder_messages: int = 100_000,
     report: Report | None = None,
     secure: bool = True,
+    floor_s: float = 2.0,
+    load: bool = True,
 ) -> dict[str, Any]:
-    """``secure``: the runs take swarm up's default secured bus (False: --insecure's)."""
+    """``secure``: the runs take swarm up's default secured bus (False: --insecure's).
+    ``floor_s``: wall seconds of each bare floor; ``load``: the loaded-machine figures."""
     say = report or (lambda _line: None)
-    out: dict[str, Any] = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
+    out: dict[str, Any] = {
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "load_average_1m": {"start": round(os.getloadavg()[0], 2)},
+    }
     with tempfile.TemporaryDirectory(prefix="swarm-bench-") as scratch:
         workdir = Path(scratch)
         say("baseline: zenoh round trip")
         rtt = measure_round_trip()
         out["round_trip_ms"] = rtt
-        out["lockstep"] = []
-        for n in sizes:
-            for record in (True, False):
-                say(f"lockstep n={n} recorder {'on' if record else 'off'}")
-                row = measure_lockstep(n, record, sim_s, workdir, secure=secure)
-                row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
-                out["lockstep"].append(row)
-        # the topology auto did not pick, at the smallest and largest n, recorder on
-        out["other_topology"] = []
-        out["other_topology_failed"] = []
-        for n in sorted({sizes[0], sizes[-1]}):
-            picked = next(r["topology"] for r in out["lockstep"] if r["n"] == n)
-            other = "mesh" if picked == "router" else "router"
-            say(f"lockstep n={n} recorder on, {other}")
-            try:
-                row = measure_lockstep(n, True, sim_s, workdir, topology=other, secure=secure)
-            except RuntimeError as exc:
-                # A topology auto did not pick may not start here at all (a secured mesh of 64
-                # robots does not finish its TLS handshakes within the 30 s start wait on 2
-                # cores): said, not fatal, since no run would use it.
-                reason = str(exc).split("\n", 1)[0]
-                say(f"lockstep n={n} {other}: {reason}")
-                out["other_topology_failed"].append({"n": n, "topology": other, "why": reason})
-                continue
-            row["ms_per_step_over_round_trip"] = round(row["ms_per_step"] / rtt["p50"], 2)
-            out["other_topology"].append(row)
+        rows, out["floor"] = _by_size(sizes, sim_s, floor_s, workdir, secure, say)
+        out["lockstep"] = [_over_round_trip(row, rtt) for row in rows]
+        out["other_topology"], out["other_topology_failed"] = _other_topologies(
+            sizes, out["lockstep"], sim_s, workdir, secure, say
+        )
+        for row in out["other_topology"]:
+            _over_round_trip(row, rtt)
+        if load:
+            out["load"] = measure_load(sim_s, workdir, secure, say)
         say("real time n=8 at 200 Hz")
         out["realtime"] = measure_realtime(8, realtime_s, workdir, secure)
         say("recorder alone")
         out["recorder"] = measure_recorder(recorder_messages, workdir)
+    out["load_average_1m"]["end"] = round(os.getloadavg()[0], 2)
     return out
+
+
+def _other_topologies(
+    sizes: Sequence[int],
+    rows: list[dict[str, Any]],
+    sim_s: float,
+    workdir: Path,
+    secure: bool,
+    say: Report,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The topology auto did not pick, at the smallest and largest n, recorder on; and the
+    ones that did not start."""
+    done: list[dict[str, Any]] = []
+    failed: list[dict[str, Any]] = []
+    for n in sorted({sizes[0], sizes[-1]}):
+        picked = next(r["topology"] for r in rows if r["n"] == n)
+        other = "mesh" if picked == "router" else "router"
+        say(f"lockstep n={n} recorder on, {other}")
+        try:
+            done.append(measure_lockstep(n, True, sim_s, workdir, topology=other, secure=secure))
+        except RuntimeError as exc:
+            # A topology auto did not pick may not start here at all (a secured mesh of 64
+            # robots does not finish its TLS handshakes within the 30 s start wait on 2
+            # cores): said, not fatal, since no run would use it.
+            reason = str(exc).split("\n", 1)[0]
+            say(f"lockstep n={n} {other}: {reason}")
+            failed.append({"n": n, "topology": other, "why": reason})
+    return done, failed

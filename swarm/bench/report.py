@@ -9,6 +9,7 @@ from rich.console import RenderableType
 from rich.table import Table
 
 _CPU_PARTS = ("world", "robots", "recorder", "router")
+_FLOOR_PARTS = ("world", "robots", "router")
 
 
 def _narrow_table(title: str, *columns: str) -> Table:
@@ -30,6 +31,48 @@ def _setting(row: dict[str, Any]) -> tuple[str, str, str]:
     return str(row["n"]), row["topology"], "on" if row["recorder"] else "off"
 
 
+def _figure(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _per_robot_max(row: dict[str, Any]) -> str:
+    per_robot = row.get("cpu_ms_per_step_robot")
+    return _figure(per_robot["max"] if per_robot else None, ".2f")
+
+
+def _floor_table(floors: list[dict[str, Any]]) -> Table:
+    """The bare floor at each n, and the runtime (recorder on) over it."""
+    table = _narrow_table(
+        "bare floor (no sim, no recorder): CPU ms per step; runtime over floor",
+        "n", "topology", "steps/s", "ms/step", *_FLOOR_PARTS, "total", "x rate", "x CPU",
+    )  # fmt: skip
+    for row in floors:
+        parts = row["cpu_ms_per_step"]
+        over = row["runtime_over_floor"]
+        table.add_row(
+            str(row["n"]),
+            row["topology"],
+            f"{row['steps_per_s']:.0f}",
+            f"{row['ms_per_step']:.3f}",
+            *(f"{parts[k]:.2f}" for k in _FLOOR_PARTS),
+            f"{row['cpu_ms_per_step_total']:.2f}",
+            _figure(over["steps_per_s"], ".2f"),
+            _figure(over["cpu_ms_per_step_total"], ".2f"),
+        )
+    return table
+
+
+def _load_line(load: dict[str, Any]) -> str:
+    quiet, loaded = load["quiet"], load["loaded"]
+    return (
+        f"beside {load['hogs']} CPU hogs (n={load['n']}, recorder on): "
+        f"{_figure(loaded['cpu_ms_per_step_total'], '.2f')} CPU ms/step against "
+        f"{_figure(quiet['cpu_ms_per_step_total'], '.2f')} quiet "
+        f"(x{_figure(load['cpu_loaded_over_quiet'], '.2f')}); "
+        f"{loaded['steps_per_s']:.0f} steps/s against {quiet['steps_per_s']:.0f}"
+    )
+
+
 def latency_text(percentiles: dict[str, float] | None) -> str:
     """``p50 0.41 ms, p99 1.2 ms`` (``-`` when nothing was measured), not a Python dict."""
     if not percentiles:
@@ -49,7 +92,12 @@ def bench_report(result: dict[str, Any]) -> list[RenderableType]:
         "lockstep",
         "n", "topology", "recorder", "steps/s", "ms/step", "x RTT", "ms/robot", "RSS MB", "lost",
     )  # fmt: skip
-    cpu = _narrow_table("CPU ms per step", "n", "topology", "recorder", *_CPU_PARTS)
+    cpu = _narrow_table(
+        "CPU ms per step", "n", "topology", "recorder", *_CPU_PARTS, "total", "max/robot"
+    )
+    start_stop = _narrow_table(
+        "start and stop (s)", "n", "topology", "recorder", "swarm up to step 1", "last step to exit"
+    )
     for row in rows:
         speed.add_row(
             *_setting(row),
@@ -61,8 +109,22 @@ def bench_report(result: dict[str, Any]) -> list[RenderableType]:
             "-" if row["recorder_lost"] is None else str(row["recorder_lost"]),
         )
         per_part = row["cpu_ms_per_step"] or {}
-        cpu.add_row(*_setting(row), *(f"{per_part.get(k, 0):.2f}" for k in _CPU_PARTS))
-    lines += [speed, cpu]
+        cpu.add_row(
+            *_setting(row),
+            *(f"{per_part.get(k, 0):.2f}" for k in _CPU_PARTS),
+            _figure(row.get("cpu_ms_per_step_total"), ".2f"),
+            _per_robot_max(row),
+        )
+        start_stop.add_row(
+            *_setting(row),
+            _figure(row.get("start_to_first_step_s"), ".2f"),
+            _figure(row.get("last_step_to_exit_s"), ".2f"),
+        )
+    lines += [speed, cpu, start_stop]
+    if result.get("floor"):
+        lines.append(_floor_table(result["floor"]))
+    if result.get("load"):
+        lines.append(_load_line(result["load"]))
     rt = result["realtime"]
     lines.append(
         f"real time n={rt['n']} at {rt['rate_hz']} Hz: obs->cmd latency "

@@ -207,6 +207,16 @@ ROUTER = ProcessArgs(
 
 ECHO = ProcessArgs(
     "swarm.bench.echo_peer",
-    "A bare echo peer: the baseline round trip of swarm bench.",
-    (replace(RUN, help="run id (the key prefix of the ping and pong keys)"), *BUS),
+    "A bare peer of swarm bench: an echo (the round trip) or a bare robot (the floor).",
+    (
+        replace(RUN, help="run id (the key prefix of the ping and pong keys)"),
+        Flag(
+            "--robot",
+            type=int,
+            default=0,
+            metavar="I",
+            help="answer robot I's observations with a command each, as robot I (0: echo pings)",
+        ),
+        *BUS,
+    ),
 )

@@ -231,9 +231,17 @@ def bench(
         bool,
         typer.Option("--cli", help="Only the CPU seconds of swarm --help (and its parts)."),
     ] = False,
+    floor_s: Annotated[
+        float, typer.Option(metavar="S", help="Wall seconds of the bare floor at each n.")
+    ] = 2.0,
+    no_load: Annotated[
+        bool,
+        typer.Option("--no-load", help="Skip the run beside two CPU hogs (loaded machine)."),
+    ] = False,
 ) -> None:
-    """Measure the runtime on this machine: Zenoh round trip, lockstep steps/s by n, real-time
-    latency, recorder throughput, memory per robot."""
+    """Measure the runtime on this machine: Zenoh round trip, lockstep steps/s by n against a
+    bare lockstep's floor, CPU per step per process, start and stop times, the same run on a
+    loaded machine, real-time latency, recorder throughput, memory per robot."""
     if cli:
         from swarm.bench.cli_cost import cli_cost
 
@@ -250,6 +258,8 @@ def bench(
         recorder_messages,
         report=None if as_json else lambda line: stderr().print(line),
         secure=not insecure,
+        floor_s=floor_s,
+        load=not no_load,
     )
     if as_json:
         sys.stdout.write(json.dumps(result, indent=2) + "\n")

@@ -1,0 +1,56 @@
+"""The bench's own processes: children it starts, their CPU time, and CPU hogs that load the
+machine for the loaded-machine figures."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from swarm.launch.supervisor import Child, child_env
+
+_TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
+
+_HOG = """
+import os
+parent = os.getppid()
+while os.getppid() == parent:  # an orphaned hog ends itself
+    for _ in range(100_000):
+        pass
+"""
+"""A busy loop in pure Python that ends once its parent (the bench) is gone, killed or not."""
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process, all its threads (0 if it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) * _TICK_S
+
+
+def start_child(name: str, argv: list[str], log_path: Path | None = None) -> Child:
+    """``argv`` started in its own process group (stop it with stop_children)."""
+    child = Child(name, argv, log_path or Path(os.devnull))
+    child.start(child_env())
+    return child
+
+
+@contextmanager
+def cpu_hogs(count: int) -> Iterator[list[int]]:
+    """``count`` busy-looping processes for the duration of the block (their pids), killed
+    when it ends, on error too."""
+    hogs: list[subprocess.Popen[bytes]] = []
+    try:
+        for _ in range(count):
+            hogs.append(subprocess.Popen([sys.executable, "-c", _HOG], start_new_session=True))
+        yield [hog.pid for hog in hogs]
+    finally:
+        for hog in hogs:
+            hog.kill()
+        for hog in hogs:
+            hog.wait()
