@@ -108,14 +108,21 @@ def _cpu_now(router: list[Child], robots: dict[int, Child]) -> dict[str, float]:
 
 
 def measure_floor(
-    n: int, workdir: Path, topology: str = "auto", secure: bool = True, seconds: float = 2.0
+    n: int,
+    workdir: Path,
+    topology: str = "auto",
+    secure: bool = True,
+    seconds: float = 2.0,
+    run: str | None = None,
 ) -> dict[str, Any]:
     """Steps per second and CPU per step (bare world, bare robots, router) of a bare lockstep
-    of ``n`` robots over ``seconds`` of wall time, after a warm-up."""
+    of ``n`` robots over ``seconds`` of wall time, after a warm-up; ``run``: its run id (a new
+    one by default)."""
     spec = make_spec(
         load_scenario("fig7").with_n(n),
         None,
         workdir / "floor",
+        run,
         record_log=False,
         topology=topology,
         secure=secure,

@@ -7,9 +7,11 @@ something a test asserts.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from typer.testing import CliRunner
 
+from swarm.bench.floor import measure_floor
 from swarm.cli import app
 
 
@@ -17,7 +19,7 @@ def test_bench_json_has_every_figure_and_loses_nothing() -> None:
     result = CliRunner().invoke(
         app,
         ["bench", "--sizes", "8", "--sim-s", "0.5", "--realtime-s", "1",
-         "--recorder-messages", "2000", "--json"],
+         "--recorder-messages", "2000", "--floor-s", "0.5", "--json"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     out = json.loads(result.stdout)
@@ -40,8 +42,29 @@ def test_bench_json_has_every_figure_and_loses_nothing() -> None:
             "supervisor",
         }
         assert row["recorder_lost"] == (0 if row["recorder"] else None)
+        assert row["cpu_ms_per_step_total"] > 0
+        assert set(row["cpu_ms_per_step_robot"]) == {"mean", "max"}
+        assert row["start_to_first_step_s"] > 0 and row["last_step_to_exit_s"] > 0
+    [floor] = out["floor"]
+    assert (floor["n"], floor["topology"], floor["secure"]) == (8, "mesh", True)
+    assert floor["steps_per_s"] > 0 and floor["cpu_ms_per_step_total"] > 0
+    assert floor["runtime_over_floor"]["steps_per_s"] > 0
+    load = out["load"]
+    assert (load["n"], load["hogs"]) == (8, 2)
+    assert load["quiet"]["steps_per_s"] > 0 and load["loaded"]["steps_per_s"] > 0
+    assert load["cpu_loaded_over_quiet"] > 0
+    assert set(out["load_average_1m"]) == {"start", "end"}
     assert out["realtime"]["periods"] == 200
     assert out["realtime"]["obs_to_cmd_latency_ms"] is not None
     recorder = out["recorder"]
     assert recorder["lost"] == 0 and recorder["recorded"] == recorder["published"] > 0
     assert recorder["record_rate_per_cpu_s"] > 0
+
+
+def test_the_bare_floor_steps_and_leaves_no_process(run_id: str, tmp_path: Path) -> None:
+    floor = measure_floor(2, tmp_path, secure=True, seconds=0.5, run=run_id)
+    assert (floor["n"], floor["topology"]) == (2, "mesh")
+    assert floor["steps"] > 0 and floor["steps_per_s"] > 0 and floor["ms_per_step"] > 0
+    assert set(floor["cpu_ms_per_step"]) == {"world", "robots", "router"}
+    assert floor["cpu_ms_per_step_total"] > 0
+    assert set(floor["cpu_ms_per_step_robot"]) == {"mean", "max"}

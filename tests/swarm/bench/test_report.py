@@ -21,6 +21,22 @@ def _row(n: int, topology: str, recorder: bool) -> dict[str, Any]:
         "robot_rss_mb_max": 44.1,
         "recorder_lost": 0 if recorder else None,
         "cpu_ms_per_step": {"world": 1.25, "robots": 20.5, "recorder": 0.75, "router": 3.5},
+        "cpu_ms_per_step_total": 26.125,
+        "cpu_ms_per_step_robot": {"mean": 2.5625, "max": 2.875},
+        "start_to_first_step_s": 4.375,
+        "last_step_to_exit_s": None,
+    }
+
+
+def _floor(n: int, topology: str) -> dict[str, Any]:
+    return {
+        "n": n,
+        "topology": topology,
+        "steps_per_s": 2468.5,
+        "ms_per_step": 0.4051,
+        "cpu_ms_per_step": {"world": 0.625, "robots": 1.5, "router": 0.0},
+        "cpu_ms_per_step_total": 2.125,
+        "runtime_over_floor": {"steps_per_s": 0.5, "cpu_ms_per_step_total": 12.29},
     }
 
 
@@ -29,6 +45,14 @@ RESULT: dict[str, Any] = {
     "round_trip_ms": {"p50": 0.121, "p99": 0.452, "payload_bytes": 512},
     "lockstep": [_row(n, "mesh" if n < 48 else "router", r) for n in (8, 64) for r in (1, 0)],
     "other_topology": [_row(8, "router", True), _row(64, "mesh", True)],
+    "floor": [_floor(8, "mesh"), _floor(64, "router")],
+    "load": {
+        "n": 8,
+        "hogs": 2,
+        "quiet": {"steps_per_s": 150.0, "cpu_ms_per_step_total": 7.5},
+        "loaded": {"steps_per_s": 75.0, "cpu_ms_per_step_total": 15.25},
+        "cpu_loaded_over_quiet": 2.033,
+    },
     "realtime": {
         "n": 8,
         "rate_hz": 200.0,
@@ -53,7 +77,9 @@ def test_the_bench_report_fits_80_columns_without_cutting_a_cell() -> None:
     text = console.export_text()
     assert max(map(len, text.splitlines())) <= 80, text
     assert "…" not in text, text  # no column squeezed into an ellipsis
-    for figure in ("1234", "12.346", "101.2", "0.1929", "44.1", "20.50", "41234"):
+    figures = ("1234", "12.346", "101.2", "0.1929", "44.1", "20.50", "41234")
+    figures += ("26.12", "2.88", "4.38", "2468", "0.405", "2.12", "12.29", "15.25", "x2.03")
+    for figure in figures:
         assert figure in text, figure
     assert "{" not in text and "p50 0.812 ms, p99 3.25 ms" in text.replace("\n", " ")
 
