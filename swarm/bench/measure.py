@@ -351,10 +351,11 @@ def measure_load(sim_s: float, workdir: Path, secure: bool, say: Report) -> dict
     more CPU per step."""
     say(f"lockstep n={LOAD_N} recorder on, quiet (no hogs)")
     quiet = measure_lockstep(LOAD_N, True, sim_s, workdir, secure=secure)
+    quiet_1m = os.getloadavg()[0]
     say(f"lockstep n={LOAD_N} recorder on, beside {LOAD_HOGS} CPU hogs")
     with cpu_hogs(LOAD_HOGS):
         loaded = measure_lockstep(LOAD_N, True, sim_s, workdir, secure=secure)
-        load_1m = os.getloadavg()[0]
+        loaded_1m = os.getloadavg()[0]
     return {
         "n": LOAD_N,
         "hogs": LOAD_HOGS,
@@ -364,7 +365,7 @@ def measure_load(sim_s: float, workdir: Path, secure: bool, say: Report) -> dict
             loaded["cpu_ms_per_step_total"], quiet["cpu_ms_per_step_total"]
         ),
         "steps_per_s_loaded_over_quiet": ratio(loaded["steps_per_s"], quiet["steps_per_s"]),
-        "load_average_1m_loaded": round(load_1m, 2),
+        "load_average_1m": {"quiet": round(quiet_1m, 2), "loaded": round(loaded_1m, 2)},
     }
 
 
