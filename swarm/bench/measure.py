@@ -1,8 +1,10 @@
 """``swarm bench``: the runtime's speed against Zenoh's own round trip, on this machine.
 
 Every figure comes from real processes over real Zenoh sessions: a two-process echo for the
-baseline, full lockstep runs (world, robots, optionally the recorder) for steps per second, a
-real-time run for control latency, and a recorder fed as fast as a publisher can go.
+baseline, full lockstep runs (world, robots, optionally the recorder) for steps per second,
+CPU per step of every process and start and stop times, a bare lockstep at each n for the
+floor under a step (floor.py), the n = 8 run beside CPU hogs, a real-time run for control
+latency, and a recorder fed as fast as a publisher can go.
 """
 
 from __future__ import annotations

@@ -86,3 +86,12 @@ def test_the_bench_report_fits_80_columns_without_cutting_a_cell() -> None:
 
 def test_latency_without_samples_is_a_dash() -> None:
     assert latency_text(None) == "-"
+
+
+def test_the_report_without_the_loaded_run_or_the_floor_leaves_them_out() -> None:
+    result = {key: value for key, value in RESULT.items() if key not in ("load", "floor")}
+    console = Console(width=80, record=True, color_system=None)
+    for renderable in bench_report(result):
+        console.print(renderable)
+    text = console.export_text()
+    assert "hogs" not in text and "bare floor" not in text
