@@ -37,6 +37,9 @@ SETTLE_S = 0.5
 """After every robot's token is seen, before the first step: routes to fresh subscribers
 take a moment, and a put before them reaches no one."""
 WARMUP_STEPS = 50
+MIN_STEPS = 200
+"""Measured steps at least, however slow: CPU time comes in 10 ms ticks, and a robot spends
+a fraction of a millisecond a step."""
 
 
 class BareWorld:
@@ -116,8 +119,8 @@ def measure_floor(
     run: str | None = None,
 ) -> dict[str, Any]:
     """Steps per second and CPU per step (bare world, bare robots, router) of a bare lockstep
-    of ``n`` robots over ``seconds`` of wall time, after a warm-up; ``run``: its run id (a new
-    one by default)."""
+    of ``n`` robots over ``seconds`` of wall time (and MIN_STEPS steps at least), after a
+    warm-up; ``run``: its run id (a new one by default)."""
     spec = make_spec(
         load_scenario("fig7").with_n(n),
         None,
@@ -146,7 +149,7 @@ def measure_floor(
         for _ in range(WARMUP_STEPS):
             world.one_step()
         cpu_before, started, first = _cpu_now(router, robots), time.perf_counter(), world.step
-        while time.perf_counter() - started < seconds:
+        while time.perf_counter() - started < seconds or world.step - first < MIN_STEPS:
             world.one_step()
         elapsed_s, steps = time.perf_counter() - started, world.step - first
         cpu = cpu_per_step_ms(cpu_before, _cpu_now(router, robots), steps)
