@@ -88,7 +88,7 @@ def _router(spec: RunSpec, logs: Path) -> list[Child]:
     if spec.placement is None or not spec.placement.parts.router:
         return []
     argv = ROUTER.command(sys.executable, run=spec.run, **spec.placement.router_arg_values())
-    return [start_child("router", argv, logs / "router.log")]
+    return [start_child("router", argv, logs / "router.log", spec.extra_env)]
 
 
 def _robots(spec: RunSpec, logs: Path) -> dict[int, Child]:
@@ -98,6 +98,7 @@ def _robots(spec: RunSpec, logs: Path) -> dict[int, Child]:
             f"robot {i}",
             ECHO.command(sys.executable, run=spec.run, robot=i, **bus),
             logs / f"robot{i}.log",
+            spec.extra_env,  # the run's Zenoh thread pools
         )
         for i in range(1, spec.scenario.n + 1)
     }

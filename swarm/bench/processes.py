@@ -33,10 +33,13 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) * _TICK_S
 
 
-def start_child(name: str, argv: list[str], log_path: Path | None = None) -> Child:
-    """``argv`` started in its own process group (stop it with stop_children)."""
+def start_child(
+    name: str, argv: list[str], log_path: Path | None = None, env: dict[str, str] | None = None
+) -> Child:
+    """``argv`` started in its own process group (stop it with stop_children), with ``env``
+    added to this process's environment."""
     child = Child(name, argv, log_path or Path(os.devnull))
-    child.start(child_env())
+    child.start(child_env(env))
     return child
 
 

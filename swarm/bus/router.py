@@ -29,6 +29,9 @@ access-control subject names. Zenoh 1.10 logs each access-control decision (allo
 denied alike) only at trace level, and counts none:
 ``RUST_LOG=error,zenoh::net::routing::interceptor::access_control=trace`` shows them all."""
 
+ZENOH_RUNTIME_ENV = "ZENOH_RUNTIME"
+"""Zenoh reads its thread pools' sizes from this variable when its first session opens."""
+
 RX_THREADS = 32
 """Threads of the router's receiving runtime (Zenoh's default: a few, 4 here). Zenoh 1.10
 sets a fixed 10 s SO_LINGER on TCP and TLS links: when the router drops the sessions of a
@@ -41,7 +44,7 @@ the rest running. ``ZENOH_RUNTIME`` in the environment, if set, wins."""
 
 def reserve_rx_threads() -> None:
     """Before the router's session opens (Zenoh reads ``ZENOH_RUNTIME`` when it starts)."""
-    os.environ.setdefault("ZENOH_RUNTIME", f"(rx: (worker_threads: {RX_THREADS}))")
+    os.environ.setdefault(ZENOH_RUNTIME_ENV, f"(rx: (worker_threads: {RX_THREADS}))")
 
 
 def router_config(

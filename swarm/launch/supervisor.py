@@ -36,6 +36,7 @@ import zenoh
 
 from swarm.bus.args import RECORDER, ROBOT, ROUTER, WORLD, ProcessArgs
 from swarm.bus.process import PARENT_PID_ENV
+from swarm.bus.router import ZENOH_RUNTIME_ENV
 from swarm.bus.session import (
     BusConfig,
     LivelinessWatch,
@@ -1029,6 +1030,8 @@ def make_spec(
                 "--run-id is needed when the run is split over hosts: every host must use the "
                 "same one"
             )
+    # Before the local router may make this a placement: every process of the run is ours.
+    one_host = placement is None
     run_id = keys.check_run_id(run) if run else new_run_id(scenario.name)
     run_dir = runs_dir / run_id
     record_path = record if record is not None else run_dir / f"{scenario.name}.mcap"
@@ -1063,7 +1066,22 @@ def make_spec(
         placement=placement,
         secrets=secrets,
         partition_timeout_s=partition_timeout_s,
+        extra_env=one_host_runtime() if one_host else {},
     )
+
+
+def one_host_runtime() -> dict[str, str]:
+    """The environment that gives each process of a one-host run Zenoh's thread pools of one
+    thread each (unless ``ZENOH_RUNTIME`` is set already: the user's wins). On two cores the
+    run's 10 to 70 processes, each with Zenoh's default pools, fought for them: at n = 64
+    one thread a pool took 13-16 % less CPU a step (51 and 46 against 44 and 41 steps/s, back
+    to back); at n = 8 the same within noise. Not for a run split over hosts, where a
+    receiving thread can block in Zenoh's 10 s TCP linger on a cut link (see
+    swarm.bus.router.RX_THREADS)."""
+    if ZENOH_RUNTIME_ENV in os.environ:
+        return {}
+    pools = ", ".join(f"{pool}: (worker_threads: 1)" for pool in ("rx", "tx", "net", "acc", "app"))
+    return {ZENOH_RUNTIME_ENV: f"({pools})"}
 
 
 def describe_security(spec: RunSpec) -> str:
