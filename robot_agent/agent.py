@@ -16,8 +16,9 @@ from swarm.bus.session import LivelinessWatch, publisher
 from swarm.errors import MessageError
 from swarm.protocol import keys
 from swarm.protocol.limits import MAX_OBSERVATION_BYTES
-from swarm.protocol.messages import Command, decode_observation, first_seq
+from swarm.protocol.messages import Command, Observation, decode_observation, first_seq
 from swarm.protocol.scenario import load_scenario
+from swarm.protocol.wire import prepare
 
 
 class RobotAgent:
@@ -31,6 +32,7 @@ class RobotAgent:
         watchdog_s: float = 0.0,
         incarnation: int = 0,
     ) -> None:
+        prepare(Observation, Command)
         self.controller = Controller(
             config, report=lambda line: log.error("%s", line), seq_base=first_seq(incarnation)
         )

@@ -13,8 +13,19 @@ from swarm.bus.args import WORLD
 from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.session import LivelinessWatch, publisher
 from swarm.protocol import keys
-from swarm.protocol.messages import CLOCK_PERIOD_S, WorldClock, wall_ns
+from swarm.protocol.messages import (
+    CLOCK_PERIOD_S,
+    Command,
+    FaultReport,
+    Observation,
+    WorldClock,
+    WorldEvent,
+    WorldState,
+    WorldStep,
+    wall_ns,
+)
 from swarm.protocol.scenario import Scenario, load_scenario
+from swarm.protocol.wire import prepare
 from world.holds import CarriedOut, wait_until_settled
 from world.inbox import CommandInbox
 from world.stepping import Happening, WorldRules, pace
@@ -31,6 +42,7 @@ class WorldNode:
         realtime: bool = False,
         await_roles: frozenset[str] = frozenset(),
     ) -> None:
+        prepare(Observation, Command, WorldState, WorldStep, WorldEvent, WorldClock, FaultReport)
         self.rules = WorldRules(scenario, realtime, recorder_awaited="recorder" in await_roles)
         self.sim = self.rules.sim
         self.log, self.await_roles = log, await_roles

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, ClassVar, NamedTuple, Protocol, Self, TypeVar
@@ -651,28 +651,48 @@ def _encoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str
     return "def encode(value):\n    return {" + ", ".join(items) + "}\n"
 
 
-def encode_fields(value: Any) -> dict[str, Any]:
-    """The declared fields of ``value`` as the map that goes on the wire."""
-    cls = type(value)
-    found = _RECORD_ENCODERS.get(cls)
+def _encoder(cls: type[Any], top: bool) -> Callable[[Any], dict[str, Any]]:
+    compiled = _MESSAGE_ENCODERS if top else _RECORD_ENCODERS
+    found = compiled.get(cls)
     if found is None:
         namespace: dict[str, Any] = {}
-        found = _RECORD_ENCODERS[cls] = _compiled(
-            _encoder_source(cls, False, namespace), namespace, "encode"
-        )
-    return found(value)
+        found = compiled[cls] = _compiled(_encoder_source(cls, top, namespace), namespace, "encode")
+    return found
+
+
+def encode_fields(value: Any) -> dict[str, Any]:
+    """The declared fields of ``value`` as the map that goes on the wire."""
+    return _encoder(type(value), top=False)(value)
 
 
 def _message_map(value: Any) -> dict[str, Any]:
     """A message as the map that goes on the wire: ``v``, the header, the fields."""
-    cls = type(value)
-    found = _MESSAGE_ENCODERS.get(cls)
-    if found is None:
-        namespace: dict[str, Any] = {}
-        found = _MESSAGE_ENCODERS[cls] = _compiled(
-            _encoder_source(cls, True, namespace), namespace, "encode"
-        )
-    return found(value)
+    return _encoder(type(value), top=True)(value)
+
+
+def _records_in(wire_type: WireType) -> Iterator[type[Any]]:
+    if isinstance(wire_type, Record):
+        yield wire_type.cls
+        for slot in slots_of(wire_type.cls):
+            yield from _records_in(slot.wire.type)
+    elif isinstance(wire_type, Nullable):
+        yield from _records_in(wire_type.inner)
+    elif isinstance(wire_type, ListOf):
+        wire_type.common  # noqa: B018 - compiled now, not on the first list read
+        yield from _records_in(wire_type.item)
+
+
+def prepare(*classes: type[Message]) -> None:
+    """Compile the codecs of these messages (and of the records inside them) now, so that the
+    first of each is not slower than the rest: a real-time world missed its first periods
+    compiling them (steps 1-12 of 2,000 at 200 Hz)."""
+    for cls in classes:
+        _message_decoder(cls)
+        _encoder(cls, top=True)
+        for slot in slots_of(cls):
+            for record in _records_in(slot.wire.type):
+                record_decoder(record)
+                _encoder(record, top=False)
 
 
 class Message:
