@@ -616,23 +616,23 @@ def _decoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str
     )
 
 
-def record_decoder(cls: type[Any]) -> Callable[[dict[str, Any], Header], Any]:
-    """A nested map's decoder: its fields from ``obj``, its header fields from ``header``."""
-    found = _RECORD_DECODERS.get(cls)
+def _decoder(cls: type[Any], top: bool) -> Callable[..., Any]:
+    compiled = _MESSAGE_DECODERS if top else _RECORD_DECODERS
+    found = compiled.get(cls)
     if found is None:
         namespace = {"cls": cls, "FieldError": FieldError, "new": object.__new__}
-        found = _compiled(_decoder_source(cls, False, namespace), namespace, "decode")
-        _RECORD_DECODERS[cls] = found
+        found = compiled[cls] = _compiled(_decoder_source(cls, top, namespace), namespace, "decode")
     return found
+
+
+def record_decoder(cls: type[Any]) -> Callable[[dict[str, Any], Header], Any]:
+    """A nested map's decoder: its fields from ``obj``, its header fields from ``header``."""
+    return _decoder(cls, top=False)
 
 
 def _message_decoder(cls: type[Any]) -> Callable[[dict[str, Any]], Any]:
-    found = _MESSAGE_DECODERS.get(cls)
-    if found is None:
-        namespace = {"cls": cls, "FieldError": FieldError, "new": object.__new__}
-        found = _compiled(_decoder_source(cls, True, namespace), namespace, "decode")
-        _MESSAGE_DECODERS[cls] = found
-    return found
+    """A message's decoder: ``v`` aside (see :func:`unpack`), its header and fields."""
+    return _decoder(cls, top=True)
 
 
 def _encoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str:
