@@ -62,10 +62,7 @@ from swarm.protocol.messages import (
     EventKind,
     FaultItem,
     FaultReport,
-    Observation,
-    WorldClock,
     WorldEvent,
-    decode_observation,
     decode_world_clock,
     decode_world_event,
     wall_ns,
@@ -535,7 +532,7 @@ class Supervisor:
             self.router.start(env)
         self._session = open_session(self.spec.hub_bus())
         self._step_sub = self._session.declare_subscriber(
-            self._clock_key(), zenoh.handlers.RingChannel(1)
+            keys.world_clock(self.spec.run), zenoh.handlers.RingChannel(1)
         )
         self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
         self._watch = LivelinessWatch(self._session, self.spec.run)
@@ -571,28 +568,18 @@ class Supervisor:
         if 0 <= index < len(events) and events[index].step(self.spec.scenario.dt_s) == event.step:
             self.asked_events[index] = event.step
 
-    def _clock_key(self) -> str:
-        """Where this host follows simulated time: ``world/clock``, or on a host with robots
-        but no world its first robot's observations (which cross its link anyway, so following
-        them adds nothing to what a cut-off host's link has to carry)."""
-        if self.world is None and self.robots:
-            return keys.robot_obs(self.spec.run, min(self.robots))
-        return keys.world_clock(self.spec.run)
-
     def poll_sim_time(self) -> float | None:
-        """The newest simulated time seen on the clock key, or None if nothing new."""
+        """The newest simulated time told on ``world/clock``, or None if nothing new. Every
+        host follows it (the world tells its last step there too, so a host whose robots
+        outlive the world's finished event still sees the run end); it is a few dozen bytes
+        at most every 10 ms, and dropped rather than queued for a cut-off host."""
         if self._step_sub is None:
             return None
         sample = self._step_sub.try_recv()
         if sample is None:
             return None
         try:
-            payload = sample.payload.to_bytes()
-            frame: WorldClock | Observation = (
-                decode_world_clock(payload)
-                if str(sample.key_expr).endswith("/world/clock")
-                else decode_observation(payload)
-            )
+            frame = decode_world_clock(sample.payload.to_bytes())
         except MessageError:
             return None
         if frame.step != self.sim_step:

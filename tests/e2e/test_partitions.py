@@ -106,10 +106,15 @@ def test_a_host_cut_off_for_5_s_rejoins_and_holds_no_one_else(
     tmp_path: Path, run_id: str, mode: tuple[str, ...]
 ) -> None:
     """c's link down for 5 s of wall time mid-run: c's robots are lost and rejoin, b's
-    robots are never held, the troop still ends on the paper's arc."""
+    robots are never held, the troop still ends on the paper's arc.
+
+    In lockstep 5 s of wall time is more simulated time the faster the run goes (7.8 s at
+    1.4x real time): 60 s simulated keep the loss under the quarter of the run after which
+    the world's host exits 4 (real time: 5 s of 30)."""
     record = tmp_path / "cut.mcap"
+    duration = () if mode else ("--duration", "60")
     with Hosts(["a", "b", "c"], links=[("a", "b"), ("a", "c")]) as hosts:
-        started = start_hosts(hosts, tmp_path, run_id, record, *mode)
+        started = start_hosts(hosts, tmp_path, run_id, record, *mode, *duration)
         _wait_under_way(record, started)
         hosts.link_down("a", "c")
         cut_at = time.monotonic()

@@ -60,7 +60,10 @@ def _echo_into_a_closed_pipe(runs: Path, key: str) -> tuple[int, str, str]:
 
 def test_topic_tools_on_a_live_run(tmp_path: Path, run_id: str) -> None:
     runs = tmp_path / "runs"
-    spec = make_spec(load_scenario("fig7").with_duration(25.0), None, runs, run_id)
+    # Long enough that the tools below (hz alone takes 4 s) are done while it runs, however
+    # fast the lockstep goes: a report published after the world's last step may find the
+    # recorder already closing.
+    spec = make_spec(load_scenario("fig7").with_duration(60.0), None, runs, run_id)
     results: list[RunResult] = []
     runner = threading.Thread(target=lambda: results.append(run_swarm(spec)), daemon=True)
     runner.start()
