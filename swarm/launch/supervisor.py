@@ -487,7 +487,7 @@ class Supervisor:
         """Set from the world's ``finished`` event: True if it ran every step."""
         self.restarts: list[str] = []
         self._session: zenoh.Session | None = None
-        self._step_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
+        self._clock_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
         self._fault_pub: zenoh.Publisher | None = None
         self._watch: LivelinessWatch | None = None
         self._reports: list[FaultReport] = []
@@ -531,7 +531,7 @@ class Supervisor:
         if self.router is not None:
             self.router.start(env)
         self._session = open_session(self.spec.hub_bus())
-        self._step_sub = self._session.declare_subscriber(
+        self._clock_sub = self._session.declare_subscriber(
             keys.world_clock(self.spec.run), zenoh.handlers.RingChannel(1)
         )
         self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
@@ -573,9 +573,9 @@ class Supervisor:
         host follows it (the world tells its last step there too, so a host whose robots
         outlive the world's finished event still sees the run end); it is a few dozen bytes
         at most every 10 ms, and dropped rather than queued for a cut-off host."""
-        if self._step_sub is None:
+        if self._clock_sub is None:
             return None
-        sample = self._step_sub.try_recv()
+        sample = self._clock_sub.try_recv()
         if sample is None:
             return None
         try:

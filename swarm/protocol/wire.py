@@ -116,6 +116,11 @@ def _finite_float(raw: str) -> str:
     return f"type({raw}) is float and {raw} - {raw} == 0.0"
 
 
+def _at_least(raw: str, me: str, minimum: float | None) -> str:
+    """The rest of a condition: ``raw`` is at least the type's minimum, when it has one."""
+    return "" if minimum is None else f" and {raw} >= {me}.minimum"
+
+
 def _check_minimum(value: float, minimum: float | None) -> None:
     if minimum is not None and value < minimum:
         raise FieldError(f"{value!r} is below the minimum {minimum!r}")
@@ -129,8 +134,7 @@ class Integer:
     encode = staticmethod(as_is)
 
     def fast(self, raw: str, me: str) -> Fast:
-        above = "" if self.minimum is None else f" and {raw} >= {me}.minimum"
-        return Fast(f"type({raw}) is int{above}", raw)
+        return Fast(f"type({raw}) is int{_at_least(raw, me, self.minimum)}", raw)
 
     def decode(self, raw: Any, header: Header) -> int:
         if type(raw) is not int:  # msgpack gives exactly int (a bool is not one)
@@ -150,8 +154,7 @@ class Number:
     encode = staticmethod(as_is)
 
     def fast(self, raw: str, me: str) -> Fast:
-        above = "" if self.minimum is None else f" and {raw} >= {me}.minimum"
-        return Fast(f"{_finite_float(raw)}{above}", raw)
+        return Fast(f"{_finite_float(raw)}{_at_least(raw, me, self.minimum)}", raw)
 
     def decode(self, raw: Any, header: Header) -> float:
         if not _is_number(raw):
@@ -457,14 +460,11 @@ VERSION = Wire(
 
 
 class Slot(NamedTuple):
-    """A declared field of a dataclass, as the codec walks it (its type's methods bound once,
-    as every message on the bus goes through here)."""
+    """A declared field of a dataclass, as the codec compiles it."""
 
     attr: str
     key: str
     wire: Wire
-    encode: Callable[[Any], Any]
-    decode: Callable[[Any, Header], Any]
 
 
 _SLOTS: dict[type[Any], tuple[Slot, ...]] = {}
@@ -480,8 +480,6 @@ def slots_of(cls: type[Any]) -> tuple[Slot, ...]:
                 f.name,
                 f.metadata["wire"].into or f.metadata["wire"].key or f.name,
                 f.metadata["wire"],
-                f.metadata["wire"].type.encode,
-                f.metadata["wire"].type.decode,
             )
             for f in dataclasses.fields(cls)
             if "wire" in f.metadata
@@ -641,8 +639,8 @@ def _encoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str
     groups: dict[str, list[str]] = {}
     for index, slot in enumerate(slots_of(cls)):
         attr = f"value.{slot.attr}"
-        if slot.encode is not as_is:
-            namespace[f"encode_{index}"] = slot.encode
+        if slot.wire.type.encode is not as_is:
+            namespace[f"encode_{index}"] = slot.wire.type.encode
             attr = f"encode_{index}({attr})"
         groups.setdefault(slot.key, []).append(f"**{attr}" if slot.wire.into else attr)
     for key, parts in groups.items():
