@@ -22,7 +22,9 @@ from typing import Any
 
 from swarm.analysis.check import analyze
 from swarm.errors import LaunchError
-from swarm.launch.supervisor import RunResult, Supervisor, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import make_spec
+from swarm.launch.supervisor import Supervisor
 from swarm.logs.runlog import read_run
 from swarm.protocol.faults import FaultPlan, load_plan, plan_from_dict
 from swarm.protocol.scenario import Scenario, load_scenario

@@ -26,7 +26,8 @@ from swarm.bench.processes import cpu_s, start_child
 from swarm.bus.args import ECHO, ROUTER
 from swarm.bus.session import LivelinessWatch, open_session, publisher
 from swarm.errors import MessageError
-from swarm.launch.supervisor import Child, RunSpec, make_spec, stop_children
+from swarm.launch.children import Child, stop_children
+from swarm.launch.spec import RunSpec, make_spec
 from swarm.protocol import keys
 from swarm.protocol.messages import decode_command
 from swarm.protocol.scenario import load_scenario

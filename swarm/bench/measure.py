@@ -30,13 +30,10 @@ from swarm.bench.processes import cpu_hogs, cpu_s, start_child
 from swarm.bus.args import ECHO, RECORDER
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
 from swarm.errors import MessageError
-from swarm.launch.supervisor import (
-    Supervisor,
-    free_tcp_port,
-    make_spec,
-    run_swarm,
-    stop_children,
-)
+from swarm.launch.children import stop_children
+from swarm.launch.run import run_swarm
+from swarm.launch.spec import free_tcp_port, make_spec
+from swarm.launch.supervisor import Supervisor
 from swarm.logs.mcapfile import McapRecords
 from swarm.logs.names import is_view_topic
 from swarm.logs.runlog import read_run

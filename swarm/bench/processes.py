@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from swarm.launch.supervisor import Child, child_env
+from swarm.launch.children import Child, child_env
 
 _TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 

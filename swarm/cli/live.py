@@ -42,7 +42,7 @@ def list_runs(
 ) -> None:
     """Running swarms on the bus and their parts, from their liveliness tokens (the bus:
     --connect, else that of --run or of the latest run started here)."""
-    from swarm.launch.supervisor import format_robot_range
+    from swarm.launch.spec import format_robot_range
     from swarm.protocol import keys
 
     endpoints, _, tls = find_bus(connect, run, runs_dir, tls)

@@ -95,7 +95,7 @@ def _play(
     from swarm.bus.session import BusConfig
     from swarm.launch.play import play_recording
     from swarm.launch.rundir import remove_run_bus, write_run_bus
-    from swarm.launch.supervisor import free_tcp_port
+    from swarm.launch.spec import free_tcp_port
 
     if rate < 0:
         raise fail(f"--rate {rate:g}: expected 0 (as fast as possible) or more")

@@ -12,7 +12,9 @@ import typer
 from swarm.cli.common import Command, Foxglove, FoxglovePort, fail, stderr, stdout
 
 if TYPE_CHECKING:
-    from swarm.launch.supervisor import Placement, RunResult, RunSpec, Supervisor
+    from swarm.launch.run import RunResult
+    from swarm.launch.spec import Placement, RunSpec
+    from swarm.launch.supervisor import Supervisor
     from swarm.protocol.faults import FaultPlan
     from swarm.protocol.scenario import Scenario
 
@@ -195,14 +197,8 @@ def up(
     Split over hosts, each host runs its share (--robots, --world, --recorder, --router, or
     its entry in --inventory) and every process dials the router (--connect)."""
     from swarm.errors import LaunchError, SwarmError
-    from swarm.launch.supervisor import (
-        OwnSecrets,
-        Parts,
-        Placement,
-        describe_security,
-        make_spec,
-        run_swarm,
-    )
+    from swarm.launch.run import run_swarm
+    from swarm.launch.spec import OwnSecrets, Parts, Placement, describe_security, make_spec
 
     try:
         check_record_path(record, force)
@@ -354,7 +350,7 @@ def _chosen_scenario(
 
 
 def _robot_range(robots: str | None, n: int) -> tuple[int, ...]:
-    from swarm.launch.supervisor import parse_robot_range
+    from swarm.launch.spec import parse_robot_range
 
     return parse_robot_range(robots, n) if robots else ()
 
@@ -460,7 +456,7 @@ def fault_flags_plan(
 
 def check_foxglove_port(port: int) -> None:
     from swarm.errors import LaunchError
-    from swarm.launch.supervisor import port_is_free
+    from swarm.launch.spec import port_is_free
 
     if port and not port_is_free(port):
         raise LaunchError(

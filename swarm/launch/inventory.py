@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarm.errors import InventoryError, LaunchError, SwarmError
-from swarm.launch.supervisor import Parts, Placement, parse_robot_range
+from swarm.launch.spec import Parts, Placement, parse_robot_range
 from swarm.protocol.fields import Fields, read_toml
 from swarm.protocol.scenario import load_scenario
 

@@ -28,7 +28,7 @@ from swarm.bus.process import PARENT_PID_ENV
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
 from swarm.bus.topics import CLOSE_LINGER_S, wait_for_subscriber
 from swarm.errors import LaunchError, MessageError
-from swarm.launch.supervisor import free_tcp_port
+from swarm.launch.spec import free_tcp_port
 from swarm.logs.play import (
     CommandDiff,
     Recorded,

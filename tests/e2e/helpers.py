@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from swarm.bus.session import BusConfig, BusError, open_session
 from swarm.cli import app
-from swarm.launch.supervisor import RunSpec
+from swarm.launch.spec import RunSpec
 
 RUNNER = CliRunner()
 

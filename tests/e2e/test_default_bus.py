@@ -17,7 +17,8 @@ import zenoh
 
 from swarm.bus.session import BusConfig, BusError, LivelinessWatch, open_session
 from swarm.launch.deploy import write_run_secrets
-from swarm.launch.supervisor import RunResult, RunSpec, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import RunSpec, make_spec
 from swarm.logs.names import is_view_topic
 from swarm.logs.runlog import RunLog, read_run
 from swarm.protocol import keys

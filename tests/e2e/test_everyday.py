@@ -11,7 +11,8 @@ import pytest
 
 from swarm.bus.session import LivelinessWatch
 from swarm.cli import app
-from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import make_spec
 from swarm.protocol.scenario import load_scenario
 from tests.e2e.helpers import RUNNER, join_run, tool_args
 
@@ -61,7 +62,7 @@ def test_ls_without_a_bus_is_one_clear_line() -> None:
 
 
 def test_view_attaches_to_a_running_swarm_and_ends_with_it(tmp_path: Path, run_id: str) -> None:
-    from swarm.launch.supervisor import free_tcp_port
+    from swarm.launch.spec import free_tcp_port
     from tests.e2e.test_foxglove_live import _receive_scenes
 
     # long enough that the "nosuch" view (which waits 3 s for an answer) leaves time to watch

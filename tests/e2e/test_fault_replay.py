@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from swarm.bus.session import BusConfig, open_session
-from swarm.launch.supervisor import RunResult, free_tcp_port, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import free_tcp_port, make_spec
 from swarm.logs.runlog import RunLog, read_run
 from swarm.protocol import keys
 from swarm.protocol.faults import load_plan

@@ -22,7 +22,8 @@ import zenoh
 from mcap.reader import make_reader
 
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session
-from swarm.launch.supervisor import RunResult, RunSpec, free_tcp_port, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import RunSpec, free_tcp_port, make_spec
 from swarm.logs.runlog import RunLog, read_run
 from swarm.protocol import keys
 from swarm.protocol.digest import PayloadDigest, decode_digest

@@ -15,7 +15,7 @@ from typing import Any
 
 import websockets
 
-from swarm.launch.supervisor import free_tcp_port
+from swarm.launch.spec import free_tcp_port
 from swarm.logs.runlog import read_run
 from tests.e2e.helpers import swarm_up
 from tests.foxglove_decode import decoder

@@ -17,7 +17,8 @@ from typing import Any
 import zenoh
 
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session
-from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import make_spec
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import (

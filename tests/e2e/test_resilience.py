@@ -12,7 +12,8 @@ from pathlib import Path
 import msgpack
 
 from swarm.bus.session import LivelinessWatch
-from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import make_spec
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.scenario import load_scenario

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from swarm.launch.supervisor import free_tcp_port
+from swarm.launch.spec import free_tcp_port
 from swarm.logs.runlog import read_run
 from tests.e2e.helpers import swarm_up_process
 

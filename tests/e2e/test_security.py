@@ -22,7 +22,7 @@ import pytest
 
 from swarm.bus.session import BusConfig, BusError, open_session, publisher
 from swarm.launch.deploy import write_usrpwd_profile
-from swarm.launch.supervisor import free_tcp_port
+from swarm.launch.spec import free_tcp_port
 from swarm.logs.runlog import read_run
 from swarm.protocol import keys
 from swarm.protocol.messages import Command
@@ -224,7 +224,8 @@ def test_mutual_tls_admits_only_certificates_of_the_ca_and_keeps_acl(
 def test_a_profile_on_one_host_is_checked_by_a_local_router(run_id: str, tmp_path: Path) -> None:
     """``swarm up --credentials FILE`` on one host: a router of the run's own checks every
     password, and robot 1's cannot move robot 2."""
-    from swarm.launch.supervisor import OwnSecrets, RunResult, make_spec, run_swarm
+    from swarm.launch.run import RunResult, run_swarm
+    from swarm.launch.spec import OwnSecrets, make_spec
     from swarm.protocol.scenario import load_scenario
     from tests.e2e.helpers import join_when_up
 

@@ -13,8 +13,9 @@ from mcap.reader import make_reader
 
 from swarm.bus.session import LivelinessWatch
 from swarm.cli import app
+from swarm.launch.run import RunResult, run_swarm
 from swarm.launch.rundir import find_run
-from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.launch.spec import make_spec
 from swarm.protocol.messages import decode_fault_report
 from swarm.protocol.scenario import load_scenario
 from tests.e2e.helpers import RUNNER, join_run

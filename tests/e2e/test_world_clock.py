@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 
 from swarm.bus.session import LivelinessWatch
-from swarm.launch.supervisor import RunResult, make_spec, run_swarm
+from swarm.launch.run import RunResult, run_swarm
+from swarm.launch.spec import make_spec
 from swarm.logs.info import run_info
 from swarm.protocol import keys
 from swarm.protocol.messages import CLOCK_PERIOD_S, WorldClock, decode_world_clock

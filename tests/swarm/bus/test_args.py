@@ -8,7 +8,8 @@ import pytest
 
 from swarm.bus.args import ECHO, RECORDER, ROBOT, ROUTER, WORLD, ProcessArgs
 from swarm.bus.session import BusConfig, bus_config_from_args
-from swarm.launch.supervisor import Supervisor, make_spec
+from swarm.launch.spec import make_spec
+from swarm.launch.supervisor import Supervisor
 from swarm.protocol.scenario import load_scenario
 
 

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session
-from swarm.launch.supervisor import free_tcp_port
+from swarm.launch.spec import free_tcp_port
 from swarm.protocol import keys
 
 

@@ -10,7 +10,7 @@ import sys
 import textwrap
 import time
 
-from swarm.launch.supervisor import free_tcp_port
+from swarm.launch.spec import free_tcp_port
 
 
 def test_child_stops_when_its_supervisor_is_killed() -> None:

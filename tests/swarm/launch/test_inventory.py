@@ -6,7 +6,7 @@ import pytest
 
 from swarm.errors import InventoryError, LaunchError
 from swarm.launch.inventory import load_inventory
-from swarm.launch.supervisor import format_robot_range, parse_robot_range
+from swarm.launch.spec import format_robot_range, parse_robot_range
 
 EXAMPLE = Path(__file__).parents[3] / "deploy" / "inventory.example.toml"
 

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from swarm.errors import LaunchError
-from swarm.launch.supervisor import ROUTER_FROM_N, Parts, Placement, make_spec
+from swarm.launch.spec import ROUTER_FROM_N, Parts, Placement, make_spec
 from swarm.protocol.scenario import load_scenario
 
 FIG7 = load_scenario("fig7")
@@ -54,7 +54,7 @@ def test_a_port_left_in_time_wait_by_a_closed_connection_is_free() -> None:
     minute; the next server (SO_REUSEADDR, as every server sets) can listen there at once."""
     import socket
 
-    from swarm.launch.supervisor import port_is_free
+    from swarm.launch.spec import port_is_free
 
     server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -92,7 +92,7 @@ def test_find_run_reads_the_bus_a_run_wrote_and_says_when_none_is_up(tmp_path: P
 
 
 def test_the_terminal_is_told_who_can_join(tmp_path: Path) -> None:
-    from swarm.launch.supervisor import OwnSecrets, describe_security
+    from swarm.launch.spec import OwnSecrets, describe_security
 
     secured = make_spec(FIG7, None, tmp_path, "r1")
     assert describe_security(secured).startswith("security: mutual TLS")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from swarm.launch.supervisor import wait_exit
+from swarm.launch.children import wait_exit
 
 
 def test_wait_exit_reaps_a_child_that_exits_and_reports_one_that_does_not() -> None:
