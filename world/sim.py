@@ -4,10 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.protocol.messages import Observation, RobotPose, Vec2, WorldState, wall_ns
+from swarm.protocol.messages import (
+    Observation,
+    RobotPose,
+    Vec2,
+    WorldState,
+    decode_observation,
+    wall_ns,
+)
 from swarm.protocol.scenario import Scenario
+from swarm.protocol.wire import encode_rows
 from world.kinematics import FloatArray, rkg_step
 from world.sensing import sense
+
+
+def _points(rows: FloatArray) -> list[Vec2]:
+    """``rows`` (k x 2) as k (x, y) tuples, in one pass."""
+    return list(zip(rows[:, 0].tolist(), rows[:, 1].tolist(), strict=True))
 
 
 class WorldSim:
@@ -34,8 +47,9 @@ class WorldSim:
         tg = self.scenario.target
         return np.array([tg.x + tg.vx_mps * self.t_s, tg.y + tg.vy_mps * self.t_s])
 
-    def observations(self) -> list[Observation]:
-        """Every robot's observation now (index = robot id - 1); one a step, so seq = step + 1."""
+    def encoded_observations(self) -> list[bytes]:
+        """Every robot's observation now, encoded (index = robot id - 1); one a step, so
+        seq = step + 1."""
         senses = sense(
             self.state[:, :2],
             self.state[:, 2],
@@ -43,41 +57,31 @@ class WorldSim:
             self.obstacles,
             self.scenario.body.sensing_range_m,
         )
-        # Every array made Python lists at once: numpy indexing robot by robot cost more than
-        # the sensing itself.
-        n = self.n
-        seen = senses.robots
-        index = np.arange(n)
-        before = seen[index[1:], index[:-1]].tolist()  # robot i sees robot i - 1
-        after = seen[index[:-1], index[1:]].tolist()  # robot i sees robot i + 1
-        rows, cols = np.nonzero(senses.others_mask)  # row-major: by robot, then by id
-        others: list[list[Vec2]] = [[] for _ in range(n)]
-        for i, (x, y) in zip(rows.tolist(), seen[rows, cols].tolist(), strict=True):
-            others[i].append((x, y))
-        obstacles = senses.obstacles.tolist()
-        targets = senses.target.tolist()
-        visible = senses.target_visible.tolist()
-        encoders = self.state[:, 3:5].tolist()
-        stamp = wall_ns()
-        out = []
-        for i in range(n):
-            neighbors = [(before[i - 1][0], before[i - 1][1])] if i > 0 else []
-            if i < n - 1:
-                neighbors.append((after[i][0], after[i][1]))
-            out.append(
-                Observation(
-                    seq=self.step + 1,
-                    step=self.step,
-                    t_s=self.t_s,
-                    encoders_rad=(encoders[i][0], encoders[i][1]),
-                    neighbors=neighbors,
-                    others=others[i],
-                    obstacles=[(p[0], p[1]) for p in obstacles[i]],
-                    target=(targets[i][0], targets[i][1]) if visible[i] else None,
-                    wall_ns=stamp,
-                )
-            )
-        return out
+        # Every array made Python tuples at once and every message encoded from columns:
+        # numpy indexing or a dataclass robot by robot cost more than the sensing itself.
+        n, m = self.n, self.obstacles.shape[0]
+        before = _points(senses.to_previous)  # robot i + 1 sees robot i
+        after = _points(senses.to_next)  # robot i sees robot i + 1
+        others = _points(senses.others)
+        bounds = np.searchsorted(senses.other_rows, np.arange(n + 1)).tolist()
+        obstacles = _points(senses.obstacles.reshape(-1, 2))
+        targets = _points(senses.target)
+        columns = (
+            _points(self.state[:, 3:5]),
+            [before[i - 1 : i] + after[i : i + 1] for i in range(n)],
+            [others[bounds[i] : bounds[i + 1]] for i in range(n)],
+            [obstacles[i * m : (i + 1) * m] for i in range(n)],
+            [
+                t if seen else None
+                for t, seen in zip(targets, senses.target_visible.tolist(), strict=True)
+            ],
+        )
+        header = (self.step + 1, self.step, self.t_s, wall_ns())
+        return encode_rows(Observation, header, columns)
+
+    def observations(self) -> list[Observation]:
+        """:meth:`encoded_observations` decoded, as a robot reads them."""
+        return [decode_observation(payload) for payload in self.encoded_observations()]
 
     def set_wheels(self, robot_id: int, phi1_dot: float, phi2_dot: float) -> None:
         self.wheels[robot_id - 1] = (phi1_dot, phi2_dot)

@@ -174,6 +174,7 @@ class WorldRules:
         self.obs_faults = {i: LinkFaults(plan, i, "obs", seed, scenario.dt_s) for i in robots}
         self.cmd_faults = {i: LinkFaults(plan, i, "cmd", seed, scenario.dt_s) for i in robots}
         self.obs_line: DelayLine[tuple[int, int, bytes]] = DelayLine()
+        self._obs_faultless = all(faults.idle for faults in self.obs_faults.values())
         self.cmd_line: DelayLine[Received] = DelayLine()
         self.last_sent_step = dict.fromkeys(robots, -1)
         self.last_applied_seq = dict.fromkeys(robots, 0)
@@ -379,24 +380,29 @@ class WorldRules:
 
     def send_observations(self, now: float) -> Sends:
         """Pass this step's observations through the fault plan; return those due now."""
-        t_s = self.sim.t_s
+        t_s, step = self.sim.t_s, self.sim.step
         probe_steps = max(1, round(SILENT_PROBE_S / self.sim.scenario.dt_s))
-        probing = self.sim.step % probe_steps == 0
-        for robot_id, obs in enumerate(self.sim.observations(), start=1):
-            if robot_id not in self.live or (robot_id in self.silent and not probing):
-                continue
-            decision = self.obs_faults[robot_id].decide(t_s)
-            if decision.reasons:
-                self._note(f"robot/{robot_id}/obs", decision)
-            payload = obs.encode()
-            for delay_s in decision.delays_s:
-                self.obs_line.push(self._due(now, delay_s), (robot_id, obs.step, payload))
-        due = [item for item in self.obs_line.pop_due(now) if item[0] in self.live]
+        probing = step % probe_steps == 0
+        fresh = [
+            (robot_id, step, payload)
+            for robot_id, payload in enumerate(self.sim.encoded_observations(), start=1)
+            if robot_id in self.live and (probing or robot_id not in self.silent)
+        ]
+        if self._obs_faultless:  # nothing is ever held back: the delay line stays empty
+            due = fresh
+        else:
+            for robot_id, _, payload in fresh:
+                decision = self.obs_faults[robot_id].decide(t_s)
+                if decision.reasons:
+                    self._note(f"robot/{robot_id}/obs", decision)
+                for delay_s in decision.delays_s:
+                    self.obs_line.push(self._due(now, delay_s), (robot_id, step, payload))
+            due = [item for item in self.obs_line.pop_due(now) if item[0] in self.live]
         answers: dict[int, set[int]] = {}
-        for robot_id, step, _ in due:
-            if step > self.last_sent_step[robot_id]:  # the robot discards anything older
-                self.last_sent_step[robot_id] = step
-                answers.setdefault(robot_id, set()).add(step)
+        for robot_id, sent_step, _ in due:
+            if sent_step > self.last_sent_step[robot_id]:  # the robot discards anything older
+                self.last_sent_step[robot_id] = sent_step
+                answers.setdefault(robot_id, set()).add(sent_step)
         sends = [(robot_id, payload) for robot_id, _, payload in due]
         self._sent.extend(sends)
         return Sends(sends, answers, frozenset(self.silent & set(answers)))

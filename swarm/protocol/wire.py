@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, ClassVar, NamedTuple, Protocol, Self, TypeVar
@@ -392,8 +392,11 @@ class Record:
     def doc(self) -> str:
         return str(self.cls.__name__)
 
-    def encode(self, value: Any) -> dict[str, Any]:
-        return encode_fields(value)
+    @functools.cached_property
+    def encode(self) -> Callable[[Any], dict[str, Any]]:
+        """The compiled encoder of ``cls`` itself (one per pose of a 1,000-robot state: the
+        lookup by the value's type cost a third of it)."""
+        return _encoder(self.cls, top=False)
 
     @functools.cached_property
     def fields(self) -> Callable[[dict[str, Any], Header], Any]:
@@ -633,20 +636,39 @@ def _message_decoder(cls: type[Any]) -> Callable[[dict[str, Any]], Any]:
     return _decoder(cls, top=True)
 
 
-def _encoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str:
+def _passes_through(wire_type: WireType) -> bool:
+    """Its value goes to msgpack as it is: a plain value, or a list or nullable of plain
+    values (msgpack writes a tuple as the array a list would be, None as nil), so the codec
+    skips the call and the copy."""
+    if isinstance(wire_type, ListOf | Nullable):
+        inner = wire_type.item if isinstance(wire_type, ListOf) else wire_type.inner
+        return _passes_through(inner)
+    return wire_type.encode is as_is
+
+
+def _map_source(
+    cls: type[Any], top: bool, namespace: dict[str, Any], read: Callable[[str], str]
+) -> str:
+    """The expression of ``cls``'s map on the wire, each attribute's value read by
+    ``read(attr)``: the one place the order and the keys of a map are written."""
     items = [f"{VERSION.key!r}: {FORMAT_VERSION}"] if top else []
-    items += [f"{name!r}: value.{name}" for name in HEADER] if top else []
+    items += [f"{name!r}: {read(name)}" for name in HEADER] if top else []
     groups: dict[str, list[str]] = {}
     for index, slot in enumerate(slots_of(cls)):
-        attr = f"value.{slot.attr}"
-        if slot.wire.type.encode is not as_is:
+        attr = read(slot.attr)
+        if not _passes_through(slot.wire.type):
             namespace[f"encode_{index}"] = slot.wire.type.encode
             attr = f"encode_{index}({attr})"
         groups.setdefault(slot.key, []).append(f"**{attr}" if slot.wire.into else attr)
     for key, parts in groups.items():
         merged = parts[0] if len(parts) == 1 and not parts[0].startswith("**") else None
         items.append(f"{key!r}: {merged or '{' + ', '.join(parts) + '}'}")
-    return "def encode(value):\n    return {" + ", ".join(items) + "}\n"
+    return "{" + ", ".join(items) + "}"
+
+
+def _encoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str:
+    expr = _map_source(cls, top, namespace, lambda attr: f"value.{attr}")
+    return f"def encode(value):\n    return {expr}\n"
 
 
 def _encoder(cls: type[Any], top: bool) -> Callable[[Any], dict[str, Any]]:
@@ -658,9 +680,31 @@ def _encoder(cls: type[Any], top: bool) -> Callable[[Any], dict[str, Any]]:
     return found
 
 
-def encode_fields(value: Any) -> dict[str, Any]:
-    """The declared fields of ``value`` as the map that goes on the wire."""
-    return _encoder(type(value), top=False)(value)
+_ROWS_ENCODERS: dict[type[Any], Callable[..., list[bytes]]] = {}
+
+
+def _rows_encoder(cls: type[Any]) -> Callable[..., list[bytes]]:
+    found = _ROWS_ENCODERS.get(cls)
+    if found is None:
+        namespace: dict[str, Any] = {"pack": msgpack.Packer(use_bin_type=True).pack}
+        expr = _map_source(cls, True, namespace, lambda a: a if a in HEADER else f"c_{a}")
+        row = "".join(f"c_{slot.attr}, " for slot in slots_of(cls))
+        source = (
+            f"def encode_rows({', '.join(HEADER)}, columns):\n"
+            f"    return [pack({expr}) for {row} in zip(*columns, strict=True)]\n"
+        )
+        found = _ROWS_ENCODERS[cls] = _compiled(source, namespace, "encode_rows")
+    return found
+
+
+def encode_rows(
+    cls: type[Message], header: Sequence[Any], columns: Sequence[Sequence[Any]]
+) -> list[bytes]:
+    """The payloads of messages of ``cls`` that share one ``header`` (seq, step, t_s,
+    wall_ns): message i's declared fields are ``columns[k][i]``, k in declaration order. The
+    bytes are those of building each message and encoding it, without building it (the world
+    sends one observation per robot per step)."""
+    return _rows_encoder(cls)(*header, columns)
 
 
 def _message_map(value: Any) -> dict[str, Any]:
@@ -687,6 +731,7 @@ def prepare(*classes: type[Message]) -> None:
     for cls in classes:
         _message_decoder(cls)
         _encoder(cls, top=True)
+        _rows_encoder(cls)
         for slot in slots_of(cls):
             for record in _records_in(slot.wire.type):
                 record_decoder(record)

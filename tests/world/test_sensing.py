@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+import world.sensing
 from world.sensing import sense
 
 POS = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 0.5], [0.5, 0.0], [3.5, 0.5]])
@@ -25,16 +26,26 @@ def senses():
     return sense(POS, HEAD, TARGET, OBST, 1.0)
 
 
+def _seen(s, i: int, j: int) -> list[float]:
+    """R_(j+1) seen from R_(i+1) (0-based rows), wherever the senses keep it."""
+    if j == i - 1:
+        return s.to_previous[j].tolist()
+    if j == i + 1:
+        return s.to_next[i].tolist()
+    (p,) = np.flatnonzero((s.other_rows == i) & (s.other_ids == j))
+    return s.others[p].tolist()
+
+
 def test_frame_rotation(senses):
     # R1 heads pi/2: R4 at static +x (0.5, 0) is local (0, -0.5) (to its right)
-    assert senses.robots[0, 3] == pytest.approx([0.0, -0.5], abs=1e-12)
+    assert _seen(senses, 0, 3) == pytest.approx([0.0, -0.5], abs=1e-12)
     # R2 at static (3, 0) from R1: local (0, -3)
-    assert senses.robots[0, 1] == pytest.approx([0.0, -3.0], abs=1e-12)
+    assert _seen(senses, 0, 1) == pytest.approx([0.0, -3.0], abs=1e-12)
     # R2 heads pi: R1 at static (-3, 0) is local (3, 0) (ahead); R3 at (0, 0.5) is (0, -0.5)
-    assert senses.robots[1, 0] == pytest.approx([3.0, 0.0], abs=1e-12)
-    assert senses.robots[1, 2] == pytest.approx([0.0, -0.5], abs=1e-12)
+    assert _seen(senses, 1, 0) == pytest.approx([3.0, 0.0], abs=1e-12)
+    assert _seen(senses, 1, 2) == pytest.approx([0.0, -0.5], abs=1e-12)
     # R3 heads 0: static = local; R5 at (0.5, 0)
-    assert senses.robots[2, 4] == pytest.approx([0.5, 0.0], abs=1e-12)
+    assert _seen(senses, 2, 4) == pytest.approx([0.5, 0.0], abs=1e-12)
     # TARGET: R1 sees static (0, -3) as (-3, 0) (behind); R2 sees (-3, -3) as (3, 3)
     assert senses.target[0] == pytest.approx([-3.0, 0.0], abs=1e-12)
     assert senses.target[1] == pytest.approx([3.0, 3.0], abs=1e-12)
@@ -43,11 +54,72 @@ def test_frame_rotation(senses):
 def test_others_within_range_never_chain_or_self(senses):
     # distances: R1-R4 0.5, R2-R5 0.707, R3-R5 0.5 (not chain);
     # R2-R3 0.5 and R1-R2 3 are chain pairs; everything else > 1 m
-    expected = np.zeros((5, 5), dtype=bool)
-    for i, j in [(0, 3), (1, 4), (2, 4)]:
-        expected[i, j] = expected[j, i] = True
-    assert senses.others_mask.tolist() == expected.tolist()
-    assert not senses.others_mask.diagonal().any()
+    pairs = list(zip(senses.other_rows.tolist(), senses.other_ids.tolist(), strict=True))
+    assert pairs == [(0, 3), (1, 4), (2, 4), (3, 0), (4, 1), (4, 2)]
+
+
+def _all_pairs_reference(positions, headings, range_m):
+    """The all-pairs computation the grid replaced: (rows, ids, local offsets)."""
+    n = len(positions)
+    rel = positions[None, :, :] - positions[:, None, :]
+    dist = np.hypot(rel[..., 0], rel[..., 1])
+    index = np.arange(n)
+    mask = (dist <= range_m) & (np.abs(index[:, None] - index[None, :]) > 1)
+    rows, ids = np.nonzero(mask)
+    c, s = np.cos(headings)[rows], np.sin(headings)[rows]
+    x, y = rel[rows, ids, 0], rel[rows, ids, 1]
+    return rows, ids, np.stack((c * x + s * y, -s * x + c * y), axis=-1)
+
+
+def _crowd(n, side_m, seed):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-side_m / 2, side_m / 2, (n, 2)), rng.uniform(-math.pi, math.pi, n)
+
+
+@pytest.mark.parametrize(
+    "positions, headings",
+    [
+        _crowd(400, 6.0, 1),  # about twenty others each, across negative and positive cells
+        _crowd(200, 60.0, 2),  # sparse: most robots see nobody
+        # pairs exactly 1 m apart on a cell boundary, and a hair inside and outside it
+        (
+            np.array(
+                [
+                    [0.0, 0.0],
+                    [9.0, 9.0],
+                    [1.0, 0.0],
+                    [8.0, 8.0],
+                    [-1.0, 0.0],
+                    [0.0, 1.0 - 1e-15],
+                    [2.0, 0.0],
+                    [0.0, -1.0000000000000002],
+                ]
+            ),
+            np.zeros(8),
+        ),
+        # a robot gone far: the grid would need ~1e40 cells, so the troop is taken all-pairs
+        (np.array([[0.0, 0.0], [5.0, 5.0], [0.5, 0.0], [1e20, -1e20], [0.2, 0.9]]), np.ones(5)),
+    ],
+)
+@pytest.mark.parametrize("way", ["grid", "all pairs"])
+def test_the_grid_finds_exactly_the_all_pairs_others_bit_for_bit(
+    positions, headings, way, monkeypatch
+):
+    monkeypatch.setattr(world.sensing, "ALL_PAIRS_UP_TO", 0 if way == "grid" else len(positions))
+    senses = sense(positions, headings, TARGET, OBST, 1.0)
+    rows, ids, local = _all_pairs_reference(positions, headings, 1.0)
+    assert senses.other_rows.tolist() == rows.tolist()
+    assert senses.other_ids.tolist() == ids.tolist()
+    assert senses.others.tobytes() == local.tobytes()
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # its own arithmetic meets inf and nan
+def test_a_robot_at_a_non_finite_position_sees_and_is_seen_by_no_one(monkeypatch):
+    monkeypatch.setattr(world.sensing, "ALL_PAIRS_UP_TO", 0)
+    positions = np.array([[0.0, 0.0], [3.0, 0.0], [np.inf, 0.0], [0.3, 0.0], [np.nan, 1.0]])
+    senses = sense(positions, np.zeros(5), TARGET, OBST, 1.0)
+    pairs = list(zip(senses.other_rows.tolist(), senses.other_ids.tolist(), strict=True))
+    assert pairs == [(0, 3), (3, 0)]
 
 
 def test_obstacle_nearest_surface_point(senses):

@@ -7,9 +7,12 @@ docs/PROTOCOL.md, not a new hex string here.
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from swarm.protocol.messages import (
+    Observation,
     decode_command,
     decode_fault_report,
     decode_observation,
@@ -17,6 +20,7 @@ from swarm.protocol.messages import (
     decode_world_state,
     decode_world_step,
 )
+from swarm.protocol.wire import encode_rows, slots_of
 from tests.swarm.protocol.samples import (
     CMD,
     CMD_INTS,
@@ -139,3 +143,21 @@ def test_encodes_to_the_golden_bytes(name: str) -> None:
 def test_decodes_the_golden_bytes(name: str) -> None:
     message, decode = MESSAGES[name]
     assert decode(bytes.fromhex(GOLDEN_HEX[name])) == message
+
+
+def test_observations_encoded_from_columns_are_the_bytes_of_each_one_encoded() -> None:
+    """The world encodes a step's observations from columns (``encode_rows``); each payload
+    is the one its dataclass would give, tuples or lists, a target or none."""
+    header = (OBS.seq, OBS.step, OBS.t_s, OBS.wall_ns)
+    rows = [
+        OBS,
+        dataclasses.replace(
+            OBS_NO_TARGET, seq=OBS.seq, step=OBS.step, t_s=OBS.t_s, wall_ns=OBS.wall_ns
+        ),
+        dataclasses.replace(OBS, others=[], neighbors=[(0.5, -0.25)], target=(-1.0, 2.0)),
+    ]
+    names = [slot.attr for slot in slots_of(Observation)]
+    columns = [[getattr(row, name) for row in rows] for name in names]
+    assert encode_rows(Observation, header, columns) == [row.encode() for row in rows]
+    as_lists = [[list(v) if isinstance(v, tuple) else v for v in column] for column in columns]
+    assert encode_rows(Observation, header, as_lists) == [row.encode() for row in rows]
