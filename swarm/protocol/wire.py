@@ -731,7 +731,8 @@ def prepare(*classes: type[Message]) -> None:
     for cls in classes:
         _message_decoder(cls)
         _encoder(cls, top=True)
-        _rows_encoder(cls)
+        if slots_of(cls):  # a header alone has no columns
+            _rows_encoder(cls)
         for slot in slots_of(cls):
             for record in _records_in(slot.wire.type):
                 record_decoder(record)
