@@ -13,6 +13,7 @@ import pytest
 
 from swarm.protocol.messages import (
     Observation,
+    WorldClock,
     decode_command,
     decode_fault_report,
     decode_observation,
@@ -20,7 +21,7 @@ from swarm.protocol.messages import (
     decode_world_state,
     decode_world_step,
 )
-from swarm.protocol.wire import encode_rows, slots_of
+from swarm.protocol.wire import encode_rows, prepare, slots_of
 from tests.swarm.protocol.samples import (
     CMD,
     CMD_INTS,
@@ -161,3 +162,8 @@ def test_observations_encoded_from_columns_are_the_bytes_of_each_one_encoded() -
     assert encode_rows(Observation, header, columns) == [row.encode() for row in rows]
     as_lists = [[list(v) if isinstance(v, tuple) else v for v in column] for column in columns]
     assert encode_rows(Observation, header, as_lists) == [row.encode() for row in rows]
+
+
+def test_every_message_s_codecs_compile_before_the_run() -> None:
+    """``prepare`` compiles what each message has: a header-only clock has no columns."""
+    prepare(*{type(message) for message, _ in MESSAGES.values()}, WorldClock)
