@@ -113,8 +113,9 @@ def info(
     ] = False,
 ) -> None:
     """What an MCAP holds, like ros2 bag info: duration, start and end, each topic with its
-    message count, rate and encoding. Read from the file's summary (instant); a file cut short
-    (its recorder killed) is read to its cut."""
+    message count, rate and encoding. Read from the file's summary once every chunk checks
+    (decompressed and its CRC checked, not decoded); a file cut short (its recorder killed) is
+    read to its cut, and one with damaged chunks is counted without them, as analyze does."""
     from swarm.errors import SwarmError
     from swarm.logs.info import run_info
 
@@ -139,9 +140,17 @@ def _stamp(ns: int | None) -> str:
     return f"{wall}.{ns % 10**9 // 10**6:03d} UTC ({seconds:.9f})"
 
 
+def _state(about: dict[str, Any]) -> str:
+    if about["complete"]:
+        return "complete"
+    skipped = len(about["skipped_chunks"])
+    states = [f"{skipped} damaged chunk{'s' * (skipped != 1)} skipped"] if skipped else []
+    return "; ".join([*states, f"cut short ({about['cut']})"] if about["truncated"] else states)
+
+
 def _print_info(about: dict[str, Any]) -> None:
     duration_s = about["duration_s"]
-    state = "complete" if about["complete"] else f"cut short ({about['cut']})"
+    state = _state(about)
     run = f"{about['run'] or '-'} (scenario {about['scenario'] or '-'}"
     lines = [
         ("File", f"{about['path']} ({about['bytes'] / 2**20:.1f} MiB, {state})"),
@@ -165,3 +174,5 @@ def _print_info(about: dict[str, Any]) -> None:
             + (f" ({channel['schema']})" if channel["schema"] else "")
             + "\n"
         )
+    for line in about["skipped_chunks"]:
+        sys.stdout.write(line + "\n")

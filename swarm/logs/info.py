@@ -2,10 +2,13 @@
 its message count.
 
 A complete file is described from its summary section (statistics, channels, schemas and the
-metadata its index points at), without reading a chunk: instant whatever the file's size. A
-file without a usable summary (a writer killed mid-run, or one that wrote no statistics) takes
-one streaming pass over the records instead, so it is described up to its cut, with the counts
-of what is really in the file and the damaged chunks it skipped.
+metadata its index points at) once the summary matches its CRC and every chunk checks: one
+pass that decompresses each chunk and checks its CRC without decoding a record
+(:meth:`McapRecords.check`), finding what ``swarm analyze`` would find. A summary counts
+what was written, not what can be read, so a file whose check finds a damaged chunk or a cut,
+or one without a usable summary (a writer killed mid-run, or one that wrote no statistics),
+takes one streaming pass over the records instead: it is described up to its cut, with the
+counts of what is really readable and the damaged chunks it skipped, and is not ``complete``.
 """
 
 from __future__ import annotations
@@ -17,7 +20,13 @@ from typing import Any
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
-from swarm.logs.mcapfile import TRUNCATION_ERRORS, McapRecords, check_mcap, run_parts
+from swarm.logs.mcapfile import (
+    TRUNCATION_ERRORS,
+    McapRecords,
+    check_mcap,
+    run_parts,
+    summary_intact,
+)
 
 _UNREADABLE_SUMMARY: tuple[type[BaseException], ...] = (*TRUNCATION_ERRORS, OSError)
 """A summary that cannot be read: the streaming pass decides what the file holds."""
@@ -89,7 +98,8 @@ def file_info(path: Path) -> dict[str, Any]:
          "metadata": [names], "attachments": int,
          "messages": int, "start_ns", "end_ns",     # first and last log time (None if empty)
          "duration_s": float,                       # (end_ns - start_ns) / 1e9, 0 if empty
-         "complete": bool, "truncated": bool, "cut": str,   # cut: why a truncated file ends
+         "complete": bool,                          # every record read, nothing skipped
+         "truncated": bool, "cut": str,             # cut short before the footer, and why
          "skipped_chunks": [str],                   # damaged chunks left out, with offsets
          "channels": [{"topic", "message_encoding", "schema", "schema_encoding", "messages"}]}
 
@@ -101,7 +111,10 @@ def file_info(path: Path) -> dict[str, Any]:
 
 
 def _from_summary(path: Path) -> dict[str, Any] | None:
-    """The description from the summary section; None if the file has none with statistics."""
+    """The description from the summary section; None if the file has none with statistics,
+    or one its CRC belies, or if the file's check finds a damaged chunk or a cut."""
+    if not summary_intact(path):
+        return None
     try:
         with path.open("rb") as stream:
             reader = SeekingReader(stream)
@@ -111,6 +124,10 @@ def _from_summary(path: Path) -> dict[str, Any] | None:
             header = reader.get_header()
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     except _UNREADABLE_SUMMARY:
+        return None
+    records = McapRecords(path)
+    records.check()
+    if records.skipped or records.truncated:
         return None
     stats = summary.statistics
     channels = {
@@ -199,8 +216,8 @@ def _described(
     end_ns: int | None,
     ending: tuple[bool, str, list[str]],
 ) -> dict[str, Any]:
-    """The JSON-ready description (file_info's docstring); ``ending``: (complete, cut,
-    skipped chunks)."""
+    """The JSON-ready description (file_info's docstring); ``ending``: (the footer was
+    reached, why the file ends early, skipped chunks)."""
 
     def schema_of(channel: _ChannelInfo) -> tuple[str, str]:
         schema = schemas.get(channel.schema_id)
@@ -234,7 +251,7 @@ def _described(
         "start_ns": start_ns,
         "end_ns": end_ns,
         "duration_s": 0.0 if start_ns is None or end_ns is None else (end_ns - start_ns) / 1e9,
-        "complete": ending[0],
+        "complete": ending[0] and not ending[2],
         "truncated": not ending[0],
         "cut": ending[1],
         "skipped_chunks": ending[2],

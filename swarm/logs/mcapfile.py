@@ -4,7 +4,8 @@ A recorder killed mid-run leaves a file without summary or footer, most likely c
 record. :class:`McapRecords` reads it front to back with mcap's stream reader and ends the
 iteration at the cut instead of raising, setting ``truncated`` (and ``cut``, why it ended), so
 whatever was written before the cut is still read. Chunks are opened one by one, so bytes
-damaged inside one chunk cost that chunk only (it is listed in ``skipped``).
+damaged inside one chunk cost that chunk only (it is listed in ``skipped``), and so does a
+chunk whose record header is damaged in a file whose summary indexes it.
 
 Every MCAP read and write of the project goes through this package: this module reads, and
 knows how a run's parts are named; :mod:`swarm.logs.writer` writes.
@@ -13,13 +14,14 @@ knows how a run's parts are named; :mod:`swarm.logs.writer` writes.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator, Sequence
+import zlib
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, Footer, McapRecord, Message
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Channel, Chunk, ChunkIndex, Footer, McapRecord, Message
+from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
 
 from swarm.errors import LogError
 
@@ -59,17 +61,49 @@ def check_mcap(path: Path) -> None:
 def has_footer(path: Path) -> bool:
     """Whether ``path`` ends with a footer record and the closing magic, as an MCAP file its
     writer finished does (one read of its last bytes; False for a missing file)."""
+    return _footer(path) is not None
+
+
+def _footer(path: Path) -> tuple[int, int, int] | None:
+    """(the footer's offset, summary_start, summary_crc) of a finished ``path``, else None."""
     tail_size = len(_FOOTER_RECORD) + 20 + len(FILE_MAGIC)
     try:
         with path.open("rb") as stream:
-            stream.seek(0, 2)
-            if stream.tell() < tail_size:
-                return False
-            stream.seek(-tail_size, 2)
+            footer_at = stream.seek(0, 2) - tail_size
+            if footer_at < len(FILE_MAGIC):
+                return None
+            stream.seek(footer_at)
             tail = stream.read(tail_size)
     except OSError:
+        return None
+    if not (tail.startswith(_FOOTER_RECORD) and tail.endswith(FILE_MAGIC)):
+        return None
+    summary_start, _, summary_crc = struct.unpack_from("<QQI", tail, len(_FOOTER_RECORD))
+    return footer_at, summary_start, summary_crc
+
+
+def summary_intact(path: Path) -> bool:
+    """Whether the summary section of a finished ``path`` (and its footer) matches the CRC
+    the footer gives; True if its writer wrote none (0), False for a file without footer.
+    mcap's reader does not check it: a byte flipped in the statistics would change a count."""
+    footer = _footer(path)
+    if footer is None:
         return False
-    return tail.startswith(_FOOTER_RECORD) and tail.endswith(FILE_MAGIC)
+    footer_at, summary_start, summary_crc = footer
+    if summary_crc == 0:
+        return True
+    start = summary_start or footer_at  # no summary: the CRC covers the footer alone
+    if not len(FILE_MAGIC) <= start <= footer_at:
+        return False
+    # from the summary's first byte to the footer's summary_crc field, excluded
+    end = footer_at + len(_FOOTER_RECORD) + 16
+    try:
+        with path.open("rb") as stream:
+            stream.seek(start)
+            covered = stream.read(end - start)
+    except OSError:
+        return False
+    return zlib.crc32(covered) == summary_crc
 
 
 def part_path(record_path: Path, part: int) -> Path:
@@ -110,7 +144,9 @@ class McapRecords:
     opposite, and ``cut`` why the stream ended early (empty when it did not). A chunk whose
     content does not decompress or check (its bytes damaged in place) is left out and listed
     in ``skipped`` as (its byte offset, one line naming file and offset); the records after
-    it are still read.
+    it are still read. So is a chunk the summary indexes where none was read (its opcode
+    damaged: mcap's reader passes over a record of an unknown kind without a word); that
+    one is listed only once the summary is read, at the end of the iteration.
     """
 
     def __init__(self, path: Path) -> None:
@@ -125,6 +161,17 @@ class McapRecords:
         return not self.complete
 
     def __iter__(self) -> Iterator[McapRecord]:
+        return self._read(self._open_chunk)
+
+    def check(self) -> None:
+        """Read the file through as an iteration does, each chunk decompressed and its CRC
+        checked but not broken up into records: ``complete``, ``cut`` and ``skipped`` are then
+        what an iteration would find, at a fraction of its cost."""
+        for _ in self._read(self._check_chunk):
+            pass
+
+    def _read(self, open_chunk: Callable[[Chunk, int], list[McapRecord]]) -> Iterator[McapRecord]:
+        read_chunks: set[int] = set()
         try:
             with self.path.open("rb") as stream:
                 reader = StreamReader(stream, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT)
@@ -132,8 +179,10 @@ class McapRecords:
                     record_start = len(FILE_MAGIC)
                     for record in reader.records:
                         if isinstance(record, Chunk):
-                            yield from self._open_chunk(record, record_start)
+                            read_chunks.add(record_start)
+                            yield from open_chunk(record, record_start)
                         else:
+                            self._unread(record, read_chunks)
                             self.complete = self.complete or isinstance(record, Footer)
                             yield record
                         record_start = stream.tell()
@@ -146,13 +195,30 @@ class McapRecords:
         except OSError as exc:
             raise LogError(f"{self.path}: cannot read: {exc.strerror}") from None
 
+    def _unread(self, record: McapRecord, read_chunks: set[int]) -> None:
+        if isinstance(record, ChunkIndex) and record.chunk_start_offset not in read_chunks:
+            self._skip(record.chunk_start_offset, "its record header is not a chunk's")
+
     def _open_chunk(self, chunk: Chunk, offset: int) -> list[McapRecord]:
         try:
             return breakup_chunk(chunk, validate_crc=True)
         except TRUNCATION_ERRORS as exc:
-            why = f"{self.path}: chunk at byte {offset} is damaged ({_describe(exc)}): skipped"
-            self.skipped.append((offset, why))
+            self._skip(offset, _describe(exc))
             return []
+
+    def _check_chunk(self, chunk: Chunk, offset: int) -> list[McapRecord]:
+        if chunk.uncompressed_crc == 0:  # no CRC written: only its records can tell
+            self._open_chunk(chunk, offset)
+            return []
+        try:
+            get_chunk_data_stream(chunk, validate_crc=True)
+        except TRUNCATION_ERRORS as exc:
+            self._skip(offset, _describe(exc))
+        return []
+
+    def _skip(self, offset: int, why: str) -> None:
+        line = f"{self.path}: chunk at byte {offset} is damaged ({why}): skipped"
+        self.skipped.append((offset, line))
 
     def losses(self) -> list[str]:
         """After the iteration: one line per damaged chunk skipped, and one if the file was

@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 import pytest
+from mcap.opcode import Opcode
+from mcap.reader import make_reader
+from mcap.records import Chunk, ChunkIndex, McapRecord, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from swarm.errors import LogError
 from swarm.foxglove.scene import SCENE_SCHEMA
 from swarm.logs.info import run_info
-from swarm.logs.mcapfile import MAGIC
+from swarm.logs.mcapfile import MAGIC, McapRecords
+from swarm.logs.runlog import read_run
 from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, cut_file
 
 
@@ -135,3 +141,111 @@ def test_swarm_info_prints_a_table_and_json_on_request(fig7_run: FixtureRun) -> 
     as_json = CliRunner().invoke(app, ["info", "--json", str(fig7_run.path)])
     assert as_json.exit_code == 0
     assert json.loads(as_json.stdout) == json.loads(json.dumps(run_info(fig7_run.path)))
+
+
+def _chunks(path: Path) -> list[ChunkIndex]:
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    return sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+
+
+def _flipped(source: Path, dest: Path, offset: int) -> Path:
+    data = bytearray(source.read_bytes())
+    data[offset] ^= 0xFF
+    dest.write_bytes(bytes(data))
+    return dest
+
+
+def _topic_counts(records: list[McapRecord], topics: dict[int, str]) -> Counter[str]:
+    return Counter(topics[r.channel_id] for r in records if isinstance(r, Message))
+
+
+def _counts_without(path: Path, bad: ChunkIndex, counts: dict[str, int]) -> dict[str, int]:
+    """``counts`` less the messages of chunk ``bad`` of the intact ``path``."""
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+        assert summary is not None
+        stream.seek(bad.chunk_start_offset)
+        chunk = next(StreamReader(stream, skip_magic=True, emit_chunks=True).records)
+    assert isinstance(chunk, Chunk)
+    topics = {i: c.topic for i, c in summary.channels.items()}
+    lost = _topic_counts(breakup_chunk(chunk), topics)
+    assert lost, "the chunk held messages"
+    return {topic: n - lost[topic] for topic, n in counts.items()}
+
+
+@pytest.mark.parametrize(
+    "where", ["compressed data", "record header: opcode", "chunk header: its CRC"]
+)
+def test_a_damaged_chunk_is_reported_as_analyze_does_and_not_called_complete(
+    fig7_run: FixtureRun, tmp_path: Path, where: str
+) -> None:
+    bad = _chunks(fig7_run.path)[len(_chunks(fig7_run.path)) // 2]
+    offset = {
+        "compressed data": bad.chunk_start_offset + bad.chunk_length - bad.compressed_size // 2,
+        "record header: opcode": bad.chunk_start_offset,
+        # opcode, length, start and end times and uncompressed size come first
+        "chunk header: its CRC": bad.chunk_start_offset + 1 + 8 + 8 + 8 + 8,
+    }[where]
+    damaged = _flipped(fig7_run.path, tmp_path / "damaged.mcap", offset)
+    info = run_info(damaged)
+    analyzed = read_run(damaged)
+    assert [at for at, _ in analyzed.skipped_chunks] == [bad.chunk_start_offset]
+    assert info["skipped_chunks"] == [line for _, line in analyzed.skipped_chunks]
+    assert str(bad.chunk_start_offset) in info["skipped_chunks"][0]
+    assert not info["complete"]
+    assert not info["truncated"] and info["cut"] == ""  # damaged, not cut short
+    counts = {c["topic"]: c["messages"] for c in info["channels"]}
+    assert counts == _counts_without(fig7_run.path, bad, fig7_run.counts)
+    assert info["messages"] == sum(counts.values())
+
+
+def test_swarm_info_says_a_file_is_damaged_and_where(fig7_run: FixtureRun, tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from swarm.cli import app
+
+    bad = _chunks(fig7_run.path)[1]
+    damaged = _flipped(
+        fig7_run.path, tmp_path / "damaged.mcap", bad.chunk_start_offset + bad.chunk_length - 10
+    )
+    table = CliRunner().invoke(app, ["info", str(damaged)])
+    assert table.exit_code == 0, table.output
+    file_line = next(line for line in table.output.splitlines() if line.startswith("File:"))
+    assert "complete" not in file_line and "1 damaged chunk skipped" in file_line
+    assert f"chunk at byte {bad.chunk_start_offset} is damaged" in table.output
+
+
+def test_a_garbled_chunk_length_cuts_the_file_where_analyze_cuts_it(
+    fig7_run: FixtureRun, tmp_path: Path
+) -> None:
+    bad = _chunks(fig7_run.path)[len(_chunks(fig7_run.path)) // 2]
+    # the length's fourth byte: a record of gigabytes, past the reader's limit
+    damaged = _flipped(fig7_run.path, tmp_path / "damaged.mcap", bad.chunk_start_offset + 1 + 3)
+    info = run_info(damaged)
+    assert read_run(damaged).truncated
+    assert info["truncated"] and not info["complete"] and info["cut"]
+    readable = Counter(topic for topic, _ in McapRecords(damaged).messages())
+    assert {c["topic"]: c["messages"] for c in info["channels"] if c["messages"]} == readable
+    assert info["messages"] < sum(fig7_run.counts.values())
+
+
+def _statistics_offset(path: Path) -> int:
+    """Where the summary's Statistics record starts (found from the footer's summary_start)."""
+    data = path.read_bytes()
+    footer = len(data) - len(MAGIC) - 3 - 4 - 8 - 8 - 8 - 1
+    at = int.from_bytes(data[footer + 9 : footer + 17], "little")
+    while data[at] != Opcode.STATISTICS:
+        at += 9 + int.from_bytes(data[at + 1 : at + 9], "little")
+    return at
+
+
+def test_a_damaged_summary_is_not_believed(fig7_run: FixtureRun, tmp_path: Path) -> None:
+    """A byte flipped in the summary's message count fails the summary's CRC: the counts come
+    from the records themselves."""
+    stats = _statistics_offset(fig7_run.path)
+    damaged = _flipped(fig7_run.path, tmp_path / "damaged.mcap", stats + 9)
+    info = run_info(damaged)
+    assert info["messages"] == sum(fig7_run.counts.values())
+    assert {c["topic"]: c["messages"] for c in info["channels"]} == fig7_run.counts
