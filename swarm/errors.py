@@ -31,3 +31,7 @@ class ExperimentError(SwarmError):
 
 class MissingExtra(SwarmError):
     """An optional dependency (e.g. pandas for the ``data`` extra) is not installed."""
+
+
+class PrivateFileError(SwarmError):
+    """A file or folder meant for this user alone cannot be made so."""

@@ -28,6 +28,7 @@ from swarm.bus.session import LivelinessWatch, open_session, publisher
 from swarm.errors import MessageError
 from swarm.launch.children import Child, stop_children
 from swarm.launch.spec import RunSpec, make_spec
+from swarm.private import private_dir
 from swarm.protocol import keys
 from swarm.protocol.messages import decode_command
 from swarm.protocol.scenario import load_scenario
@@ -132,8 +133,7 @@ def measure_floor(
         topology=topology,
         secure=secure,
     )
-    logs = spec.run_dir / "logs"
-    logs.mkdir(parents=True, exist_ok=True)
+    logs = private_dir(spec.run_dir / "logs")
     router: list[Child] = []
     robots: dict[int, Child] = {}
     session: zenoh.Session | None = None

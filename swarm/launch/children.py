@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarm.bus.process import PARENT_PID_ENV
+from swarm.private import open_private
 
 STOP_GRACE_S = 5.0
 
@@ -33,7 +34,7 @@ class Child:
     def start(self, env: dict[str, str]) -> None:
         self.starts += 1
         self.expected_exit = False
-        with _stop_signals_held(), self.log_path.open("ab") as log:
+        with _stop_signals_held(), open_private(self.log_path, "ab") as log:
             self.process = subprocess.Popen(
                 self.argv,
                 stdin=subprocess.DEVNULL,

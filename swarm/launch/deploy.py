@@ -23,6 +23,7 @@ import datetime
 import ipaddress
 import json
 import secrets
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,7 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
 from swarm.errors import SwarmError
+from swarm.private import private_dir, write_private
 from swarm.protocol import keys
 
 CERT_DAYS = 825
@@ -128,10 +130,32 @@ def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
 
 
 def _write(path: Path, text: str, private: bool = False) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
+    """A secret is born 0600 (write_private); a certificate or a router config is public and
+    follows the umask. Either is written into a folder the profile made private first."""
     if private:
-        path.chmod(0o600)
+        write_private(path, text)
+    else:
+        path.write_text(text, encoding="utf-8")
+
+
+PROFILE_FILES = frozenset({"credentials", "router.json5", "ca.key", "tls"})
+"""What a profile folder holds (either kind's)."""
+
+
+def _profile_dir(out: Path) -> Path:
+    """``out`` made private (its secrets are 0600 whatever the folder, its certificates and
+    router config are not). A folder of the user's that is open to others is closed only if
+    it is empty or holds a profile already: one holding other things (``--out .``, a home,
+    ``/``) is refused, not closed under them."""
+    if out.is_dir():
+        mode = stat.S_IMODE(out.stat().st_mode)
+        others = sorted(p.name for p in out.iterdir() if p.name not in PROFILE_FILES)
+        if mode & 0o077 and others:
+            raise DeployError(
+                f"--out {out}: open to others ({mode:04o}) and holds {others[0]!r}, not a "
+                f"profile; give a folder of its own (made 0700), or chmod 700 {out} first"
+            )
+    return private_dir(out)
 
 
 def write_usrpwd_profile(
@@ -141,6 +165,7 @@ def write_usrpwd_profile(
     ``run_id``, whose paths point into ``installed_at`` (where the folder will live on the
     router host; default: ``out`` itself)."""
     home = installed_at or out.resolve()
+    _profile_dir(out)
     credentials = out / "credentials"
     lines = [f"{who}:{secrets.token_urlsafe(18)}" for who in identities(n)]
     _write(credentials, "# user:password, one line per process identity\n" + "\n".join(lines)
@@ -237,7 +262,7 @@ def write_mtls_profile(
     home = installed_at or out.resolve()
     if not router_names:
         raise DeployError("--router-name: give the router's address or DNS name (as dialled)")
-    tls = out / "tls"
+    tls = private_dir(_profile_dir(out) / "tls")
     authority = _Authority("swarm CA")
     written = [authority.write_certificate(tls / "ca.pem")]
     _write(out / "ca.key", _key_pem(authority.key), private=True)
@@ -285,8 +310,7 @@ def write_run_secrets(folder: Path, n: int, run_id: str) -> RunSecrets:
     link may have dialled) half the links would carry messages from an unknown sender. A
     certificate names both ends. The CA's key is never written: a new identity for this run
     cannot be made once this returns, and another run's certificates are refused."""
-    folder.mkdir(parents=True, exist_ok=True)
-    folder.chmod(0o700)
+    private_dir(folder)
     authority = _Authority(f"swarm run {run_id}")
     authority.write_certificate(folder / "ca.pem")
     for who in ["router", *identities(n)]:
@@ -296,8 +320,6 @@ def write_run_secrets(folder: Path, n: int, run_id: str) -> RunSecrets:
 
 def write_acl(folder: Path, n: int, run_id: str, subject_kind: str) -> Path:
     """``folder/acl.json``: the run's access control, for a session's ``--acl``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    folder.chmod(0o700)
-    acl_file = folder / "acl.json"
+    acl_file = private_dir(folder) / "acl.json"
     _write(acl_file, json.dumps(access_control(n, subject_kind, run_id)) + "\n", private=True)
     return acl_file

@@ -19,6 +19,7 @@ from swarm.bus.session import BusConfig
 from swarm.errors import LaunchError
 from swarm.launch.capacity import check_memory, mem_available_mb
 from swarm.launch.deploy import RunSecrets, write_acl, write_run_secrets
+from swarm.private import private_dir
 from swarm.protocol import keys
 from swarm.protocol.faults import FaultPlanError
 from swarm.protocol.scenario import Scenario
@@ -303,10 +304,12 @@ def make_spec(
         mesh = placement is None and not local_router
         check_memory(robots_here, mesh=mesh, available_mb=mem_available_mb())
     secrets: RunSecrets | None = None
+    # the run's folder made private before its secrets: it is never open to others
     if placement is None and own_secrets is not None:
-        placement = own_secrets.local_router(scenario.n, record_log, run_dir / "secrets", run_id)
+        secrets_dir = private_dir(run_dir) / "secrets"
+        placement = own_secrets.local_router(scenario.n, record_log, secrets_dir, run_id)
     elif placement is None and secure:
-        secrets = write_run_secrets(run_dir / "secrets", scenario.n, run_id)
+        secrets = write_run_secrets(private_dir(run_dir) / "secrets", scenario.n, run_id)
     link = "tls" if secrets else "tcp"
     if placement is None and local_router:
         placement = _local_router(scenario.n, record_log, link, secrets)

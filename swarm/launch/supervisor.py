@@ -21,6 +21,7 @@ from swarm.launch.children import STOP_GRACE_S, Child, child_env, child_role, st
 from swarm.launch.linkwatch import WORLD_GONE_S, AbsentRobots, LinkWatch, Sight
 from swarm.launch.rundir import remove_run_bus, write_run_bus
 from swarm.launch.spec import RunSpec
+from swarm.private import private_dir
 from swarm.protocol import keys
 from swarm.protocol.faults import ProcessEvent
 from swarm.protocol.messages import (
@@ -40,15 +41,14 @@ class Supervisor:
     def __init__(self, spec: RunSpec) -> None:
         self.spec = spec
         here = spec.here
-        spec.run_dir.mkdir(parents=True, exist_ok=True)
+        private_dir(spec.run_dir)
         if here.recorder:
             spec.record_path.parent.mkdir(parents=True, exist_ok=True)
         self.scenario_file = spec.run_dir / "scenario.toml"
         self.scenario_file.write_text(spec.scenario.to_toml(), encoding="utf-8")
         bus = spec.bus().arg_values()
         common = {"run": spec.run, "scenario": str(self.scenario_file), **bus}
-        logs = spec.run_dir / "logs"
-        logs.mkdir(exist_ok=True)
+        logs = private_dir(spec.run_dir / "logs")
 
         def child(name: str, process: ProcessArgs, **values: object) -> Child:
             argv = process.command(spec.python, **values)

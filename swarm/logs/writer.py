@@ -6,9 +6,12 @@ main thread is that thread.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import IO, Any
 
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from swarm.private import open_private
 
 CHUNK_SIZE = 64 * 1024
 MAX_TIME_NS = 2**64 - 1  # MCAP times are uint64 nanoseconds
@@ -43,9 +46,12 @@ class McapLog:
     """One MCAP file being written: schemas, channels, messages, metadata, periodic flushes."""
 
     def __init__(self, path: str, *, library: str, chunk_size: int = CHUNK_SIZE) -> None:
-        """Create (or truncate) ``path`` and write the MCAP header; raises OSError if it can't."""
+        """Create ``path`` (in place of any earlier file) and write the MCAP header; raises
+        OSError if it can't. The file is the user's alone (0600, from its first byte): it holds
+        everything the run's bus carried, each process's log lines too, which a secured run
+        keeps from other local users on the bus itself; to share it is to chmod it."""
         self.path = path
-        self._stream: IO[bytes] = open(path, "wb")  # noqa: SIM115 - finish() closes it
+        self._stream: IO[bytes] = open_private(Path(path), "wb")
         self._writer = Writer(
             self._stream,
             chunk_size=chunk_size,

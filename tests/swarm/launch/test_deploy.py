@@ -124,3 +124,95 @@ def test_each_identity_may_put_its_log_lines_on_its_own_log_key_only() -> None:
                 assert rule["key_exprs"] == [f"swarm/r1/log/{who}"], rule
     log_rules = [r for r in acl["rules"] if r["id"].endswith("_logs")]
     assert sorted(r["id"] for r in log_rules) == sorted(f"{who}_logs" for who in identities(3))
+
+
+SECRET_SUFFIXES = (".key", ".json")
+"""In a profile: private keys, and a run's access control (``acl.json``)."""
+
+
+def _secret(name: str) -> bool:
+    return name == "credentials" or name.endswith(SECRET_SUFFIXES)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["usrpwd", "-n", "2"],
+        ["mtls", "-n", "2", "--router-name", "10.0.0.1"],
+    ],
+)
+def test_swarm_deploy_writes_every_secret_born_private(tmp_path: Path, args: list[str]) -> None:
+    """Under umask 0 a secret written with open()'s default mode is 0666 until its chmod,
+    and a folder 0777: every folder of the profile is 0700 and every secret 0600 from its
+    first moment, and no chmod ever found one open. The certificates and router.json5 are
+    public (each host gets a copy) and follow the umask; their folder keeps them to the user."""
+    from typer.testing import CliRunner
+
+    from swarm.cli import app
+    from tests.file_modes import born_private, modes
+
+    out = tmp_path / "profile"
+    with born_private() as opened:
+        done = CliRunner().invoke(app, ["deploy", *args, "--out", str(out), "--run", "r1"])
+    assert done.exit_code == 0, done.output
+    assert opened == []
+    found = modes(out)
+    folders = {p for p in found if (out / p).is_dir()}
+    assert folders == ({".", "tls"} if args[0] == "mtls" else {"."})
+    secrets = {p for p in found if p not in folders and _secret(Path(p).name)}
+    assert "credentials" in secrets if args[0] == "usrpwd" else "ca.key" in secrets
+    assert {p: found[p] for p in folders} == dict.fromkeys(folders, 0o700)
+    assert {p: found[p] for p in secrets} == dict.fromkeys(secrets, 0o600)
+    public = set(found) - folders - secrets
+    assert public and all(p.endswith((".pem", ".json5")) for p in public), public
+    assert {p: found[p] for p in public} == dict.fromkeys(public, 0o666)
+
+
+def test_a_profile_folder_of_ours_left_open_is_closed(tmp_path: Path) -> None:
+    out = tmp_path / "profile"
+    out.mkdir(mode=0o755)
+    out.chmod(0o755)
+    write_usrpwd_profile(out, 1, ["tcp/0.0.0.0:7447"], "r1")
+    assert stat.S_IMODE(out.stat().st_mode) == 0o700
+
+
+def test_a_secret_written_again_is_a_new_file(tmp_path: Path) -> None:
+    """A descriptor someone opened on an earlier ``credentials`` (when it was still
+    readable) sees none of the passwords written after it."""
+    out = tmp_path / "profile"
+    (credentials,) = write_usrpwd_profile(out, 1, ["tcp/0.0.0.0:7447"], "r1")[:1]
+    credentials.chmod(0o644)
+    with credentials.open() as held:
+        before = held.read()
+        write_usrpwd_profile(out, 1, ["tcp/0.0.0.0:7447"], "r1")
+        held.seek(0)
+        assert held.read() == before
+    assert credentials.read_text() != before
+    assert stat.S_IMODE(credentials.stat().st_mode) == 0o600
+
+
+def test_a_run_s_secrets_are_born_private(tmp_path: Path) -> None:
+    from tests.file_modes import born_private, modes
+
+    with born_private() as opened:
+        write_run_secrets(tmp_path / "run" / "secrets", 2, "r1")
+    assert opened == []
+    found = modes(tmp_path / "run" / "secrets")
+    assert found["."] == 0o700
+    secrets = {p for p in found if _secret(p)}
+    assert {"robot1.key", "router.key", "acl.json"} <= secrets
+    assert {p: found[p] for p in secrets} == dict.fromkeys(secrets, 0o600)
+
+
+def test_a_folder_of_other_things_open_to_others_is_refused_not_closed(tmp_path: Path) -> None:
+    """``--out .`` (or a home, or ``/``) is not closed under the files it holds."""
+    from swarm.launch.deploy import DeployError
+
+    out = tmp_path / "project"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    out.chmod(0o755)
+    with pytest.raises(DeployError, match=r"open to others \(0755\) and holds 'notes.txt'"):
+        write_mtls_profile(out, 1, ["tls/0.0.0.0:7447"], ["10.0.0.1"], "r1")
+    assert stat.S_IMODE(out.stat().st_mode) == 0o755
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
