@@ -14,7 +14,8 @@ from collections.abc import Sequence
 HEAVY_MODULES = ("numpy", "zenoh", "rich", "pydantic", "swarm.launch", "swarm.analysis")
 """Modules ``swarm --help`` must not import: each costs tens of milliseconds of CPU."""
 
-_HELP = "import sys; from swarm.cli import app; sys.argv = ['swarm', *sys.argv[1:]]; app()"
+SWARM_CLI = "import sys; from swarm.cli import app; sys.argv = ['swarm', *sys.argv[1:]]; app()"
+"""``python -c SWARM_CLI ARGS...`` runs ``swarm ARGS...`` in a child of this Python."""
 
 
 def child_cpu_s(argv: Sequence[str], repeats: int = 5) -> float:
@@ -37,8 +38,8 @@ def cli_cost(repeats: int = 5, python: str = sys.executable) -> dict[str, float]
         "python_cpu_s": [python, "-c", "pass"],
         "import_typer_cpu_s": [python, "-c", "import typer"],
         "import_swarm_cli_cpu_s": [python, "-c", "import swarm.cli"],
-        "swarm_help_cpu_s": [python, "-c", _HELP, "--help"],
-        "swarm_up_help_cpu_s": [python, "-c", _HELP, "up", "--help"],
+        "swarm_help_cpu_s": [python, "-c", SWARM_CLI, "--help"],
+        "swarm_up_help_cpu_s": [python, "-c", SWARM_CLI, "up", "--help"],
     }
     return {name: child_cpu_s(argv, repeats) for name, argv in runs.items()}
 

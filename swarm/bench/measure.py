@@ -31,7 +31,7 @@ from swarm.bus.args import ECHO, RECORDER
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
 from swarm.errors import MessageError
 from swarm.launch.children import stop_children
-from swarm.launch.run import run_swarm
+from swarm.launch.run import RunResult, run_swarm
 from swarm.launch.spec import free_tcp_port, make_spec
 from swarm.launch.supervisor import Supervisor
 from swarm.logs.mcapfile import McapRecords
@@ -191,6 +191,14 @@ def _unrecorded(path: Path, run: str, n: int, steps: int) -> int:
 def measure_lockstep(
     n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto", secure: bool = True
 ) -> dict[str, Any]:
+    return lockstep_run(n, record, sim_s, workdir, topology, secure)[0]
+
+
+def lockstep_run(
+    n: int, record: bool, sim_s: float, workdir: Path, topology: str = "auto", secure: bool = True
+) -> tuple[dict[str, Any], RunResult]:
+    """One lockstep run of fig7 at n for ``sim_s``: its figures, and the run's result (where
+    its recording is)."""
     scenario = load_scenario("fig7").with_n(n).with_duration(sim_s)
     spec_started = time.perf_counter()
     spec = make_spec(
@@ -215,7 +223,7 @@ def measure_lockstep(
     steps = scenario.steps
     ms_per_step = result.stepping_s * 1e3 / steps
     lost = _unrecorded(result.record_path, spec.run, n, steps) if record else None
-    return {
+    row = {
         "recorder_lost": lost,
         "n": n,
         "topology": "router" if spec.here.router else "mesh",
@@ -232,6 +240,7 @@ def measure_lockstep(
         **start_stop_s(up_ns, returned_ns, world_events.heard),
         "wall_s": round(result.wall_s, 3),
     }
+    return row, result
 
 
 def _obs_to_cmd_latencies(paths: list[Path]) -> list[float]:

@@ -12,8 +12,9 @@ _CPU_PARTS = ("world", "robots", "recorder", "router")
 _FLOOR_PARTS = ("world", "robots", "router")
 
 
-def _narrow_table(title: str, *columns: str) -> Table:
-    """A borderless table whose columns never wrap: numbers right-aligned, text left."""
+def _narrow_table(title: str, *columns: str, text_columns: tuple[int, ...] = (1, 2)) -> Table:
+    """A borderless table whose columns never wrap: numbers right-aligned, text (the
+    ``text_columns``) left."""
     table = Table(
         title=title,
         title_justify="left",
@@ -23,7 +24,7 @@ def _narrow_table(title: str, *columns: str) -> Table:
         collapse_padding=True,
     )
     for k, column in enumerate(columns):
-        table.add_column(column, no_wrap=True, justify="left" if k in (1, 2) else "right")
+        table.add_column(column, no_wrap=True, justify="left" if k in text_columns else "right")
     return table
 
 
@@ -33,6 +34,10 @@ def _setting(row: dict[str, Any]) -> tuple[str, str, str]:
 
 def _figure(value: float | None, spec: str) -> str:
     return "-" if value is None else format(value, spec)
+
+
+def _times(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}x"
 
 
 def _per_robot_max(row: dict[str, Any]) -> str:
@@ -138,3 +143,55 @@ def bench_report(result: dict[str, Any]) -> list[RenderableType]:
         f"{rec['robots_per_step']} robots)"
     )
     return lines
+
+
+def scale_report(result: dict[str, Any]) -> list[RenderableType]:
+    """What ``swarm bench --scale`` prints: the world's step, the runs and the analysis by n."""
+    world = _narrow_table(
+        "the world's step without I/O (CPU)", "n", "ms/step", "µs/robot", text_columns=()
+    )
+    for row in result["world_step"]:
+        world.add_row(
+            str(row["n"]), f"{row['cpu_ms_per_step']:.3f}", f"{row['cpu_us_per_robot']:.1f}"
+        )
+    growth = result["world_step_growth_per_robot"]
+    runs = _narrow_table(
+        "lockstep, recorder on",
+        "n", "steps/s", "CPU ms/step", "ms/robot mean", "RSS MB mean", "to step 1 s", "lost",
+        text_columns=(),
+    )  # fmt: skip
+    for row in result["lockstep"]:
+        per_robot = row.get("cpu_ms_per_step_robot")
+        runs.add_row(
+            str(row["n"]),
+            f"{row['steps_per_s']:.1f}",
+            _figure(row.get("cpu_ms_per_step_total"), ".2f"),
+            _figure(per_robot["mean"] if per_robot else None, ".3f"),
+            _figure(row.get("robot_rss_mb_mean"), ".1f"),
+            _figure(row.get("start_to_first_step_s"), ".1f"),
+            "-" if row["recorder_lost"] is None else str(row["recorder_lost"]),
+        )
+    analysis = _narrow_table(
+        "swarm analyze",
+        "n", "robot-states", "MCAP MB", "CPU s", "robot-states/CPU s",
+        text_columns=(),
+    )  # fmt: skip
+    for row in result["analysis"]:
+        analysis.add_row(
+            str(row["n"]),
+            str(row["robot_states"]),
+            f"{row['mcap_mb']:.1f}",
+            f"{row['cpu_s']:.2f}",
+            _figure(row.get("robot_states_per_cpu_s"), ".0f"),
+        )
+    load = result["load_average_1m"]
+    return [
+        world,
+        f"per robot, n = {growth['from_n']} to the largest: {_times(growth['ratio'])}",
+        runs,
+        "robot CPU per step, largest n over smallest: "
+        + _times(result["robot_cpu_per_step_largest_over_smallest_n"]),
+        analysis,
+        f"{result['cpu_count']} CPUs; load average {load['start']} at the start, "
+        f"{load['end']} at the end",
+    ]

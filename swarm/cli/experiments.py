@@ -13,6 +13,8 @@ import typer
 from swarm.cli.common import Command, fail, floats, stderr, stdout
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from swarm.sweep import Experiment, Row
 
 app = typer.Typer(rich_markup_mode=None)
@@ -210,8 +212,13 @@ def _run(
 @app.command(cls=Command, short_help="Measure the runtime's speed on this machine.")
 def bench(
     sizes: Annotated[
-        str, typer.Option(metavar="N,...", help="Robot counts, comma-separated.")
-    ] = "8,16,32,64",
+        str | None,
+        typer.Option(
+            metavar="N,...",
+            help="Robot counts, comma-separated [default: 8,16,32,64; with --scale 8,128,256].",
+            show_default=False,
+        ),
+    ] = None,
     sim_s: Annotated[
         float, typer.Option(metavar="S", help="Simulated seconds per lockstep run.")
     ] = 3.0,
@@ -238,6 +245,14 @@ def bench(
         bool,
         typer.Option("--no-load", help="Skip the run beside two CPU hogs (loaded machine)."),
     ] = False,
+    scale: Annotated[
+        bool,
+        typer.Option(
+            "--scale",
+            help="Only how costs grow with n: the world's step at n = 8, 64, 256, 1024, "
+            "lockstep runs and swarm analyze at --sizes.",
+        ),
+    ] = False,
 ) -> None:
     """Measure the runtime on this machine: Zenoh round trip, lockstep steps/s by n against a
     bare lockstep's floor, CPU per step per process, start and stop times, the same run on a
@@ -247,16 +262,20 @@ def bench(
 
         sys.stdout.write(json.dumps(cli_cost(), indent=2) + "\n")
         return
+    say = None if as_json else lambda line: stderr().print(line)
+    if scale:
+        _bench_scale(sizes or "8,128,256", sim_s, not insecure, as_json, say)
+        return
     from swarm.bench.measure import run_bench
     from swarm.bench.report import bench_report
 
-    n_list = [int(v) for v in floats(sizes, "--sizes")]
+    n_list = [int(v) for v in floats(sizes or "8,16,32,64", "--sizes")]
     result = run_bench(
         n_list,
         sim_s,
         realtime_s,
         recorder_messages,
-        report=None if as_json else lambda line: stderr().print(line),
+        report=say,
         secure=not insecure,
         floor_s=floor_s,
         load=not no_load,
@@ -265,4 +284,19 @@ def bench(
         sys.stdout.write(json.dumps(result, indent=2) + "\n")
         return
     for renderable in bench_report(result):
+        stdout().print(renderable)
+
+
+def _bench_scale(
+    sizes: str, sim_s: float, secure: bool, as_json: bool, say: Callable[[str], None] | None
+) -> None:
+    from swarm.bench.report import scale_report
+    from swarm.bench.scale import run_scale_bench
+
+    n_list = [int(v) for v in floats(sizes, "--sizes")]
+    result = run_scale_bench(run_sizes=n_list, sim_s=sim_s, secure=secure, report=say)
+    if as_json:
+        sys.stdout.write(json.dumps(result, indent=2) + "\n")
+        return
+    for renderable in scale_report(result):
         stdout().print(renderable)

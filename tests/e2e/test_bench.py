@@ -68,3 +68,22 @@ def test_the_bare_floor_steps_and_leaves_no_process(run_id: str, tmp_path: Path)
     assert set(floor["cpu_ms_per_step"]) == {"world", "robots", "router"}
     assert floor["cpu_ms_per_step_total"] > 0
     assert set(floor["cpu_ms_per_step_robot"]) == {"mean", "max"}
+
+
+def test_bench_scale_json_has_every_figure_at_each_n() -> None:
+    result = CliRunner().invoke(
+        app, ["bench", "--scale", "--sizes", "4,8", "--sim-s", "0.5", "--insecure", "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.stdout)
+    assert [row["n"] for row in out["world_step"]] == [8, 64, 256, 1024]
+    assert all(row["cpu_ms_per_step"] > 0 for row in out["world_step"])
+    assert out["world_step_growth_per_robot"]["from_n"] == 64
+    assert out["world_step_growth_per_robot"]["ratio"] > 0
+    assert [row["n"] for row in out["lockstep"]] == [4, 8]
+    for row in out["lockstep"]:
+        assert row["steps"] == 100 and row["recorder_lost"] == 0
+        assert row["robot_rss_mb_mean"] > 0 and row["start_to_first_step_s"] > 0
+    assert out["robot_cpu_per_step_largest_over_smallest_n"] > 0
+    assert [(row["n"], row["robot_states"]) for row in out["analysis"]] == [(4, 404), (8, 808)]
+    assert all(row["robot_states_per_cpu_s"] > 0 for row in out["analysis"])
