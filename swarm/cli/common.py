@@ -81,8 +81,11 @@ def working(what: str, quiet: bool = False, console: Console | None = None) -> I
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:
-    """Print ``error: message`` on stderr; raise the returned Exit to end with ``code``."""
-    stderr().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    """Print ``error: message`` on stderr; raise the returned Exit to end with ``code``.
+    ``message`` is text, never markup: ``pip install 'swarm[ros2]'`` keeps its brackets."""
+    from rich.markup import escape
+
+    stderr().print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 
