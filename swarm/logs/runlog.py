@@ -25,6 +25,7 @@ from swarm.protocol.messages import (
     FaultReport,
     Telemetry,
     WorldEvent,
+    WorldState,
     decode_command,
     decode_fault_report,
     decode_world_event,
@@ -187,9 +188,8 @@ class _Reader:
 
     def _state(self, payload: bytes) -> None:
         s = decode_world_state(payload)
-        n = self._n()
-        if len(s.robots) != n or [r.id for r in s.robots] != list(range(1, n + 1)):
-            why = f"{len(s.robots)} robots" if len(s.robots) != n else "robots not 1..n"
+        why = troop_mismatch(s, self._n())
+        if why is not None:
             self.skipped_states[why] = self.skipped_states.get(why, 0) + 1
             return
         self._frame_step = s.step
@@ -228,6 +228,27 @@ class _Reader:
         self.events.append(event)
 
 
+def troop_mismatch(state: WorldState, n: int) -> str | None:
+    """Why ``state`` is not one of a troop of robots 1..n, in order (``"7 robots"``); None
+    when it is."""
+    if len(state.robots) != n:
+        return f"{len(state.robots)} robots"
+    if [r.id for r in state.robots] != list(range(1, n + 1)):
+        return "robots not 1..n"
+    return None
+
+
+def scenario_of(metadata: dict[str, dict[str, str]], path: Path) -> Scenario:
+    """The scenario of a run from its metadata records, or a one-line LogError naming
+    ``path``."""
+    if "scenario" not in metadata or "json" not in metadata["scenario"]:
+        raise LogError(f"{path}: no scenario metadata (not a swarm run log?)")
+    try:
+        return scenario_from_dict(json.loads(metadata["scenario"]["json"]), f"{path} metadata")
+    except (ScenarioError, json.JSONDecodeError) as exc:
+        raise LogError(f"{path}: bad scenario metadata: {exc}") from None
+
+
 def _scenario_n(metadata: dict[str, dict[str, str]]) -> int | None:
     try:
         return scenario_from_dict(json.loads(metadata["scenario"]["json"]), "metadata").n
@@ -245,14 +266,7 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
     for path in path_list:
         reader.read(path)
     metadata = reader.metadata
-    if "scenario" not in metadata or "json" not in metadata["scenario"]:
-        raise LogError(f"{path_list[0]}: no scenario metadata (not a swarm run log?)")
-    try:
-        scenario = scenario_from_dict(
-            json.loads(metadata["scenario"]["json"]), f"{path_list[0]} metadata"
-        )
-    except (ScenarioError, json.JSONDecodeError) as exc:
-        raise LogError(f"{path_list[0]}: bad scenario metadata: {exc}") from None
+    scenario = scenario_of(metadata, path_list[0])
     states = reader.states
     if not states:
         skipped = ", ".join(f"{c} with {why}" for why, c in reader.skipped_states.items())
