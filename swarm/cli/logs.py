@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
-from swarm.cli.common import Command, fail, stdout, working
+from swarm.cli.common import Command, fail, stderr, stdout, working
 
 app = typer.Typer(rich_markup_mode=None)
 
@@ -76,31 +76,59 @@ def plot(
         stdout().print(f"wrote {path}")
 
 
-@app.command(cls=Command, short_help="Rewrite a recording as JSON for Foxglove.")
+@app.command(cls=Command, short_help="Rewrite a recording for Foxglove or as a ROS 2 bag.")
 def export(
     paths: Annotated[
         list[Path],
         typer.Argument(metavar="RUN.mcap...", help="The run's MCAP file (or its parts)."),
     ],
     foxglove: Annotated[
-        Path,
+        Path | None,
         typer.Option(
             "--foxglove",
             metavar="OUT.mcap",
             help="MCAP file to write, every channel as JSON with a JSON schema.",
         ),
-    ],
+    ] = None,
+    ros2: Annotated[
+        Path | None,
+        typer.Option(
+            "--ros2",
+            metavar="OUT",
+            help="ROS 2 bag folder to write (rosbag2, MCAP storage): odometry, commands, /tf, "
+            "markers, /rosout and /clock, stamped in simulated time.",
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace the bag already at --ros2's OUT.")
+    ] = False,
 ) -> None:
-    """Rewrite a run for Foxglove, which decodes JSON but not msgpack."""
+    """Rewrite a run for Foxglove (which decodes JSON but not msgpack) or as a ROS 2 bag."""
     from swarm.errors import SwarmError
-    from swarm.foxglove.export import export_foxglove
 
+    if (foxglove is None) == (ros2 is None):
+        raise fail("export: give one of --foxglove OUT.mcap or --ros2 OUT")
     try:
-        with working(f"rewriting {paths[0]} for Foxglove"):
-            counts = export_foxglove(paths, foxglove)
+        if foxglove is not None:
+            from swarm.foxglove.export import export_foxglove
+
+            with working(f"rewriting {paths[0]} for Foxglove"):
+                counts = export_foxglove(paths, foxglove)
+            written, what = foxglove, "channels"
+        else:
+            assert ros2 is not None
+            from swarm.ros2 import export_ros2
+
+            with working(f"writing {paths[0]} as a ROS 2 bag"):
+                exported = export_ros2(paths, ros2, force=force)
+            counts, written, what = exported.counts, ros2, "topics"
+            notes = exported.losses + [f"left out {c} {why}" for why, c in exported.skipped.items()]
+            for note in notes:
+                stderr().print(note, highlight=False, markup=False, soft_wrap=True)
     except SwarmError as exc:
         raise fail(str(exc)) from None
-    stdout().print(f"wrote {foxglove}: {sum(counts.values())} messages on {len(counts)} channels")
+    summary = f"wrote {written}: {sum(counts.values())} messages on {len(counts)} {what}"
+    stdout().print(summary, highlight=False, markup=False, soft_wrap=True)
 
 
 @app.command(cls=Command, short_help="What an MCAP holds: duration, topics, counts, rates.")
