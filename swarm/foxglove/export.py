@@ -38,12 +38,12 @@ import os
 from collections import Counter
 from pathlib import Path
 
-from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.records import Attachment, Message, Metadata
 
 from swarm import __version__
 from swarm.errors import LogError, MessageError
 from swarm.foxglove.message_schemas import malformed_json, schema_bytes, to_json
-from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
+from swarm.logs.mcapfile import McapRecords, checked_run_files
 from swarm.logs.names import stable_topic
 from swarm.logs.writer import McapLog
 
@@ -96,12 +96,10 @@ class _Output:
 
 
 def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
     records = McapRecords(path)
     for record in records:
         if isinstance(record, Message):
-            channel = channels.get(record.channel_id)
+            channel = records.channels.get(record.channel_id)
             if channel is None:
                 topic = f"?{record.channel_id}{MALFORMED_SUFFIX}"
                 error = f"message on channel id {record.channel_id} before its channel record"
@@ -118,16 +116,12 @@ def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
                 cid = out.channel(topic, MESSAGE_ENCODING, out.swarm_schema(schema_name))
                 out.write(cid, topic, record, data)
             else:
-                schema = schemas.get(channel.schema_id)
+                schema = records.schemas.get(channel.schema_id)
                 schema_id = (
                     0 if schema is None else out.schema(schema.name, schema.encoding, schema.data)
                 )
                 cid = out.channel(channel.topic, channel.message_encoding, schema_id)
                 out.write(cid, channel.topic, record, record.data)
-        elif isinstance(record, Channel):
-            channels.setdefault(record.id, record)
-        elif isinstance(record, Schema):
-            schemas.setdefault(record.id, record)
         elif isinstance(record, Metadata):
             if record.name not in metadata_seen:
                 metadata_seen.add(record.name)
@@ -148,11 +142,7 @@ def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
     export. Raises LogError (one line) for a missing or non-MCAP input, or if ``out`` is one
     of the inputs.
     """
-    if not paths:
-        raise LogError("export: no input file")
-    inputs = run_files(paths)
-    for path in inputs:
-        check_mcap(path)
+    inputs = checked_run_files(paths)
     out = Path(out)
     if any(out.resolve() == p.resolve() for p in inputs):
         raise LogError(f"{out}: is an input; write the export somewhere else")

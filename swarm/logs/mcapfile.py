@@ -20,7 +20,7 @@ from pathlib import Path
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, ChunkIndex, Footer, McapRecord, Message
+from mcap.records import Channel, Chunk, ChunkIndex, Footer, McapRecord, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
 
 from swarm.errors import LogError
@@ -131,6 +131,17 @@ def run_files(paths: str | Path | Sequence[str | Path]) -> list[Path]:
     return [Path(p) for p in paths]
 
 
+def checked_run_files(paths: str | Path | Sequence[str | Path]) -> list[Path]:
+    """:func:`run_files`, each checked by :func:`check_mcap`; LogError (one line) when none is
+    given or one is not a readable MCAP file."""
+    files = run_files(paths)
+    if not files:
+        raise LogError("no input file")
+    for path in files:
+        check_mcap(path)
+    return files
+
+
 def _describe(exc: BaseException) -> str:
     name = "struct.error" if isinstance(exc, struct.error) else type(exc).__name__
     text = str(exc)
@@ -140,6 +151,8 @@ def _describe(exc: BaseException) -> str:
 class McapRecords:
     """Every record of ``path`` in file order (chunks opened); iterate once.
 
+    While it iterates, ``channels`` and ``schemas`` hold the channel and schema records passed
+    so far by id (the first of each id): a message's channel is looked up there.
     After the iteration ``complete`` says whether the footer was reached, ``truncated`` the
     opposite, and ``cut`` why the stream ended early (empty when it did not). A chunk whose
     content does not decompress or check (its bytes damaged in place) is left out and listed
@@ -155,6 +168,8 @@ class McapRecords:
         self.complete = False
         self.cut = ""
         self.skipped: list[tuple[int, str]] = []
+        self.channels: dict[int, Channel] = {}
+        self.schemas: dict[int, Schema] = {}
 
     @property
     def truncated(self) -> bool:
@@ -180,10 +195,13 @@ class McapRecords:
                     for record in reader.records:
                         if isinstance(record, Chunk):
                             read_chunks.add(record_start)
-                            yield from open_chunk(record, record_start)
+                            for inner in open_chunk(record, record_start):
+                                self._index(inner)
+                                yield inner
                         else:
                             self._unread(record, read_chunks)
                             self.complete = self.complete or isinstance(record, Footer)
+                            self._index(record)
                             yield record
                         record_start = stream.tell()
                 except TRUNCATION_ERRORS as exc:
@@ -194,6 +212,12 @@ class McapRecords:
                         self.cut = "no footer"
         except OSError as exc:
             raise LogError(f"{self.path}: cannot read: {exc.strerror}") from None
+
+    def _index(self, record: McapRecord) -> None:
+        if isinstance(record, Channel):
+            self.channels.setdefault(record.id, record)
+        elif isinstance(record, Schema):
+            self.schemas.setdefault(record.id, record)
 
     def _unread(self, record: McapRecord, read_chunks: set[int]) -> None:
         if isinstance(record, ChunkIndex) and record.chunk_start_offset not in read_chunks:
@@ -231,9 +255,7 @@ class McapRecords:
     def messages(self) -> Iterator[tuple[str, Message]]:
         """Every message with its channel's topic (``?`` for a channel not yet seen); the
         other records are only read through."""
-        topics: dict[int, str] = {}
         for record in self:
-            if isinstance(record, Channel):
-                topics[record.id] = record.topic
-            elif isinstance(record, Message):
-                yield topics.get(record.channel_id, "?"), record
+            if isinstance(record, Message):
+                channel = self.channels.get(record.channel_id)
+                yield ("?" if channel is None else channel.topic), record

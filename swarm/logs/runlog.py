@@ -19,7 +19,7 @@ import numpy.typing as npt
 from mcap.records import Channel, Message, Metadata
 
 from swarm.errors import LogError, MessageError, ScenarioError
-from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
+from swarm.logs.mcapfile import McapRecords, checked_run_files
 from swarm.logs.names import in_run, robot_id_of_topic, run_relative, stable_topic
 from swarm.protocol.messages import (
     FaultReport,
@@ -259,9 +259,7 @@ def _scenario_n(metadata: dict[str, dict[str, str]]) -> int | None:
 def read_run(paths: str | Path | list[Path]) -> RunLog:
     """Read one run as a single RunLog: its first file (the parts a restarted recorder wrote
     beside it come along) or its files in order."""
-    path_list = run_files(paths)
-    for path in path_list:
-        check_mcap(path)
+    path_list = checked_run_files(paths)
     reader = _Reader(None)
     for path in path_list:
         reader.read(path)

@@ -62,7 +62,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from swarm import __version__
 from swarm.errors import LogError, MessageError
-from swarm.logs.mcapfile import McapRecords, check_mcap, run_files
+from swarm.logs.mcapfile import McapRecords, checked_run_files
 from swarm.logs.names import LOG_TOPIC, robot_id_of_topic, stable_topic
 from swarm.logs.runlog import scenario_of, topic_kind, troop_mismatch
 from swarm.protocol.messages import (
@@ -185,18 +185,13 @@ class _Converter:
     # -- records ---------------------------------------------------------------------------
 
     def read(self, path: Path) -> None:
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
         records = McapRecords(path)
         for record in records:
             if isinstance(record, Message):
-                channel = channels.get(record.channel_id)
+                channel = records.channels.get(record.channel_id)
                 if channel is not None:
-                    self._message(path, channel, schemas.get(channel.schema_id), record.data)
-            elif isinstance(record, Channel):
-                channels.setdefault(record.id, record)
-            elif isinstance(record, Schema):
-                schemas.setdefault(record.id, record)
+                    schema = records.schemas.get(channel.schema_id)
+                    self._message(path, channel, schema, record.data)
             elif isinstance(record, Metadata):
                 self._metadata(path, record)
         self.losses += records.losses()
@@ -367,11 +362,7 @@ def write_bag(paths: list[Path], out: Path, *, force: bool = False) -> Exported:
     half a bag. Raises LogError (one line) for a missing, non-MCAP or non-swarm input, a run
     without world states, or an ``out`` that exists (unless ``force`` and it is a bag).
     """
-    if not paths:
-        raise LogError("export: no input file")
-    inputs = run_files(paths)
-    for path in inputs:
-        check_mcap(path)
+    inputs = checked_run_files(paths)
     out = Path(out)
     _check_output(inputs, out, force)
     try:
