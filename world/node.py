@@ -124,8 +124,9 @@ class WorldNode:
             hold = self.rules.hold_now()
         return True
 
-    def _update_live(self, watch: LivelinessWatch) -> None:
-        change = self.rules.update_live(watch.alive())
+    def _update_live(self, watch: LivelinessWatch, *, at_end: bool = False) -> None:
+        alive = watch.alive()
+        change = self.rules.update_live_at_end(alive) if at_end else self.rules.update_live(alive)
         for robot_id in change.lost:
             self.log.warning("robot %d lost its liveliness token: no longer waited for", robot_id)
         self.inbox.follow(change.lost, change.joined, self.sim.step)
@@ -151,6 +152,14 @@ class WorldNode:
         self.publish_step(state)
         self.sim.integrate()
 
+    def _end_early(self, watch: LivelinessWatch, why: str) -> None:
+        """A last look at the tokens and a last state before the early end: the membership is
+        otherwise taken only at a step's start, so a robot killed during the last step (the
+        supervisor then ends a run without restarts) would be recorded live to the end."""
+        self._update_live(watch, at_end=True)
+        self.publish_step(self.rules.ground_truth())
+        self.report(self.rules.ended_early(why))
+
     def run_scenario(
         self, watch: LivelinessWatch, stop: threading.Event, pause_timeout_s: float
     ) -> bool:
@@ -161,7 +170,7 @@ class WorldNode:
         started = next_tick = time.monotonic()
         while self.sim.step < scenario.steps:
             if stop.is_set():
-                self.report(self.rules.ended_early("stopped"))
+                self._end_early(watch, "stopped")
                 return False
             if self.rules.realtime:
                 self.step(watch, 0.0)
@@ -173,7 +182,7 @@ class WorldNode:
             ):
                 self.step(watch, scenario.command_timeout_s)
             elif not stop.is_set():  # stopped while paused: reported at the loop's top
-                self.report(self.rules.ended_early("gave up"))
+                self._end_early(watch, "gave up")
                 return False
         self.publish_step(self.rules.ground_truth())
         stepping_us = round((time.monotonic() - started) * 1e6)

@@ -315,6 +315,16 @@ class WorldRules:
         self.live = alive
         return Membership(lost, sorted(joined + in_place), happenings)
 
+    def update_live_at_end(self, alive_roles: set[str]) -> Membership:
+        """The last look at the tokens of a run ended early: the supervisor stops every
+        process at once, so the tokens go with the run; only a robot the world was already
+        not hearing (silent, stopped, or no command applied for ``SILENT_PROBE_S``) is lost
+        by its token's absence: a killed one, its death the reason the run ends."""
+        quiet = self.silent | self.stopped
+        quiet |= {i for i in self.live if self.sim.t_s - self.last_applied_t[i] > SILENT_PROBE_S}
+        going = {keys.alive_robot(i) for i in self.live - quiet}
+        return self.update_live(alive_roles | going)
+
     def _count_afresh(self, robot_id: int) -> None:
         """A restarted robot counts its steps and sequence numbers afresh."""
         self.last_sent_step[robot_id] = -1

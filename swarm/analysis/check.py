@@ -8,7 +8,12 @@ from typing import Any
 
 import numpy as np
 
-from swarm.analysis.absences import absences_section, absent_between, ignored_absence_lines
+from swarm.analysis.absences import (
+    StepRecord,
+    absences_section,
+    absent_between,
+    ignored_absence_lines,
+)
 from swarm.analysis.averaging import (
     constant_heading_robots,
     det_m_hat_series,
@@ -256,10 +261,11 @@ def judged_with_absences(
 ) -> dict[str, Any]:
     """The convergence judgement, told which robots were absent while it was made: in the
     positions its last period averages rest on (the run's last two heading periods). A robot
-    lost is a body stopped, not the law at work, so a troop judged with one absent is not
-    called converged (``absent_while_judged`` says who); what the present robots did is kept
-    (``shape_settled``, the drift, the settle time). A robot back before that stretch leaves
-    the judgement alone: the troop it judges is whole (the absences say when it was not)."""
+    absent is a body not driven by the law (stopped, or on a held command), so a troop judged
+    with one absent is not called converged (``absent_while_judged`` says who); what the
+    present robots did is kept (``shape_settled``, the drift, the settle time). A robot back
+    before that stretch leaves the judgement alone: the troop it judges is whole (the
+    absences say when it was not)."""
     absent = absent_between(absences, end_t_s - 2 * period_s, end_t_s)
     return judgement | {
         "converged": judgement["converged"] and not absent,
@@ -304,7 +310,7 @@ def convergence_line(report: dict[str, Any]) -> str:
     limit = f"tolerance {drift['tolerance_mps']} m/s over {drift['over_s']} s"
     residual = f"residual |v~| {report['residual_speed_mps']} m/s"
     absent = report.get("absent_while_judged") or []
-    absent_note = f"judged with {', '.join(absent)} absent (lost, bodies stopped)"
+    absent_note = f"judged with {', '.join(absent)} absent (lost or silent)"
     if not report["shape_settled"]:
         note = f"; {absent_note}" if absent else ""
         return f"converged: False (not settled: {rate}, {limit}; {residual}{note})"
@@ -355,7 +361,8 @@ def analyze(log: RunLog) -> dict[str, Any]:
     predicted = predicted_relative_positions(formation, s.control.tau_chain, s.control.tau_target)
     pair_m, pair_t, pair = min_pair_distance(log)
     end_t_s = float(log.t_s[-1])
-    absences = absences_section(log.events, s.n, end_t_s, int(log.steps[-1]))
+    record = StepRecord.of(log.steps, log.t_s, log.live, log.heard_steps, s)
+    absences = absences_section(record, log.events)
     judgement = convergence(log, averaged_t, averaged, period_s)
     report: dict[str, Any] = {
         "scenario": s.name,

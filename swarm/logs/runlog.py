@@ -56,6 +56,11 @@ class RunLog:
     target: FloatArray
     held_commands: int
     telemetry: dict[int, list[Telemetry]]
+    live: npt.NDArray[np.bool_]
+    """``live[i, k]``: robot i+1's liveliness token was up at ``t_s[k]`` (the world's word)."""
+    heard_steps: dict[int, npt.NDArray[np.int64]]
+    """Per robot, the steps whose frame carried a fresh command of its (its telemetry, a seq
+    newer than any before): where it is missing, the world held the robot's last command."""
     events: list[WorldEvent]
     faults: list[FaultReport]
     topics: dict[str, TopicStats]
@@ -98,8 +103,9 @@ State = tuple[
     list[tuple[float, float]],
     tuple[float, float],
     int,
+    list[bool],
 ]
-"""(t_s, poses, wheels, target, held_commands) of one world state."""
+"""(t_s, poses, wheels, target, held_commands, live) of one world state."""
 
 
 def topic_kind(topic: str) -> str | None:
@@ -136,6 +142,8 @@ class _Reader:
         self.states: dict[int, State] = {}
         self.skipped_states: dict[str, int] = {}
         self.telemetry: dict[int, dict[int, Telemetry]] = defaultdict(dict)
+        self.heard_steps: dict[int, list[int]] = defaultdict(list)
+        self._newest_seq: dict[int, int] = {}
         self.ignored_telemetry = 0
         self.events: list[WorldEvent] = []
         self.ignored_events = 0
@@ -201,6 +209,7 @@ class _Reader:
                 [(r.phi1_dot, r.phi2_dot) for r in s.robots],
                 s.target,
                 s.held_commands,
+                [r.live for r in s.robots],
             ),
         )
 
@@ -215,6 +224,9 @@ class _Reader:
         ):
             self.ignored_telemetry += 1
             return
+        if tm.seq > self._newest_seq.get(robot_id, 0):  # the world applies only a newer seq
+            self._newest_seq[robot_id] = tm.seq
+            self.heard_steps[robot_id].append(self._frame_step)
         if tm.step in self.telemetry[robot_id]:
             self.ignored_telemetry += 1  # a stale or repeated command of a step already heard
             return
@@ -284,6 +296,11 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
         target=np.array([s[3] for s in ordered]),
         held_commands=max(s[4] for s in ordered),
         telemetry={i: [tm[k] for k in sorted(tm)] for i, tm in sorted(reader.telemetry.items())},
+        live=np.array([s[5] for s in ordered], dtype=np.bool_).T.reshape(scenario.n, -1),
+        heard_steps={
+            i: np.unique(np.array(heard, dtype=np.int64))
+            for i, heard in sorted(reader.heard_steps.items())
+        },
         events=reader.events,
         faults=sorted(reader.faults.values(), key=lambda f: (f.step, f.source, f.seq)),
         topics=dict(reader.topics),

@@ -215,7 +215,8 @@ def test_a_cut_outlasting_the_run_ends_every_host_truthfully(tmp_path: Path, run
 def _assert_analyze_names_the_absent(record: Path, cut_wall_ns: int) -> None:
     """``swarm analyze`` says robots 5-8 were absent from the cut to the end of the run, and
     robots 1-4 never, against the ground truth's own account: the simulated time the world had
-    reached when the link went down, and the step from which each robot's ``live`` is false."""
+    reached when the link went down, and the step from which each robot's ``live`` is false
+    (the absence starts at or before it: at the first step none of its commands was heard)."""
     states = [
         decode_world_state(message.data)
         for topic, message in McapRecords(record).messages()
@@ -231,8 +232,9 @@ def _assert_analyze_names_the_absent(record: Path, cut_wall_ns: int) -> None:
     assert sorted(absences) == ["R5", "R6", "R7", "R8"], absences
     for robot, first_step in not_live_from.items():
         (interval,) = absences[f"R{robot}"]["intervals"]
+        # absent from the first step the world heard nothing of it, before its token went
         assert cut_t_s <= interval["from_t_s"], (cut_t_s, interval)
-        assert abs(interval["from_step"] - first_step) <= 1, (first_step, interval)
+        assert interval["from_step"] <= first_step, (first_step, interval)
         assert not interval["back"] and not absences[f"R{robot}"]["back_by_end"]
         assert (interval["to_t_s"], interval["to_step"]) == (
             report["duration_s"],

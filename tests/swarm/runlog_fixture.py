@@ -18,9 +18,10 @@ that trusted every sample wrote them (``(key, payload)``, on the channel of that
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 
 from recorder.recording import Recording
 from robot_agent.controller import Controller, RobotConfig
@@ -59,13 +60,15 @@ def write_run_log(
     extra: bool = True,
     malformed: bool = False,
     raw: Sequence[tuple[str, bytes]] = (),
+    silent: Mapping[int, range] = MappingProxyType({}),
 ) -> FixtureRun:
     """Simulate ``steps`` lockstep steps of ``scenario`` and record them to ``path``.
 
     Per step, as the world node does it: one ``world/step`` frame with the state (before the
     step is integrated), every robot's ``obs`` and its ``cmd`` (with telemetry); after the last
     step one more frame with the state alone. The recorder unpacks the frames, as it does live.
-    ``observations=False`` leaves out ``obs`` (smaller file).
+    ``observations=False`` leaves out ``obs`` (smaller file). ``silent`` are robots whose
+    commands the world does not hear at those steps (their wheels keep the last one).
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     sim = WorldSim(sc)
@@ -101,6 +104,8 @@ def write_run_log(
                 sent.append((robot_id, obs.encode()))
             command = controllers[robot_id].step(obs)
             assert command is not None, "a fresh observation always gets a command"
+            if k in silent.get(robot_id, range(0)):
+                continue
             heard.append((robot_id, command.encode()))
             sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
         if malformed and k == steps // 3:

@@ -306,3 +306,41 @@ def test_a_restart_of_a_robot_running_all_along_changes_nothing():
     rules = _rules(plan)
     _carry_out_holds(rules)
     assert rules.update_live(ALL).joined == []
+
+
+def test_at_an_early_end_only_a_robot_the_world_was_not_hearing_is_lost():
+    """Issue 23: the supervisor ends a run without restarts when a robot dies and stops every
+    process at once; the last state names the dead robot (it owed a command) and not the ones
+    whose tokens went with the run."""
+    rules = _rules()
+    rules.send_observations(0.0)
+    rules.apply_commands(0.0, [(i, _command(1, 0)) for i in range(1, 9) if i != 3])
+    rules.hold_missing({3}, 1.0)
+    rules.sim.integrate()
+    change = rules.update_live_at_end(set())
+    assert (change.lost, change.joined) == ([3], [])
+    assert [(h.kind, h.robot) for h in change.happenings] == [("robot_lost", 3)]
+    state = decode_world_state(rules.ground_truth())
+    assert [r.id for r in state.robots if not r.live] == [3]
+
+
+def test_at_an_early_end_a_robot_quiet_for_a_probe_period_is_lost_in_real_time():
+    rules = WorldRules(_scenario(), realtime=True)
+    rules.update_live(ALL)
+    probe_steps = round(SILENT_PROBE_S / rules.sim.scenario.dt_s)
+    for step in range(probe_steps + 2):
+        rules.apply_commands(0.0, [(i, _command(step + 1, step)) for i in range(2, 9)])
+        rules.sim.integrate()
+    assert rules.update_live_at_end({"robot/2"}).lost == [1]
+
+
+def test_a_robot_whose_token_was_never_seen_is_never_lost():
+    """In real time as in lockstep: robot_lost is for a robot the world had live."""
+    for realtime in (False, True):
+        rules = WorldRules(_scenario(), realtime=realtime)
+        assert rules.update_live(ALL - {"robot/4"}).happenings == []
+        rules.sim.integrate()
+        change = rules.update_live(ALL - {"robot/4", "robot/5"})
+        assert change.lost == [5]
+        assert [(h.kind, h.robot) for h in change.happenings] == [("robot_lost", 5)]
+        assert 4 not in rules.update_live_at_end(set()).lost

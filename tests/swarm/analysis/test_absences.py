@@ -1,10 +1,13 @@
-"""Absences from synthetic event streams: which robots were away, when, and for how much of
-the run; what does not fit the run is left out and counted."""
+"""Absences from the world's per-step record (live flags and commands heard, built in memory)
+and from synthetic event streams where the record has no states: which robots were away, when,
+and for how much of the run; what does not fit the run is left out and counted."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from swarm.analysis.absences import (
     IGNORED_AFTER_END,
@@ -12,6 +15,7 @@ from swarm.analysis.absences import (
     IGNORED_LOST_TWICE,
     IGNORED_UNKNOWN_ROBOT,
     Absence,
+    StepRecord,
     absence_intervals,
     absence_lines,
     absences_section,
@@ -27,6 +31,42 @@ from tests.swarm.runlog_fixture import RUN_ID, write_run_log
 DT_S = 0.01
 END_T_S = 60.0
 END_STEP = 6000
+GRACE_STEPS = 50  # command_hold_s 0.5 s at 0.01 s a step
+
+
+class _Record:
+    """A world's per-step record at 0.01 s a step: every step recorded, every robot live and
+    heard (ordinary lockstep) until told otherwise."""
+
+    def __init__(self, n: int = 8, end_step: int = END_STEP) -> None:
+        self.steps = np.arange(end_step + 1, dtype=np.int64)
+        self.live = np.ones((n, end_step + 1), dtype=np.bool_)
+        self.heard = np.ones((n, end_step + 1), dtype=np.bool_)
+        self.heard[:, -1] = False  # the last state, after the last step, carries no command
+
+    def silent(self, robot: int, steps: range) -> _Record:
+        self.heard[robot - 1, steps.start : steps.stop] = False
+        return self
+
+    def gone(self, robot: int, steps: range) -> _Record:
+        self.live[robot - 1, steps.start : steps.stop] = False
+        self.heard[robot - 1, steps.start : steps.stop] = False
+        return self
+
+    def only(self, kept: np.ndarray) -> _Record:
+        """Keep the states of these steps alone (a recording with gaps)."""
+        self.steps, self.live, self.heard = (
+            self.steps[kept],
+            self.live[:, kept],
+            self.heard[:, kept],
+        )
+        return self
+
+    def of(self) -> StepRecord:
+        return StepRecord(self.steps, self.steps * DT_S, self.live, self.heard, GRACE_STEPS, DT_S)
+
+    def section(self, events: _Events | None = None) -> dict[str, Any]:
+        return absences_section(self.of(), [] if events is None else events.events)
 
 
 class _Events:
@@ -46,14 +86,21 @@ class _Events:
     def joined(self, robot: int, step: int) -> _Events:
         return self.add("robot_joined", robot, step)
 
+    def held(self, robot: int, step: int) -> _Events:
+        return self.add("held_command", robot, step)
+
     def section(self, n: int = 8) -> dict[str, Any]:
-        return absences_section(self.events, n, END_T_S, END_STEP)
+        """Only the first and the last state recorded: the events speak for the steps
+        between."""
+        return _Record(n).only(np.array([0, END_STEP])).section(self)
 
 
 def test_no_events_means_none_absent() -> None:
     section = _Events().add("started", 0, 0).add("held_command", 3, 10).section()
-    assert section == {"robots": {}, "ignored_events": {}}
-    assert absence_lines(section) == ["absent: none (no robot was lost)"]
+    assert section == {"robots": {}, "grace_s": 0.5, "ignored_events": {}}
+    assert absence_lines(section) == [
+        "absent: none (every robot live and heard every step, bar silences of at most 0.50 s)"
+    ]
     assert ignored_absence_lines(section) == []
 
 
@@ -137,7 +184,7 @@ def test_events_of_robots_the_run_lacks_or_past_its_end_are_ignored_and_counted(
     section = events.section(n=8)
     assert section["robots"] == {}
     assert section["ignored_events"] == {IGNORED_UNKNOWN_ROBOT: 3, IGNORED_AFTER_END: 1}
-    assert absence_lines(section) == ["absent: none (no robot was lost)"]
+    assert absence_lines(section)[0].startswith("absent: none")
 
 
 def test_absent_between_names_robots_away_at_some_time_in_the_window() -> None:
@@ -167,7 +214,7 @@ def test_a_troop_judged_with_robots_absent_is_not_called_converged() -> None:
     assert not judged["converged"] and judged["shape_settled"]
     assert convergence_line(judged) == (
         "converged: False (settled at 40.0 s, at most R1-R8 changing 0.0018 m/s, "
-        "tolerance 0.008 m/s over 2.5 s; but judged with R5, R6 absent (lost, bodies stopped))"
+        "tolerance 0.008 m/s over 2.5 s; but judged with R5, R6 absent (lost or silent))"
     )
     unsettled = judged_with_absences(
         _judgement(converged=False, shape_settled=False, convergence_time_s=None),
@@ -175,7 +222,7 @@ def test_a_troop_judged_with_robots_absent_is_not_called_converged() -> None:
         END_T_S,
         2.5,
     )
-    assert convergence_line(unsettled).endswith("judged with R5, R6 absent (lost, bodies stopped))")
+    assert convergence_line(unsettled).endswith("judged with R5, R6 absent (lost or silent))")
 
 
 def test_a_robot_back_before_the_judged_stretch_leaves_the_judgement_alone() -> None:
@@ -189,21 +236,82 @@ def test_a_robot_back_before_the_judged_stretch_leaves_the_judgement_alone() -> 
     ]
 
 
-def test_analyze_reports_the_absences_of_a_recorded_run(tmp_path: Path) -> None:
-    """Through the log: events on the world's channel, past the recorder's checks."""
+def test_ordinary_lockstep_shows_no_absence_and_a_short_silence_none_either() -> None:
+    assert _Record().section()["robots"] == {}
+    # real time: the first answers come a step or two in, one command late, a token flap
+    record = _Record().silent(1, range(0, 2)).silent(4, range(3000, 3001)).gone(6, range(1, 3))
+    assert record.silent(7, range(100, 100 + GRACE_STEPS)).section()["robots"] == {}
+
+
+def test_a_stopped_robot_is_absent_for_the_steps_it_sent_nothing_whatever_its_token_did() -> None:
+    """The finding: a 10 s SIGSTOP, 300 steps without a command of its, was 'lost 0.06 s'
+    (its lease ran out at the stop's end); the record says 3.00 s."""
+    record = _Record().silent(2, range(201, 501)).gone(2, range(489, 501))
+    events = _Events().held(2, 201).lost(2, 489).joined(2, 501)
+    section = record.section(events)
+    assert section["robots"]["R2"]["intervals"] == [
+        {"from_t_s": 2.01, "from_step": 201, "to_t_s": 5.01, "to_step": 501, "back": True}
+    ]
+    assert section["robots"]["R2"]["absent_s"] == 3.0
+
+
+def test_a_killed_robot_is_absent_to_the_end_and_a_rejoined_one_is_back() -> None:
+    """The finding: robot 3 killed was never named. Gone from step 4802 on: its last command
+    was heard at 4800, the world held it at 4801 and its token was gone by 4802."""
+    record = _Record().silent(3, range(4801, 4802)).gone(3, range(4802, END_STEP + 1))
+    record.gone(5, range(1000, 1400))
+    section = record.section(_Events().held(3, 4801).lost(3, 4802).lost(5, 1000).joined(5, 1400))
+    r3, r5 = section["robots"]["R3"], section["robots"]["R5"]
+    assert r3["intervals"] == [
+        {"from_t_s": 48.01, "from_step": 4801, "to_t_s": 60.0, "to_step": END_STEP, "back": False}
+    ]
+    assert not r3["back_by_end"] and r5["back_by_end"]
+    assert r5["intervals"][0]["from_step"] == 1000 and r5["intervals"][0]["to_step"] == 1400
+    judged = judged_with_absences(_judgement(), section, END_T_S, 2.5)
+    assert judged["absent_while_judged"] == ["R3"] and not judged["converged"]
+
+
+def test_a_silence_at_the_end_counts_when_gone_or_given_up_on() -> None:
+    """A killed robot whose run ends a step later: its token gone at the last state, or (an
+    older recording, the last state taken before the world looked) the world's held_command."""
+    gone = _Record().silent(3, range(END_STEP - 2, END_STEP)).gone(3, range(END_STEP, END_STEP + 1))
+    assert gone.section()["robots"]["R3"]["intervals"][0]["from_step"] == END_STEP - 2
+    silent = _Record().silent(3, range(END_STEP - 2, END_STEP))
+    assert silent.section()["robots"] == {}
+    given_up = silent.section(_Events().held(3, END_STEP - 2))["robots"]["R3"]
+    assert given_up["intervals"][0] == {
+        "from_t_s": 59.98,
+        "from_step": END_STEP - 2,
+        "to_t_s": 60.0,
+        "to_step": END_STEP,
+        "back": False,
+    }
+
+
+def test_events_speak_only_for_steps_the_recording_lacks() -> None:
+    kept = np.r_[0:1000, 2000 : END_STEP + 1]
+    record = _Record().only(kept)
+    events = _Events().lost(4, 1200).joined(4, 1500).lost(6, 300).joined(6, 400)
+    section = record.section(events)
+    assert list(section["robots"]) == ["R4"]  # R6 was live and heard at every recorded step
+    assert section["robots"]["R4"]["intervals"][0]["from_step"] == 1200
+
+
+def test_analyze_takes_the_worlds_record_over_its_events(tmp_path: Path) -> None:
+    """Through the log: a robot the world did not hear for 1 s is absent, one a robot_lost
+    event names but that every state has live and heard is not."""
     raw = [
         (keys.world_event(RUN_ID), WorldEvent(10, 100, 0.5, "robot_lost", 8).encode()),
         (keys.world_event(RUN_ID), WorldEvent(11, 100, 0.5, "robot_lost", 42).encode()),
     ]
-    path = write_run_log(tmp_path / "lost.mcap", steps=600, raw=raw).path
-    report = analyze(read_run(path))
-    r8 = report["absences"]["robots"]["R8"]
-    assert list(report["absences"]["robots"]) == ["R8"]
-    assert r8["intervals"] == [
-        {"from_t_s": 0.5, "from_step": 100, "to_t_s": 3.0, "to_step": 600, "back": False}
+    run = write_run_log(tmp_path / "silent.mcap", steps=600, raw=raw, silent={2: range(100, 300)})
+    report = analyze(read_run(run.path))
+    assert list(report["absences"]["robots"]) == ["R2"]
+    assert report["absences"]["robots"]["R2"]["intervals"] == [
+        {"from_t_s": 0.5, "from_step": 100, "to_t_s": 1.5, "to_step": 300, "back": True}
     ]
+    assert report["absent_while_judged"] == ["R2"] and not report["converged"]
     assert report["absences"]["ignored_events"] == {IGNORED_UNKNOWN_ROBOT: 1}
-    assert report["absent_while_judged"] == ["R8"] and not report["converged"]
     assert "ignored for the absences: 1 robot_lost/joined of a robot the run does not have" in (
         surprise_lines(report)
     )

@@ -144,6 +144,8 @@ def _log(headings: np.ndarray) -> RunLog:
         target=np.zeros((steps, 2)),
         held_commands=0,
         telemetry={},
+        live=np.ones((n, steps), dtype=np.bool_),
+        heard_steps={},
         events=[],
         faults=[],
         topics={},
