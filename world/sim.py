@@ -6,14 +6,14 @@ import numpy as np
 
 from swarm.protocol.messages import (
     Observation,
-    RobotPose,
     Vec2,
     WorldState,
     decode_observation,
+    decode_world_state,
     wall_ns,
 )
 from swarm.protocol.scenario import Scenario
-from swarm.protocol.wire import encode_rows
+from swarm.protocol.wire import encode_rows, encode_with_records
 from world.kinematics import FloatArray, rkg_step
 from world.sensing import sense
 
@@ -94,30 +94,28 @@ class WorldSim:
         )
         self.step += 1
 
-    def world_state(self, seq: int, live: set[int], held_commands: int) -> WorldState:
+    def encoded_world_state(self, seq: int, live: set[int], held_commands: int) -> bytes:
+        """The ground truth now, encoded; its poses from columns (a dataclass per robot cost
+        more than the rest of the step)."""
         tg = self.target()
-        rows = self.state.tolist()
-        wheels = self.wheels.tolist()
-        robots = [
-            RobotPose(
-                id=i + 1,
-                x=rows[i][0],
-                y=rows[i][1],
-                theta=rows[i][2],
-                phi1_dot=wheels[i][0],
-                phi2_dot=wheels[i][1],
-                live=(i + 1) in live,
-            )
-            for i in range(self.n)
-        ]
-        target_v = (self.scenario.target.vx_mps, self.scenario.target.vy_mps)
-        return WorldState(
-            seq=seq,
-            step=self.step,
-            t_s=self.t_s,
-            robots=robots,
-            target=(float(tg[0]), float(tg[1])),
-            target_velocity=target_v,
-            held_commands=held_commands,
-            wall_ns=wall_ns(),
+        ids = list(range(1, self.n + 1))
+        columns = (
+            ids,
+            *self.state[:, :3].T.tolist(),
+            *self.wheels.T.tolist(),
+            [robot_id in live for robot_id in ids],
         )
+        fields = {
+            "seq": seq,
+            "step": self.step,
+            "t_s": self.t_s,
+            "wall_ns": wall_ns(),
+            "target": (float(tg[0]), float(tg[1])),
+            "target_velocity": (self.scenario.target.vx_mps, self.scenario.target.vy_mps),
+            "held_commands": held_commands,
+        }
+        return encode_with_records(WorldState, fields, "robots", columns)
+
+    def world_state(self, seq: int, live: set[int], held_commands: int) -> WorldState:
+        """:meth:`encoded_world_state` decoded."""
+        return decode_world_state(self.encoded_world_state(seq, live, held_commands))

@@ -263,7 +263,7 @@ class WorldRules:
     def ground_truth(self) -> bytes:
         """The encoded state of this step, taken before anything of the step happens; one a
         step, so seq = step + 1 (as for observations)."""
-        return self.sim.world_state(self.sim.step + 1, self.live, self.held_commands).encode()
+        return self.sim.encoded_world_state(self.sim.step + 1, self.live, self.held_commands)
 
     def step_frame(self, state: bytes, heard: list[Carried]) -> WorldStep:
         """The step frame: ground truth, observations sent since the last frame, commands heard."""

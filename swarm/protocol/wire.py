@@ -647,23 +647,38 @@ def _passes_through(wire_type: WireType) -> bool:
 
 
 def _map_source(
-    cls: type[Any], top: bool, namespace: dict[str, Any], read: Callable[[str], str]
+    cls: type[Any],
+    top: bool,
+    namespace: dict[str, Any],
+    read: Callable[[str], str],
+    encoded: Mapping[str, str] | None = None,
 ) -> str:
     """The expression of ``cls``'s map on the wire, each attribute's value read by
-    ``read(attr)``: the one place the order and the keys of a map are written."""
+    ``read(attr)``, or given already in its wire form by ``encoded[attr]``: the one place the
+    order and the keys of a map are written."""
     items = [f"{VERSION.key!r}: {FORMAT_VERSION}"] if top else []
     items += [f"{name!r}: {read(name)}" for name in HEADER] if top else []
     groups: dict[str, list[str]] = {}
     for index, slot in enumerate(slots_of(cls)):
-        attr = read(slot.attr)
-        if not _passes_through(slot.wire.type):
-            namespace[f"encode_{index}"] = slot.wire.type.encode
-            attr = f"encode_{index}({attr})"
+        if encoded and slot.attr in encoded:
+            attr = encoded[slot.attr]
+        elif _passes_through(slot.wire.type):
+            attr = read(slot.attr)
+        else:
+            encode = f"encode_{cls.__name__}_{index}"
+            namespace[encode] = slot.wire.type.encode
+            attr = f"{encode}({read(slot.attr)})"
         groups.setdefault(slot.key, []).append(f"**{attr}" if slot.wire.into else attr)
     for key, parts in groups.items():
         merged = parts[0] if len(parts) == 1 and not parts[0].startswith("**") else None
         items.append(f"{key!r}: {merged or '{' + ', '.join(parts) + '}'}")
     return "{" + ", ".join(items) + "}"
+
+
+def _rows_source(cls: type[Any], namespace: dict[str, Any]) -> tuple[str, str]:
+    """(the map of one row of ``cls`` from variables ``c_<attr>``, the loop's targets)."""
+    row_map = _map_source(cls, False, namespace, lambda attr: f"c_{attr}")
+    return row_map, "".join(f"c_{slot.attr}, " for slot in slots_of(cls))
 
 
 def _encoder_source(cls: type[Any], top: bool, namespace: dict[str, Any]) -> str:
@@ -680,11 +695,11 @@ def _encoder(cls: type[Any], top: bool) -> Callable[[Any], dict[str, Any]]:
     return found
 
 
-_ROWS_ENCODERS: dict[type[Any], Callable[..., list[bytes]]] = {}
+_ROWS_ENCODERS: dict[tuple[type[Any], str], Callable[..., Any]] = {}
 
 
 def _rows_encoder(cls: type[Any]) -> Callable[..., list[bytes]]:
-    found = _ROWS_ENCODERS.get(cls)
+    found = _ROWS_ENCODERS.get((cls, ""))
     if found is None:
         namespace: dict[str, Any] = {"pack": msgpack.Packer(use_bin_type=True).pack}
         expr = _map_source(cls, True, namespace, lambda a: a if a in HEADER else f"c_{a}")
@@ -693,7 +708,7 @@ def _rows_encoder(cls: type[Any]) -> Callable[..., list[bytes]]:
             f"def encode_rows({', '.join(HEADER)}, columns):\n"
             f"    return [pack({expr}) for {row} in zip(*columns, strict=True)]\n"
         )
-        found = _ROWS_ENCODERS[cls] = _compiled(source, namespace, "encode_rows")
+        found = _ROWS_ENCODERS[cls, ""] = _compiled(source, namespace, "encode_rows")
     return found
 
 
@@ -705,6 +720,32 @@ def encode_rows(
     bytes are those of building each message and encoding it, without building it (the world
     sends one observation per robot per step)."""
     return _rows_encoder(cls)(*header, columns)
+
+
+def _records_encoder(cls: type[Any], attr: str) -> Callable[..., bytes]:
+    found = _ROWS_ENCODERS.get((cls, attr))
+    if found is None:
+        slot = next(slot for slot in slots_of(cls) if slot.attr == attr)
+        items = slot.wire.type
+        if not (isinstance(items, ListOf) and isinstance(items.item, Record)):
+            raise TypeError(f"{cls.__name__}.{attr} is not a list of records")
+        namespace: dict[str, Any] = {"pack": msgpack.Packer(use_bin_type=True).pack}
+        row_map, row = _rows_source(items.item.cls, namespace)
+        records = f"[{row_map} for {row} in zip(*columns, strict=True)]"
+        expr = _map_source(cls, True, namespace, lambda a: f"fields[{a!r}]", {attr: records})
+        source = f"def encode(fields, columns):\n    return pack({expr})\n"
+        found = _ROWS_ENCODERS[cls, attr] = _compiled(source, namespace, "encode")
+    return found
+
+
+def encode_with_records(
+    cls: type[Message], fields: Mapping[str, Any], attr: str, columns: Sequence[Sequence[Any]]
+) -> bytes:
+    """The payload of a message of ``cls`` whose list of records ``attr`` is given as
+    columns (record i's declared fields are ``columns[k][i]``) and every other field and the
+    header by name in ``fields``: the bytes of building the message and its records and
+    encoding it, without building them (the world's state holds a pose per robot)."""
+    return _records_encoder(cls, attr)(fields, columns)
 
 
 def _message_map(value: Any) -> dict[str, Any]:

@@ -13,7 +13,9 @@ import pytest
 
 from swarm.protocol.messages import (
     Observation,
+    RobotPose,
     WorldClock,
+    WorldState,
     decode_command,
     decode_fault_report,
     decode_observation,
@@ -21,7 +23,7 @@ from swarm.protocol.messages import (
     decode_world_state,
     decode_world_step,
 )
-from swarm.protocol.wire import encode_rows, prepare, slots_of
+from swarm.protocol.wire import encode_rows, encode_with_records, prepare, slots_of
 from tests.swarm.protocol.samples import (
     CMD,
     CMD_INTS,
@@ -167,3 +169,12 @@ def test_observations_encoded_from_columns_are_the_bytes_of_each_one_encoded() -
 def test_every_message_s_codecs_compile_before_the_run() -> None:
     """``prepare`` compiles what each message has: a header-only clock has no columns."""
     prepare(*{type(message) for message, _ in MESSAGES.values()}, WorldClock)
+
+
+def test_a_state_encoded_with_its_poses_as_columns_is_the_bytes_of_the_state_encoded() -> None:
+    fields = {name: getattr(STATE, name) for name in ("seq", "step", "t_s", "wall_ns")}
+    fields |= {s.attr: getattr(STATE, s.attr) for s in slots_of(WorldState) if s.attr != "robots"}
+    poses = [[getattr(pose, s.attr) for pose in STATE.robots] for s in slots_of(RobotPose)]
+    assert encode_with_records(WorldState, fields, "robots", poses) == STATE.encode()
+    with pytest.raises(TypeError, match="not a list of records"):
+        encode_with_records(WorldState, fields, "target", poses)
