@@ -63,9 +63,9 @@ def residual_speed_mps(log: RunLog, period_s: float) -> float:
     worst = 0.0
     since_s = float(log.t_s[-1]) - period_s
     for series in log.telemetry.values():
-        last = [t for t in series if since_s <= t.t_s <= log.t_s[-1]]
-        if last:
-            speeds = [math.hypot(*t.v_desired) for t in last]
+        last = series.v_desired[(since_s <= series.t_s) & (series.t_s <= log.t_s[-1])]
+        if len(last):
+            speeds = [math.hypot(x, y) for x, y in last.tolist()]
             worst = max(worst, sum(speeds) / len(speeds))
     return worst
 
@@ -180,11 +180,13 @@ def rotation_drift_deg_per_s(averaged: FloatArray, t_s: FloatArray, span_s: floa
     return math.degrees(angle) / float(t_s[-1] - t_s[k])
 
 
-def percentiles_ms(values_ms: Sequence[float], digits: int = 3) -> dict[str, float] | None:
+def percentiles_ms(
+    values_ms: Sequence[float] | FloatArray, digits: int = 3
+) -> dict[str, float] | None:
     """The median and 99th percentile of ``values_ms``, rounded; None for no values."""
-    if not values_ms:
-        return None
     arr = np.asarray(values_ms, dtype=np.float64)
+    if not arr.size:
+        return None
     return {
         "p50": round(float(np.percentile(arr, 50)), digits),
         "p99": round(float(np.percentile(arr, 99)), digits),
@@ -441,13 +443,13 @@ def world_counts(log: RunLog) -> dict[str, int]:
 
 def _latencies(log: RunLog) -> dict[str, dict[str, float]]:
     """Send-to-record latency percentiles per kind of topic (obs, cmd, state, event...)."""
-    grouped: dict[str, list[int]] = {}
+    grouped: dict[str, list[FloatArray]] = {}
     for topic, stats in log.topics.items():
         kind = topic.rsplit("/", 1)[-1]
-        grouped.setdefault(kind, []).extend(stats.latencies_ns)
+        grouped.setdefault(kind, []).append(np.frombuffer(stats.latencies_ns, dtype=np.float64))
     out = {}
     for kind, values in sorted(grouped.items()):
-        pct = percentiles_ms([v / 1e6 for v in values])
+        pct = percentiles_ms(np.concatenate(values) / 1e6)
         if pct is not None:
             out[kind] = pct
     return out

@@ -1,4 +1,8 @@
-"""Streaming every record of one MCAP file, also one whose writer was killed.
+"""Reading one MCAP file's messages, also a file whose writer was killed.
+
+:class:`McapMessages` is how the tools read a recording: a finished file by its summary (its
+channels and metadata first, then only the chunks that can hold a wanted channel), a file
+without a usable summary by streaming it with :class:`McapRecords`.
 
 A recorder killed mid-run leaves a file without summary or footer, most likely cut inside a
 record. :class:`McapRecords` reads it front to back with mcap's stream reader and ends the
@@ -13,15 +17,31 @@ knows how a run's parts are named; :mod:`swarm.logs.writer` writes.
 
 from __future__ import annotations
 
+import io
 import struct
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import IO, NamedTuple
 
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, ChunkIndex, Footer, McapRecord, Message, Schema
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import (
+    Attachment,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    Footer,
+    McapRecord,
+    Message,
+    Metadata,
+    Schema,
+)
 from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
+from mcap.summary import Summary
 
 from swarm.errors import LogError
 
@@ -31,6 +51,8 @@ FILE_MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_RECORD = b"\x02" + (20).to_bytes(8, "little")
 """A footer record's opcode and length; its 20 bytes and the closing magic follow."""
 RECORD_SIZE_LIMIT = 1 << 30
+RECORD_HEAD = 9
+"""Every record starts with its opcode (1 byte) and its length (8 bytes)."""
 
 # What a stream cut short or damaged raises in mcap's reader: a missing record or field
 # (EndOfFile is an McapError; EOFError for good measure), a fixed-size field cut in half
@@ -43,6 +65,9 @@ TRUNCATION_ERRORS: tuple[type[BaseException], ...] = (
     struct.error,
     zstandard.ZstdError,
 )
+
+_UNREADABLE_SUMMARY: tuple[type[BaseException], ...] = (*TRUNCATION_ERRORS, OSError)
+"""A summary that cannot be read: the file is streamed instead."""
 
 
 def check_mcap(path: Path) -> None:
@@ -148,7 +173,37 @@ def _describe(exc: BaseException) -> str:
     return f"{name}: {text}" if text else name
 
 
-class McapRecords:
+class _Reading:
+    """How far a read of ``path`` got: after the iteration ``complete`` says whether the
+    footer was reached, ``truncated`` the opposite, ``cut`` why the stream ended early (empty
+    when it did not), and ``skipped`` the damaged chunks left out, as (byte offset, one line
+    naming file and offset)."""
+
+    def __init__(self, path: Path) -> None:
+        check_mcap(path)
+        self.path = path
+        self.complete = False
+        self.cut = ""
+        self.skipped: list[tuple[int, str]] = []
+
+    @property
+    def truncated(self) -> bool:
+        return not self.complete
+
+    def losses(self) -> list[str]:
+        """After the iteration: one line per damaged chunk skipped, and one if the file was
+        cut short."""
+        lines = [line for _, line in self.skipped]
+        if self.truncated:
+            lines.append(f"{self.path}: cut short ({self.cut}); read up to the cut")
+        return lines
+
+    def _skip(self, offset: int, why: str) -> None:
+        line = f"{self.path}: chunk at byte {offset} is damaged ({why}): skipped"
+        self.skipped.append((offset, line))
+
+
+class McapRecords(_Reading):
     """Every record of ``path`` in file order (chunks opened); iterate once.
 
     While it iterates, ``channels`` and ``schemas`` hold the channel and schema records passed
@@ -163,17 +218,9 @@ class McapRecords:
     """
 
     def __init__(self, path: Path) -> None:
-        check_mcap(path)
-        self.path = path
-        self.complete = False
-        self.cut = ""
-        self.skipped: list[tuple[int, str]] = []
+        super().__init__(path)
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, Schema] = {}
-
-    @property
-    def truncated(self) -> bool:
-        return not self.complete
 
     def __iter__(self) -> Iterator[McapRecord]:
         return self._read(self._open_chunk)
@@ -240,18 +287,6 @@ class McapRecords:
             self._skip(offset, _describe(exc))
         return []
 
-    def _skip(self, offset: int, why: str) -> None:
-        line = f"{self.path}: chunk at byte {offset} is damaged ({why}): skipped"
-        self.skipped.append((offset, line))
-
-    def losses(self) -> list[str]:
-        """After the iteration: one line per damaged chunk skipped, and one if the file was
-        cut short."""
-        lines = [line for _, line in self.skipped]
-        if self.truncated:
-            lines.append(f"{self.path}: cut short ({self.cut}); read up to the cut")
-        return lines
-
     def messages(self) -> Iterator[tuple[str, Message]]:
         """Every message with its channel's topic (``?`` for a channel not yet seen); the
         other records are only read through."""
@@ -259,3 +294,149 @@ class McapRecords:
             if isinstance(record, Message):
                 channel = self.channels.get(record.channel_id)
                 yield ("?" if channel is None else channel.topic), record
+
+
+Stamped = tuple[int, int, int, int, bytes]
+"""A message as read: (channel id, sequence, log time ns, publish time ns, payload)."""
+
+ChannelFilter = Callable[[Channel], bool]
+
+
+class McapMessages(_Reading):
+    """The messages of ``path`` in file order, of the channels ``wanted`` accepts (all by
+    default: then also those of a channel not yet seen), with the channels, schemas, metadata
+    (the first record of each name) and attachments they come with; iterate once.
+
+    A finished file is read by its summary: the channels, schemas and metadata are all known
+    before the first message, and only the chunks whose message indexes name a wanted channel
+    are opened. (The recorder interleaves every channel in each chunk, so for its recordings
+    that saves decoding what is not wanted, not reading it.) A file without a usable summary
+    (its writer killed, or the summary damaged) is streamed with :class:`McapRecords` up to
+    its cut, and what it holds becomes known as the stream reaches it. The attachments are
+    there once the iteration is over.
+    """
+
+    def __init__(self, path: Path, wanted: ChannelFilter | None = None) -> None:
+        super().__init__(path)
+        self.wanted = wanted
+        self.channels: dict[int, Channel] = {}
+        self.schemas: dict[int, Schema] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: list[Attachment] = []
+        self.indexed = False
+        """Whether the file was read by its summary."""
+
+    def __iter__(self) -> Iterator[Stamped]:
+        try:
+            with self.path.open("rb") as stream:
+                found = _usable_summary(self.path, stream)
+                if found is None:
+                    yield from self._streamed()
+                else:
+                    yield from self._indexed(stream, found)
+        except OSError as exc:
+            raise LogError(f"{self.path}: cannot read: {exc.strerror}") from None
+
+    def _accepts(self, channel: Channel) -> bool:
+        return self.wanted is None or self.wanted(channel)
+
+    def _indexed(self, stream: IO[bytes], found: _Summarised) -> Iterator[Stamped]:
+        self.indexed = self.complete = True
+        self.channels = dict(found.summary.channels)
+        self.schemas = dict(found.summary.schemas)
+        for record in found.metadata:
+            self.metadata.setdefault(record.name, dict(record.metadata))
+        self.attachments = found.attachments
+        wanted = (
+            None
+            if self.wanted is None
+            else {cid for cid, channel in self.channels.items() if self.wanted(channel)}
+        )
+        size = stream.seek(0, io.SEEK_END)
+        for index in sorted(found.summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            # A chunk without message indexes may hold anything: it is opened.
+            if (
+                wanted is not None
+                and index.message_index_offsets
+                and wanted.isdisjoint(index.message_index_offsets)
+            ):
+                continue
+            messages = self._chunk_at(stream, index, size)
+            yield from messages if wanted is None else (m for m in messages if m[0] in wanted)
+
+    def _chunk_at(self, stream: IO[bytes], index: ChunkIndex, size: int) -> list[Stamped]:
+        start, length = index.chunk_start_offset, index.chunk_length
+        if not (len(FILE_MAGIC) <= start and length >= RECORD_HEAD and start + length <= size):
+            self._skip(start, f"out of the file: the index says {length} bytes")
+            return []
+        stream.seek(start)
+        record = stream.read(length)
+        if record[0] != Opcode.CHUNK:
+            self._skip(start, "not a chunk record")
+            return []
+        try:
+            return chunk_messages(Chunk.read(ReadDataStream(io.BytesIO(record[RECORD_HEAD:]))))
+        except TRUNCATION_ERRORS as exc:
+            self._skip(start, _describe(exc))
+            return []
+
+    def _streamed(self) -> Iterator[Stamped]:
+        records = McapRecords(self.path)
+        wanted: set[int] = set()
+        for record in records:
+            if isinstance(record, Message):
+                known = record.channel_id in self.channels
+                if record.channel_id in wanted or (self.wanted is None and not known):
+                    yield (
+                        record.channel_id,
+                        record.sequence,
+                        record.log_time,
+                        record.publish_time,
+                        record.data,
+                    )
+            elif isinstance(record, Channel):
+                if record.id not in self.channels:
+                    self.channels[record.id] = record
+                    if self._accepts(record):
+                        wanted.add(record.id)
+            elif isinstance(record, Schema):
+                self.schemas.setdefault(record.id, record)
+            elif isinstance(record, Metadata):
+                self.metadata.setdefault(record.name, dict(record.metadata))
+            elif isinstance(record, Attachment):
+                self.attachments.append(record)
+        self.complete, self.cut, self.skipped = records.complete, records.cut, records.skipped
+
+
+def chunk_messages(chunk: Chunk) -> list[Stamped]:
+    """The messages of one chunk, in order; raises one of TRUNCATION_ERRORS if its content
+    does not decompress, check against its CRC, or parse."""
+    return [
+        (r.channel_id, r.sequence, r.log_time, r.publish_time, r.data)
+        for r in breakup_chunk(chunk, validate_crc=True)
+        if isinstance(r, Message)
+    ]
+
+
+class _Summarised(NamedTuple):
+    summary: Summary
+    metadata: list[Metadata]
+    attachments: list[Attachment]
+
+
+def _usable_summary(path: Path, stream: IO[bytes]) -> _Summarised | None:
+    """The summary of a finished file and the records it indexes, if it is whole (its CRC
+    checks) and indexes every chunk; None otherwise, and the file is streamed instead."""
+    try:
+        reader = SeekingReader(stream, record_size_limit=RECORD_SIZE_LIMIT)
+        summary = reader.get_summary()
+        if (
+            summary is None
+            or summary.statistics is None
+            or summary.statistics.chunk_count != len(summary.chunk_indexes)
+            or not summary_intact(path)
+        ):
+            return None
+        return _Summarised(summary, list(reader.iter_metadata()), list(reader.iter_attachments()))
+    except _UNREADABLE_SUMMARY:
+        return None

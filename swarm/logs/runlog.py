@@ -1,45 +1,109 @@
 """Read a run's MCAP log into numpy arrays, also a file whose writer was killed (no summary).
 
-One streaming pass over the records: world states become arrays, the telemetry in each robot's
-commands is kept per robot, everything else is counted per topic with its send-to-receive
-latency. Only the run's own channels are read (``unverified/...`` is counted, never decoded),
-and what does not fit the run (a state with another robot count, telemetry of robot 99) is left
-out and counted, never raised.
+One pass over the messages (swarm.logs.mcapfile.McapMessages): world states become arrays, the
+telemetry in each robot's commands columns per robot, everything else is counted per topic
+with its send-to-receive latency. Only the run's own channels are decoded (``unverified/...``
+is counted, never decoded), each the way swarm.protocol.bulk decodes many at a time, and what
+does not fit the run (a state with another robot count, telemetry of robot 99) is left out and
+counted, never raised.
 """
 
 from __future__ import annotations
 
 import json
+from array import array
 from collections import defaultdict
-from dataclasses import dataclass, field
+from collections.abc import Iterator
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from mcap.records import Channel, Message, Metadata
+from mcap.records import Channel
 
 from swarm.errors import LogError, MessageError, ScenarioError
-from swarm.logs.mcapfile import McapRecords, checked_run_files
+from swarm.logs.mcapfile import McapMessages, checked_run_files
 from swarm.logs.names import in_run, robot_id_of_topic, run_relative, stable_topic
+from swarm.protocol.bulk import (
+    ROBOT_FIELDS,
+    StateValues,
+    command_telemetry,
+    world_state_values,
+)
 from swarm.protocol.messages import (
+    ROLES,
     FaultReport,
     Telemetry,
     WorldEvent,
     WorldState,
-    decode_command,
     decode_fault_report,
     decode_world_event,
-    decode_world_state,
 )
 from swarm.protocol.scenario import Scenario, scenario_from_dict
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 
 @dataclass
 class TopicStats:
     count: int = 0
-    latencies_ns: list[int] = field(default_factory=list)
+    latencies_ns: array[float] = field(default_factory=lambda: array("d"))
+    """Log time minus publish time (ns) of every message that has both and they differ."""
+
+
+@dataclass(frozen=True, eq=False)
+class TelemetrySeries:
+    """One robot's telemetry, one entry per step it was heard for, in step order, as columns
+    (``v_desired`` and ``formation`` k x 2, in its own frame); ``series[k]`` is entry k as a
+    :class:`Telemetry`."""
+
+    seq: IntArray
+    step: IntArray
+    t_s: FloatArray
+    wall_ns: IntArray
+    v_desired: FloatArray
+    formation: FloatArray
+    role: tuple[str, ...]
+    target_seen: npt.NDArray[np.bool_]
+    theta_odom_rad: FloatArray
+    theta_dot_rad_s: FloatArray
+    rx_malformed: IntArray
+    rx_stale: IntArray
+    rx_duplicate: IntArray
+
+    def __len__(self) -> int:
+        return len(self.step)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, TelemetrySeries):
+            return NotImplemented
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name)) for f in fields(self)
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # equal by content, and mutable arrays inside
+
+    def __getitem__(self, k: int) -> Telemetry:
+        return Telemetry(
+            seq=int(self.seq[k]),
+            step=int(self.step[k]),
+            t_s=float(self.t_s[k]),
+            v_desired=(float(self.v_desired[k, 0]), float(self.v_desired[k, 1])),
+            formation=(float(self.formation[k, 0]), float(self.formation[k, 1])),
+            role=self.role[k],
+            target_seen=bool(self.target_seen[k]),
+            theta_odom_rad=float(self.theta_odom_rad[k]),
+            theta_dot_rad_s=float(self.theta_dot_rad_s[k]),
+            rx_malformed=int(self.rx_malformed[k]),
+            rx_stale=int(self.rx_stale[k]),
+            rx_duplicate=int(self.rx_duplicate[k]),
+            wall_ns=int(self.wall_ns[k]),
+        )
+
+    def __iter__(self) -> Iterator[Telemetry]:
+        return (self[k] for k in range(len(self)))
 
 
 @dataclass
@@ -55,7 +119,7 @@ class RunLog:
     wheels: FloatArray
     target: FloatArray
     held_commands: int
-    telemetry: dict[int, list[Telemetry]]
+    telemetry: dict[int, TelemetrySeries]
     live: npt.NDArray[np.bool_]
     """``live[i, k]``: robot i+1's liveliness token was up at ``t_s[k]`` (the world's word)."""
     heard_steps: dict[int, npt.NDArray[np.int64]]
@@ -97,17 +161,6 @@ class RunLog:
         return {run_relative(topic): s.count for topic, s in sorted(self.topics.items())}
 
 
-State = tuple[
-    float,
-    list[tuple[float, float, float]],
-    list[tuple[float, float]],
-    tuple[float, float],
-    int,
-    list[bool],
-]
-"""(t_s, poses, wheels, target, held_commands, live) of one world state."""
-
-
 def topic_kind(topic: str) -> str | None:
     """What a recorded channel holds: ``state``, ``cmd``, ``event`` or ``faults``; None for
     anything else (observations, ``unverified/...``, ``/scene``, keys the run does not have).
@@ -126,22 +179,83 @@ def topic_kind(topic: str) -> str | None:
     return None
 
 
+_ROLE_INDEX = {role: k for k, role in enumerate(ROLES)}
+
+
+class _Telemetry:
+    """One robot's telemetry as it is read: the first heard for each step, in columns."""
+
+    def __init__(self) -> None:
+        self.steps: set[int] = set()
+        self.ints = array("q")  # seq, step, wall_ns, rx_malformed, rx_stale, rx_duplicate
+        self.floats = array("d")  # t_s, v_desired x y, formation x y, theta_odom, theta_dot
+        self.flags = array("b")  # role (its index in ROLES), target_seen
+
+    def add(self, v: tuple[Any, ...]) -> bool:
+        """Keep one entry of :data:`~swarm.protocol.bulk.TELEMETRY_FIELDS`; False (nothing
+        kept) if an integer of it does not fit 64 bits."""
+        try:
+            ints = array("q", (v[0], v[1], v[3], v[12], v[13], v[14]))
+        except OverflowError:
+            return False
+        self.steps.add(v[1])
+        self.ints.extend(ints)
+        self.floats.extend((v[2], v[4], v[5], v[6], v[7], v[10], v[11]))
+        self.flags.extend((_ROLE_INDEX[v[8]], v[9]))
+        return True
+
+    def series(self) -> TelemetrySeries:
+        ints = np.frombuffer(self.ints, dtype=np.int64).reshape(-1, 6)
+        floats = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 7)
+        flags = np.frombuffer(self.flags, dtype=np.int8).reshape(-1, 2)
+        order = np.argsort(ints[:, 1], kind="stable")
+        ints, floats, flags = ints[order], floats[order], flags[order]
+        return TelemetrySeries(
+            seq=ints[:, 0].copy(),
+            step=ints[:, 1].copy(),
+            t_s=floats[:, 0].copy(),
+            wall_ns=ints[:, 2].copy(),
+            v_desired=floats[:, 1:3].copy(),
+            formation=floats[:, 3:5].copy(),
+            role=tuple(ROLES[k] for k in flags[:, 0]),
+            target_seen=flags[:, 1].astype(np.bool_),
+            theta_odom_rad=floats[:, 5].copy(),
+            theta_dot_rad_s=floats[:, 6].copy(),
+            rx_malformed=ints[:, 3].copy(),
+            rx_stale=ints[:, 4].copy(),
+            rx_duplicate=ints[:, 5].copy(),
+        )
+
+
+@dataclass
+class _Channel:
+    """What a recorded channel is to the reader: its counts, and what it decodes (``kind``)."""
+
+    stats: TopicStats
+    kind: str | None
+    robot_id: int | None
+
+
 class _Reader:
-    """One pass over the records of a run's parts, keeping only what the world said.
+    """One pass over the messages of a run's parts, keeping only what the world said.
 
     A state whose robots are not the scenario's n is skipped and counted; of several states of
     one step the first counts. Telemetry is kept for robots 1..n only, the first heard for each
     of its steps, and only for a step the world had reached when it carried the command (its
-    frame's state comes first); events are kept in the order recorded, one per seq.
+    frame's state comes first); events are kept in the order recorded, one per seq. The states
+    and the telemetry go straight into columns (swarm.protocol.bulk decodes them).
     """
 
     def __init__(self, n: int | None) -> None:
         self.n = n
         self.metadata: dict[str, dict[str, str]] = {}
         self.topics: dict[str, TopicStats] = defaultdict(TopicStats)
-        self.states: dict[int, State] = {}
+        self.state_rows: dict[int, int] = {}
+        """Step -> its row in the state columns (the first state of the step)."""
+        self.state_robots = array("d")  # ROBOT_FIELDS of every robot of every kept state
+        self.state_heads: list[tuple[float, float, float, int]] = []  # t_s, target x y, held
         self.skipped_states: dict[str, int] = {}
-        self.telemetry: dict[int, dict[int, Telemetry]] = defaultdict(dict)
+        self.telemetry: dict[int, _Telemetry] = defaultdict(_Telemetry)
         self.heard_steps: dict[int, list[int]] = defaultdict(list)
         self._newest_seq: dict[int, int] = {}
         self.ignored_telemetry = 0
@@ -153,37 +267,44 @@ class _Reader:
         self.truncated = False
         self.skipped_chunks: list[tuple[int, str]] = []
         self._frame_step = -1
+        self._source: McapMessages | None = None
 
     def read(self, path: Path) -> None:
-        channels: dict[int, str] = {}
-        records = McapRecords(path)
-        for record in records:
-            if isinstance(record, Channel):
-                channels[record.id] = record.topic
-            elif isinstance(record, Metadata):
-                self.metadata.setdefault(record.name, dict(record.metadata))
-            elif isinstance(record, Message):
-                self._message(channels.get(record.channel_id, "?"), record)
-        self.truncated = self.truncated or records.truncated
-        self.skipped_chunks += records.skipped
+        self._source = source = McapMessages(path)
+        channels: dict[int, _Channel] = {}
+        for channel_id, _, log_ns, publish_ns, data in source:
+            channel = channels.get(channel_id)
+            if channel is None:
+                channel = self._channel(source.channels.get(channel_id))
+                if channel_id in source.channels:  # a message before its channel is "?"
+                    channels[channel_id] = channel
+            stats = channel.stats
+            stats.count += 1
+            if publish_ns and publish_ns != log_ns:
+                stats.latencies_ns.append(log_ns - publish_ns)
+            if channel.kind is not None:
+                self._message(channel, data)
+        for name, values in source.metadata.items():
+            self.metadata.setdefault(name, values)
+        self.truncated = self.truncated or source.truncated
+        self.skipped_chunks += source.skipped
 
-    def _message(self, recorded_as: str, record: Message) -> None:
-        topic = stable_topic(recorded_as)
-        stats = self.topics[topic]
-        stats.count += 1
-        if record.publish_time and record.publish_time != record.log_time:
-            stats.latencies_ns.append(record.log_time - record.publish_time)
-        kind = topic_kind(topic)
+    def _channel(self, recorded: Channel | None) -> _Channel:
+        topic = stable_topic("?" if recorded is None else recorded.topic)
+        return _Channel(self.topics[topic], topic_kind(topic), robot_id_of_topic(topic))
+
+    def _message(self, channel: _Channel, data: bytes) -> None:
+        kind = channel.kind
         try:
             if kind == "state":
-                self._state(record.data)
+                self._state(world_state_values(data))
             elif kind == "cmd":
-                self._command(robot_id_of_topic(topic), record.data)
+                self._command(channel.robot_id, command_telemetry(data))
             elif kind == "event":
-                self._event(decode_world_event(record.data))
+                self._event(decode_world_event(data))
             elif kind == "faults":
                 # the supervisor re-sends what a restarted recorder missed: keep one
-                fr = decode_fault_report(record.data)
+                fr = decode_fault_report(data)
                 self.faults.setdefault((fr.source, fr.seq), fr)
         except MessageError:
             self.malformed += 1
@@ -192,45 +313,35 @@ class _Reader:
         """The run's robot count, from the scenario metadata (written before any message)."""
         if self.n is None:
             self.n = _scenario_n(self.metadata)
+        if self.n is None and self._source is not None:
+            self.n = _scenario_n(self._source.metadata)
         return 0 if self.n is None else self.n
 
-    def _state(self, payload: bytes) -> None:
-        s = decode_world_state(payload)
-        why = troop_mismatch(s, self._n())
+    def _state(self, s: StateValues) -> None:
+        why = ids_mismatch(s.robots[:: len(ROBOT_FIELDS)], self._n())
         if why is not None:
             self.skipped_states[why] = self.skipped_states.get(why, 0) + 1
             return
         self._frame_step = s.step
-        self.states.setdefault(
-            s.step,
-            (
-                s.t_s,
-                [(r.x, r.y, r.theta) for r in s.robots],
-                [(r.phi1_dot, r.phi2_dot) for r in s.robots],
-                s.target,
-                s.held_commands,
-                [r.live for r in s.robots],
-            ),
-        )
+        if s.step not in self.state_rows:
+            self.state_rows[s.step] = len(self.state_heads)
+            self.state_robots.extend(s.robots)
+            self.state_heads.append((s.t_s, *s.target, s.held_commands))
 
-    def _command(self, robot_id: int | None, payload: bytes) -> None:
-        tm = decode_command(payload).telemetry
+    def _command(self, robot_id: int | None, tm: tuple[Any, ...] | None) -> None:
         if tm is None:
             return
-        if (
-            robot_id is None
-            or not 1 <= robot_id <= self._n()
-            or not 0 <= tm.step <= self._frame_step
-        ):
+        step = tm[1]
+        if robot_id is None or not 1 <= robot_id <= self._n() or not 0 <= step <= self._frame_step:
             self.ignored_telemetry += 1
             return
-        if tm.seq > self._newest_seq.get(robot_id, 0):  # the world applies only a newer seq
-            self._newest_seq[robot_id] = tm.seq
+        if tm[0] > self._newest_seq.get(robot_id, 0):  # the world applies only a newer seq
+            self._newest_seq[robot_id] = tm[0]
             self.heard_steps[robot_id].append(self._frame_step)
-        if tm.step in self.telemetry[robot_id]:
-            self.ignored_telemetry += 1  # a stale or repeated command of a step already heard
-            return
-        self.telemetry[robot_id][tm.step] = tm
+        series = self.telemetry[robot_id]
+        # a stale or repeated command of a step already heard, or one that does not fit
+        if step in series.steps or not series.add(tm):
+            self.ignored_telemetry += 1
 
     def _event(self, event: WorldEvent) -> None:
         if event.seq in self._event_seqs:
@@ -239,13 +350,42 @@ class _Reader:
         self._event_seqs.add(event.seq)
         self.events.append(event)
 
+    def columns(
+        self, n: int
+    ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+        """(steps, t_s, poses, wheels, target, live) of the kept states in step order, laid
+        out as numpy builds them from lists (steps x n x 3 transposed to n x steps x 3)."""
+        steps = sorted(self.state_rows)
+        rows = [self.state_rows[k] for k in steps]
+        robots = np.frombuffer(self.state_robots, dtype=np.float64).reshape(
+            -1, n, len(ROBOT_FIELDS)
+        )
+        robots = robots[rows]
+        heads = [self.state_heads[k] for k in rows]
+        poses = np.ascontiguousarray(robots[:, :, 1:4])
+        wheels = np.ascontiguousarray(robots[:, :, 4:6])
+        return (
+            np.array(steps, dtype=np.int64),
+            np.array([h[0] for h in heads]),
+            poses.transpose(1, 0, 2),
+            wheels.transpose(1, 0, 2),
+            np.array([(h[1], h[2]) for h in heads]),
+            (robots[:, :, ROBOT_FIELDS.index("live")] != 0.0).T,
+        )
+
 
 def troop_mismatch(state: WorldState, n: int) -> str | None:
     """Why ``state`` is not one of a troop of robots 1..n, in order (``"7 robots"``); None
     when it is."""
-    if len(state.robots) != n:
-        return f"{len(state.robots)} robots"
-    if [r.id for r in state.robots] != list(range(1, n + 1)):
+    return ids_mismatch([r.id for r in state.robots], n)
+
+
+def ids_mismatch(ids: list[Any], n: int) -> str | None:
+    """Why robots of these ids, in this order, are not a troop of robots 1..n; None when
+    they are."""
+    if len(ids) != n:
+        return f"{len(ids)} robots"
+    if ids != list(range(1, n + 1)):
         return "robots not 1..n"
     return None
 
@@ -277,26 +417,25 @@ def read_run(paths: str | Path | list[Path]) -> RunLog:
         reader.read(path)
     metadata = reader.metadata
     scenario = scenario_of(metadata, path_list[0])
-    states = reader.states
-    if not states:
+    if not reader.state_rows:
         skipped = ", ".join(f"{c} with {why}" for why, c in reader.skipped_states.items())
         raise LogError(
             f"{path_list[0]}: no world/state messages of the run's {scenario.n} robots"
             + (f" ({skipped} skipped)" if skipped else "")
         )
-    ordered = [states[k] for k in sorted(states)]
+    steps, t_s, poses, wheels, target, live = reader.columns(scenario.n)
     return RunLog(
         paths=path_list,
         scenario=scenario,
         run=metadata.get("run", {}).get("run", ""),
-        t_s=np.array([s[0] for s in ordered]),
-        steps=np.array(sorted(states), dtype=np.int64),
-        poses=np.array([s[1] for s in ordered]).transpose(1, 0, 2),
-        wheels=np.array([s[2] for s in ordered]).transpose(1, 0, 2),
-        target=np.array([s[3] for s in ordered]),
-        held_commands=max(s[4] for s in ordered),
-        telemetry={i: [tm[k] for k in sorted(tm)] for i, tm in sorted(reader.telemetry.items())},
-        live=np.array([s[5] for s in ordered], dtype=np.bool_).T.reshape(scenario.n, -1),
+        t_s=t_s,
+        steps=steps,
+        poses=poses,
+        wheels=wheels,
+        target=target,
+        held_commands=max(h[3] for h in reader.state_heads),
+        telemetry={i: tm.series() for i, tm in sorted(reader.telemetry.items()) if tm.steps},
+        live=live,
         heard_steps={
             i: np.unique(np.array(heard, dtype=np.int64))
             for i, heard in sorted(reader.heard_steps.items())

@@ -1,0 +1,241 @@
+"""World states and commands decoded by the hundred thousand, for the tools that read a
+recording: the values the analysis keeps, as plain tuples, without a dataclass per message.
+
+Each decoder takes the common case first: a payload as this codec writes it (every float a
+finite float, every int an int, nothing missing), checked type by type in C (``map(type,
+...)`` against the declared types) and by a few comparisons. Anything else goes to the
+validating decoder of swarm/protocol/messages.py, which stays the one definition of what is
+valid: it raises :class:`MessageError` where it always did, or gives the values. So a payload
+is malformed here exactly when it is malformed there (tests/swarm/protocol/test_bulk.py holds
+the two to that, field by field).
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import chain
+from operator import itemgetter
+from typing import Any, NamedTuple
+
+import msgpack
+
+from swarm.protocol.messages import (
+    FORMAT_VERSION,
+    ROLES,
+    Command,
+    RobotPose,
+    Telemetry,
+    WorldState,
+    decode_command,
+    decode_world_state,
+)
+from swarm.protocol.wire import Exactly, Integer, Number, Text, WireType, slots_of
+
+ROBOT_FIELDS = tuple(slot.attr for slot in slots_of(RobotPose))
+"""The columns of :attr:`StateValues.robots`, per robot: id, x, y, theta, phi1_dot,
+phi2_dot, live (a bool as 0 or 1 once in an array)."""
+
+
+def _common_type(wire_type: WireType) -> type:
+    """The Python type msgpack gives for a value of ``wire_type`` as this codec writes it."""
+    if isinstance(wire_type, Number):
+        return float
+    if isinstance(wire_type, Integer):
+        return int
+    if isinstance(wire_type, Exactly):
+        return wire_type.py_type
+    if isinstance(wire_type, Text):
+        return str
+    raise TypeError(f"no common case for {wire_type!r}")
+
+
+_ROBOT = itemgetter(*(slot.key for slot in slots_of(RobotPose)))
+_ROBOT_TYPES = tuple(_common_type(slot.wire.type) for slot in slots_of(RobotPose))
+_robot_types: dict[int, list[type]] = {}
+
+
+def _types_of_robots(n: int) -> list[type]:
+    found = _robot_types.get(n)
+    if found is None:
+        found = _robot_types[n] = list(_ROBOT_TYPES * n)
+    return found
+
+
+class StateValues(NamedTuple):
+    """What a world state says, as the analysis keeps it."""
+
+    step: int
+    t_s: float
+    robots: list[Any]
+    """:data:`ROBOT_FIELDS` of every robot, one after the other (7 n values)."""
+    target: tuple[float, float]
+    held_commands: int
+
+
+# v, seq, step, t_s, wall_ns, target x, y, vx, vy, held_commands
+_STATE_TYPES = (int, int, int, float, int, float, float, float, float, int)
+
+
+def _unpack(payload: bytes) -> Any:
+    # the options of swarm.protocol.wire.unpack_map, so that what unpacks here unpacks there
+    return msgpack.unpackb(payload, raw=False, strict_map_key=True)
+
+
+def world_state_values(payload: bytes) -> StateValues:
+    """A world state's values; MessageError exactly when ``decode_world_state`` raises."""
+    try:
+        obj = _unpack(payload)
+        target = obj["target"]
+        head = (
+            obj["v"],
+            obj["seq"],
+            obj["step"],
+            obj["t_s"],
+            obj["wall_ns"],
+            target["x"],
+            target["y"],
+            target["vx"],
+            target["vy"],
+            obj["held_commands"],
+        )
+        robots = obj["robots"]
+        flat = list(chain.from_iterable(map(_ROBOT, robots)))
+        if (
+            type(obj) is dict
+            and type(target) is dict
+            and type(robots) is list
+            and tuple(map(type, head)) == _STATE_TYPES
+            and head[0] == FORMAT_VERSION
+            and head[9] >= 0
+            and list(map(type, flat)) == _types_of_robots(len(robots))
+            and (not flat or min(flat[0 :: len(ROBOT_FIELDS)]) >= 1)
+            and math.isfinite(sum(head[3:9]) + sum(flat))
+        ):
+            return StateValues(head[2], head[3], flat, (head[5], head[6]), head[9])
+    except Exception:  # anything unusual is the validating decoder's to judge
+        pass
+    return _state_of(decode_world_state(payload))
+
+
+def _state_of(state: WorldState) -> StateValues:
+    flat = [getattr(r, name) for r in state.robots for name in ROBOT_FIELDS]
+    return StateValues(state.step, state.t_s, flat, state.target, state.held_commands)
+
+
+TELEMETRY_FIELDS = (
+    "seq",
+    "step",
+    "t_s",
+    "wall_ns",
+    "v_desired_x",
+    "v_desired_y",
+    "formation_x",
+    "formation_y",
+    "role",
+    "target_seen",
+    "theta_odom_rad",
+    "theta_dot_rad_s",
+    "rx_malformed",
+    "rx_stale",
+    "rx_duplicate",
+)
+"""The values of a command's telemetry, in the order :func:`command_telemetry` gives them:
+its command's header, then its fields (each pair as two values)."""
+
+# v, seq, step, t_s, wall_ns, phi1_dot, phi2_dot
+_COMMAND_TYPES = (int, int, int, float, int, float, float)
+_TELEMETRY_TYPES = (float, float, float, float, str, bool, float, float, int, int, int)
+_ROLES = frozenset(ROLES)
+
+
+def command_telemetry(payload: bytes) -> tuple[Any, ...] | None:
+    """A command's telemetry as :data:`TELEMETRY_FIELDS`, None when it carries none;
+    MessageError exactly when ``decode_command`` raises."""
+    try:
+        obj = _unpack(payload)
+        head = (
+            obj["v"],
+            obj["seq"],
+            obj["step"],
+            obj["t_s"],
+            obj["wall_ns"],
+            obj["phi1_dot"],
+            obj["phi2_dot"],
+        )
+        tel = obj.get("telemetry")
+        if (
+            type(obj) is dict
+            and tuple(map(type, head)) == _COMMAND_TYPES
+            and head[0] == FORMAT_VERSION
+            and math.isfinite(head[3] + head[5] + head[6])
+        ):
+            if tel is None:
+                return None
+            v_desired, formation = tel["v_desired"], tel["formation"]
+            fields = (
+                *v_desired,
+                *formation,
+                tel["role"],
+                tel["target_seen"],
+                tel["theta_odom_rad"],
+                tel["theta_dot_rad_s"],
+                tel["rx_malformed"],
+                tel["rx_stale"],
+                tel["rx_duplicate"],
+            )
+            if (
+                type(tel) is dict
+                and type(v_desired) is list
+                and len(v_desired) == 2
+                and type(formation) is list
+                and len(formation) == 2
+                and tuple(map(type, fields)) == _TELEMETRY_TYPES
+                and fields[4] in _ROLES
+                and min(fields[8:]) >= 0
+                and math.isfinite(sum(fields[:4]) + fields[6] + fields[7])
+            ):
+                return (head[1], head[2], head[3], head[4], *fields)
+    except Exception:  # anything unusual is the validating decoder's to judge
+        pass
+    return _telemetry_of(decode_command(payload))
+
+
+def _telemetry_of(command: Command) -> tuple[Any, ...] | None:
+    tm: Telemetry | None = command.telemetry
+    if tm is None:
+        return None
+    return (
+        tm.seq,
+        tm.step,
+        tm.t_s,
+        tm.wall_ns,
+        *tm.v_desired,
+        *tm.formation,
+        tm.role,
+        tm.target_seen,
+        tm.theta_odom_rad,
+        tm.theta_dot_rad_s,
+        tm.rx_malformed,
+        tm.rx_stale,
+        tm.rx_duplicate,
+    )
+
+
+def telemetry_from(values: tuple[Any, ...]) -> Telemetry:
+    """The Telemetry of :data:`TELEMETRY_FIELDS` values."""
+    seq, step, t_s, wall_ns, vx, vy, fx, fy, role, seen, theta, theta_dot, rx_m, rx_s, rx_d = values
+    return Telemetry(
+        seq=seq,
+        step=step,
+        t_s=t_s,
+        v_desired=(vx, vy),
+        formation=(fx, fy),
+        role=role,
+        target_seen=seen,
+        theta_odom_rad=theta,
+        theta_dot_rad_s=theta_dot,
+        rx_malformed=rx_m,
+        rx_stale=rx_s,
+        rx_duplicate=rx_d,
+        wall_ns=wall_ns,
+    )
