@@ -67,7 +67,7 @@ def plot(
 
     try:
         with working(f"reading {paths[0]}") as phase:
-            log = read_run(paths)
+            log = read_run(paths, kinds={"state"})
             phase("drawing the figures")
             written = plot_run(log, out_dir, tuple(f for f in formats.split(",") if f))
     except SwarmError as exc:

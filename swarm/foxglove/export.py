@@ -26,8 +26,9 @@ never dropped: it goes to ``<topic>/malformed`` as ``{"hex", "error"}`` (schema
 ``swarm.Malformed``). Channels that are not msgpack (``/scene``) keep their encoding and schema
 as they are; log and publish times, sequence numbers, metadata and attachments are copied.
 
-The input is streamed record by record, so a file whose recorder was killed exports up to its
-cut; the parts of one run (``run.mcap``, ``run.part2.mcap``, ...) become one file.
+The input is read by its summary, or streamed record by record when it has none, so a file
+whose recorder was killed exports up to its cut; the parts of one run (``run.mcap``,
+``run.part2.mcap``, ...) become one file.
 """
 
 from __future__ import annotations
@@ -36,14 +37,13 @@ import contextlib
 import logging
 import os
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
-
-from mcap.records import Attachment, Message, Metadata
 
 from swarm import __version__
 from swarm.errors import LogError, MessageError
 from swarm.foxglove.message_schemas import malformed_json, schema_bytes, to_json
-from swarm.logs.mcapfile import McapRecords, checked_run_files
+from swarm.logs.mcapfile import McapMessages, Stamped, checked_run_files
 from swarm.logs.names import stable_topic
 from swarm.logs.writer import McapLog
 
@@ -88,49 +88,76 @@ class _Output:
             self.channels[key] = self.writer.add_channel(topic, encoding, schema_id)
         return self.channels[key]
 
-    def write(self, channel_id: int, topic: str, message: Message, data: bytes) -> None:
-        self.writer.write(
-            channel_id, message.log_time, message.publish_time, data, message.sequence
-        )
+    def write(self, channel_id: int, topic: str, message: Stamped, data: bytes) -> None:
+        _, sequence, log_ns, publish_ns, _ = message
+        self.writer.write(channel_id, log_ns, publish_ns, data, sequence)
         self.counts[topic] += 1
 
 
+Route = Callable[[Stamped], None]
+"""How the messages of one input channel are written out."""
+
+
+def _route(source: McapMessages, out: _Output, channel_id: int) -> Route:
+    channel = source.channels.get(channel_id)
+    if channel is None:
+        topic = f"?{channel_id}{MALFORMED_SUFFIX}"
+        error = f"message on channel id {channel_id} before its channel record"
+        cid = out.channel(topic, MESSAGE_ENCODING, out.swarm_schema("swarm.Malformed"))
+        return lambda m: out.write(cid, topic, m, malformed_json(m[4], error))
+    if channel.message_encoding == RAW_ENCODING:
+        return _as_json(out, channel.topic)
+    schema = source.schemas.get(channel.schema_id)
+    schema_id = 0 if schema is None else out.schema(schema.name, schema.encoding, schema.data)
+    cid = out.channel(channel.topic, channel.message_encoding, schema_id)
+    return lambda m: out.write(cid, channel.topic, m, m[4])
+
+
+def _as_json(out: _Output, recorded: str) -> Route:
+    topic = stable_topic(recorded)
+
+    def write(message: Stamped) -> None:
+        try:
+            schema_name, data = to_json(recorded, message[4])
+            written = topic
+        except MessageError as exc:
+            schema_name = "swarm.Malformed"
+            written = topic + MALFORMED_SUFFIX
+            data = malformed_json(message[4], str(exc))
+        cid = out.channel(written, MESSAGE_ENCODING, out.swarm_schema(schema_name))
+        out.write(cid, written, message, data)
+
+    return write
+
+
+def _copy_metadata(source: McapMessages, out: _Output, seen: set[str]) -> int:
+    """Write the metadata records read so far that no part before had; how many were read."""
+    for name, values in source.metadata.items():
+        if name not in seen:
+            seen.add(name)
+            out.writer.add_metadata(name, values)
+    return len(source.metadata)
+
+
 def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
-    records = McapRecords(path)
-    for record in records:
-        if isinstance(record, Message):
-            channel = records.channels.get(record.channel_id)
-            if channel is None:
-                topic = f"?{record.channel_id}{MALFORMED_SUFFIX}"
-                error = f"message on channel id {record.channel_id} before its channel record"
-                cid = out.channel(topic, MESSAGE_ENCODING, out.swarm_schema("swarm.Malformed"))
-                out.write(cid, topic, record, malformed_json(record.data, error))
-            elif channel.message_encoding == RAW_ENCODING:
-                try:
-                    schema_name, data = to_json(channel.topic, record.data)
-                    topic = stable_topic(channel.topic)
-                except MessageError as exc:
-                    schema_name = "swarm.Malformed"
-                    topic = stable_topic(channel.topic) + MALFORMED_SUFFIX
-                    data = malformed_json(record.data, str(exc))
-                cid = out.channel(topic, MESSAGE_ENCODING, out.swarm_schema(schema_name))
-                out.write(cid, topic, record, data)
-            else:
-                schema = records.schemas.get(channel.schema_id)
-                schema_id = (
-                    0 if schema is None else out.schema(schema.name, schema.encoding, schema.data)
-                )
-                cid = out.channel(channel.topic, channel.message_encoding, schema_id)
-                out.write(cid, channel.topic, record, record.data)
-        elif isinstance(record, Metadata):
-            if record.name not in metadata_seen:
-                metadata_seen.add(record.name)
-                out.writer.add_metadata(record.name, dict(record.metadata))
-        elif isinstance(record, Attachment):
-            out.writer.add_attachment(
-                record.create_time, record.log_time, record.name, record.media_type, record.data
-            )
-    for line in records.losses():
+    source = McapMessages(path)
+    routes: dict[int, Route] = {}
+    metadata_known = 0
+    for message in source:
+        if len(source.metadata) != metadata_known:  # written before the messages after it
+            metadata_known = _copy_metadata(source, out, metadata_seen)
+        route = routes.get(message[0])
+        if route is None:
+            route = _route(source, out, message[0])
+            if message[0] in source.channels:  # a message before its channel stays malformed
+                routes[message[0]] = route
+        route(message)
+    _copy_metadata(source, out, metadata_seen)
+    for record in source.attachments:
+        out.writer.add_attachment(
+            record.create_time, record.log_time, record.name, record.media_type, record.data
+        )
+    for line in source.losses():
         log.warning("%s", line)
 
 

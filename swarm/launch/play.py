@@ -177,7 +177,7 @@ def replay_robot(
     answer, and diff its commands against the recorded ones."""
     about = recording_about(path)
     played = keys.check_run_id(run) if run else about.run
-    track = robot_track(recorded_messages(path), robot_id)
+    track = robot_track(recorded_messages(path, robots=(robot_id,)), robot_id)
     if not track.observations:
         raise LaunchError(f"{path}: no recorded observation of robot {robot_id}")
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"

@@ -84,7 +84,7 @@ def run_frame(run: RunLog | str | Path) -> pd.DataFrame:
     """A run (a RunLog, or an MCAP file and its parts) as a long table: one row per robot per
     recorded step, columns :data:`RUN_COLUMNS`; ``frame.attrs`` has the run id and scenario."""
     pd = pandas()
-    log = run if isinstance(run, RunLog) else read_run(run)
+    log = run if isinstance(run, RunLog) else read_run(run, kinds={"state"})
     frame = pd.DataFrame(run_columns(log), columns=list(RUN_COLUMNS))
     frame.attrs["run"] = log.run
     frame.attrs["scenario"] = log.scenario.name

@@ -21,15 +21,12 @@ from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 
 from swarm.logs.mcapfile import (
-    TRUNCATION_ERRORS,
+    UNREADABLE_SUMMARY,
     McapRecords,
     check_mcap,
     run_parts,
     summary_intact,
 )
-
-_UNREADABLE_SUMMARY: tuple[type[BaseException], ...] = (*TRUNCATION_ERRORS, OSError)
-"""A summary that cannot be read: the streaming pass decides what the file holds."""
 
 
 @dataclass
@@ -123,7 +120,7 @@ def _from_summary(path: Path) -> dict[str, Any] | None:
                 return None
             header = reader.get_header()
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    except _UNREADABLE_SUMMARY:
+    except UNREADABLE_SUMMARY:
         return None
     records = McapRecords(path)
     records.check()

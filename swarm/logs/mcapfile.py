@@ -66,8 +66,8 @@ TRUNCATION_ERRORS: tuple[type[BaseException], ...] = (
     zstandard.ZstdError,
 )
 
-_UNREADABLE_SUMMARY: tuple[type[BaseException], ...] = (*TRUNCATION_ERRORS, OSError)
-"""A summary that cannot be read: the file is streamed instead."""
+UNREADABLE_SUMMARY: tuple[type[BaseException], ...] = (*TRUNCATION_ERRORS, OSError)
+"""What reading a summary that cannot be read raises: the file is streamed instead."""
 
 
 def check_mcap(path: Path) -> None:
@@ -372,7 +372,7 @@ class McapMessages(_Reading):
         stream.seek(start)
         record = stream.read(length)
         if record[0] != Opcode.CHUNK:
-            self._skip(start, "not a chunk record")
+            self._skip(start, "its record header is not a chunk's")
             return []
         try:
             return chunk_messages(Chunk.read(ReadDataStream(io.BytesIO(record[RECORD_HEAD:]))))
@@ -418,6 +418,14 @@ def chunk_messages(chunk: Chunk) -> list[Stamped]:
     ]
 
 
+def _length_agrees(stream: IO[bytes], index: ChunkIndex) -> bool:
+    """Whether the record at a chunk index's offset says the length the index says (a chunk
+    whose opcode is damaged still agrees: it is skipped where it lies)."""
+    stream.seek(index.chunk_start_offset + 1)
+    head = stream.read(8)
+    return len(head) == 8 and int.from_bytes(head, "little") == index.chunk_length - RECORD_HEAD
+
+
 class _Summarised(NamedTuple):
     summary: Summary
     metadata: list[Metadata]
@@ -426,7 +434,9 @@ class _Summarised(NamedTuple):
 
 def _usable_summary(path: Path, stream: IO[bytes]) -> _Summarised | None:
     """The summary of a finished file and the records it indexes, if it is whole (its CRC
-    checks) and indexes every chunk; None otherwise, and the file is streamed instead."""
+    checks), indexes every chunk and the chunks' lengths agree with it; None otherwise, and
+    the file is streamed instead (a garbled length cuts the stream there, as it cuts every
+    reader that does not trust the index)."""
     try:
         reader = SeekingReader(stream, record_size_limit=RECORD_SIZE_LIMIT)
         summary = reader.get_summary()
@@ -435,8 +445,9 @@ def _usable_summary(path: Path, stream: IO[bytes]) -> _Summarised | None:
             or summary.statistics is None
             or summary.statistics.chunk_count != len(summary.chunk_indexes)
             or not summary_intact(path)
+            or not all(_length_agrees(stream, index) for index in summary.chunk_indexes)
         ):
             return None
         return _Summarised(summary, list(reader.iter_metadata()), list(reader.iter_attachments()))
-    except _UNREADABLE_SUMMARY:
+    except UNREADABLE_SUMMARY:
         return None

@@ -8,15 +8,15 @@ its frame, which is what live views listen to) so that it is sent as one step.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.records import Channel, Message, Metadata
+from mcap.records import Channel, Metadata
 
 from swarm.errors import LogError, MessageError
-from swarm.logs.mcapfile import McapRecords
-from swarm.logs.names import WIRE_ENCODING, bus_key, is_view_topic
+from swarm.logs.mcapfile import McapMessages, McapRecords
+from swarm.logs.names import WIRE_ENCODING, bus_key, is_view_topic, robot_id_of_topic
 from swarm.protocol import keys
 from swarm.protocol.messages import Command, WorldStep, decode_command, decode_world_state
 
@@ -51,23 +51,28 @@ def recording_about(path: Path) -> RecordingAbout:
     return RecordingAbout(run, toml)
 
 
-def recorded_messages(path: Path) -> Iterator[Recorded]:
+def recorded_messages(path: Path, robots: Collection[int] | None = None) -> Iterator[Recorded]:
     """Every message of ``path`` recorded off a bus key (its wire channels, msgpack), under
     the full key of the recorded run, in file order; up to the cut of a file whose recorder
     was killed. Stable topic names and the full keys of older recordings both come back as
-    ``swarm/<run>/...``; the views derived for Foxglove (``/scene``, ``/tf``...) are left out."""
-    topics: dict[int, str] = {}
-    run = ""
-    for record in McapRecords(path):
-        if isinstance(record, Metadata) and record.name == "run" and not run:
-            run = record.metadata.get("run", "")
-        elif isinstance(record, Channel):
-            if record.message_encoding == WIRE_ENCODING and not is_view_topic(record.topic):
-                topics[record.id] = record.topic
-        elif isinstance(record, Message):
-            topic = topics.get(record.channel_id)
-            if topic is not None:
-                yield Recorded(bus_key(run, topic), record.log_time, bytes(record.data))
+    ``swarm/<run>/...``; the views derived for Foxglove (``/scene``, ``/tf``...) are left out.
+    ``robots`` keeps only the channels of those robots (``robot/<i>/...``), the rest unread."""
+
+    def wanted(channel: Channel) -> bool:
+        return (
+            channel.message_encoding == WIRE_ENCODING
+            and not is_view_topic(channel.topic)
+            and (robots is None or robot_id_of_topic(channel.topic) in robots)
+        )
+
+    source = McapMessages(path, wanted)
+    keys_of: dict[int, str] = {}
+    for channel_id, _, log_ns, _, data in source:
+        key = keys_of.get(channel_id)
+        if key is None:
+            run = source.metadata.get("run", {}).get("run", "")
+            key = keys_of[channel_id] = bus_key(run, source.channels[channel_id].topic)
+        yield Recorded(key, log_ns, bytes(data))
 
 
 @dataclass

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from array import array
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -161,6 +161,10 @@ class RunLog:
         return {run_relative(topic): s.count for topic, s in sorted(self.topics.items())}
 
 
+KINDS = frozenset({"state", "cmd", "event", "faults"})
+"""The kinds of channel :func:`topic_kind` tells apart, every one of which read_run decodes."""
+
+
 def topic_kind(topic: str) -> str | None:
     """What a recorded channel holds: ``state``, ``cmd``, ``event`` or ``faults``; None for
     anything else (observations, ``unverified/...``, ``/scene``, keys the run does not have).
@@ -246,8 +250,9 @@ class _Reader:
     and the telemetry go straight into columns (swarm.protocol.bulk decodes them).
     """
 
-    def __init__(self, n: int | None) -> None:
+    def __init__(self, n: int | None, kinds: Collection[str] = KINDS) -> None:
         self.n = n
+        self.kinds = frozenset(kinds)
         self.metadata: dict[str, dict[str, str]] = {}
         self.topics: dict[str, TopicStats] = defaultdict(TopicStats)
         self.state_rows: dict[int, int] = {}
@@ -270,7 +275,7 @@ class _Reader:
         self._source: McapMessages | None = None
 
     def read(self, path: Path) -> None:
-        self._source = source = McapMessages(path)
+        self._source = source = McapMessages(path, None if self.kinds == KINDS else self._wanted)
         channels: dict[int, _Channel] = {}
         for channel_id, _, log_ns, publish_ns, data in source:
             channel = channels.get(channel_id)
@@ -288,6 +293,9 @@ class _Reader:
             self.metadata.setdefault(name, values)
         self.truncated = self.truncated or source.truncated
         self.skipped_chunks += source.skipped
+
+    def _wanted(self, channel: Channel) -> bool:
+        return topic_kind(stable_topic(channel.topic)) in self.kinds
 
     def _channel(self, recorded: Channel | None) -> _Channel:
         topic = stable_topic("?" if recorded is None else recorded.topic)
@@ -408,11 +416,15 @@ def _scenario_n(metadata: dict[str, dict[str, str]]) -> int | None:
         return None
 
 
-def read_run(paths: str | Path | list[Path]) -> RunLog:
+def read_run(paths: str | Path | list[Path], kinds: Collection[str] = KINDS) -> RunLog:
     """Read one run as a single RunLog: its first file (the parts a restarted recorder wrote
-    beside it come along) or its files in order."""
+    beside it come along) or its files in order.
+
+    ``kinds`` (of :data:`KINDS`, with ``state``) reads only those channels: the others are
+    neither decoded nor counted (``topics`` then holds only the channels read, and the
+    telemetry, events or faults not read are empty). A plot needs only the states."""
     path_list = checked_run_files(paths)
-    reader = _Reader(None)
+    reader = _Reader(None, kinds)
     for path in path_list:
         reader.read(path)
     metadata = reader.metadata

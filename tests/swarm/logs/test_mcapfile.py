@@ -7,8 +7,9 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from swarm.logs.mcapfile import McapRecords, has_footer, part_path, run_files
+from swarm.logs.mcapfile import McapMessages, McapRecords, has_footer, part_path, run_files
 from swarm.logs.runlog import read_run
+from swarm.logs.writer import McapLog
 from tests.swarm.runlog_fixture import FixtureRun
 
 
@@ -51,3 +52,71 @@ def test_a_damaged_chunk_is_skipped_with_its_offset_and_the_rest_is_read(
     assert f"byte {chunk.chunk_start_offset}" in records.skipped[0][1]
     log = read_run(damaged)
     assert log.skipped_chunks == records.skipped
+
+
+def _two_phase_file(path: Path) -> list[tuple[str, bytes]]:
+    """An MCAP of small chunks: channel a's messages first, then channel b's, so that no
+    chunk holds both; returns (topic, payload) in file order."""
+    mcap = McapLog(str(path), library="tests", chunk_size=256)
+    written = []
+    for topic in ("/a", "/b"):
+        channel = mcap.add_channel(topic, "msgpack")
+        for k in range(40):
+            payload = f"{topic}-{k}".encode() * 4
+            mcap.write(channel, 1000 + k, 1000 + k, payload)
+            written.append((topic, payload))
+    mcap.add_metadata("run", {"run": "r"})
+    mcap.finish()
+    return written
+
+
+def test_a_finished_file_is_read_by_its_summary_and_a_cut_one_streamed(tmp_path: Path) -> None:
+    path = tmp_path / "two.mcap"
+    written = _two_phase_file(path)
+    source = McapMessages(path)
+    read = [(source.channels[m[0]].topic, m[4]) for m in source]
+    assert read == written and source.indexed and source.complete
+    assert source.metadata == {"run": {"run": "r"}}
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    streamed = McapMessages(cut)
+    prefix = [(streamed.channels[m[0]].topic, m[4]) for m in streamed]
+    assert not streamed.indexed and streamed.truncated
+    assert 0 < len(prefix) < len(written) and prefix == written[: len(prefix)]
+
+
+def test_chunks_without_a_wanted_channel_are_not_opened(tmp_path: Path) -> None:
+    path = tmp_path / "two.mcap"
+    written = _two_phase_file(path)
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    a_id = next(c.id for c in summary.channels.values() if c.topic == "/a")
+    only_a = [c for c in summary.chunk_indexes if set(c.message_index_offsets) == {a_id}]
+    assert len(only_a) > 2
+    with path.open("r+b") as stream:  # damage a chunk of /a alone: reading /b never sees it
+        stream.seek(only_a[1].chunk_start_offset + only_a[1].chunk_length // 2)
+        stream.write(b"\xff" * 16)
+    source = McapMessages(path, lambda channel: channel.topic == "/b")
+    assert [m[4] for m in source] == [p for t, p in written if t == "/b"]
+    assert source.skipped == []
+    everything = McapMessages(path)
+    assert len(list(everything)) < len(written)
+    assert [offset for offset, _ in everything.skipped] == [only_a[1].chunk_start_offset]
+
+
+def test_a_summary_that_fails_its_crc_is_not_trusted(tmp_path: Path) -> None:
+    path = tmp_path / "two.mcap"
+    written = _two_phase_file(path)
+    data = bytearray(path.read_bytes())
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    index = summary.chunk_indexes[0]
+    # point the first chunk index past the end of the file: only the CRC can tell
+    at = bytes(data).rindex(index.chunk_start_offset.to_bytes(8, "little"))
+    data[at : at + 8] = (len(data) * 3).to_bytes(8, "little")
+    path.write_bytes(bytes(data))
+    source = McapMessages(path)
+    assert [(source.channels[m[0]].topic, m[4]) for m in source] == written
+    assert not source.indexed and source.complete

@@ -56,3 +56,9 @@ def test_one_robots_track(fig7_run: FixtureRun) -> None:
     track = robot_track(recorded_messages(fig7_run.path), 2)
     assert len(track.observations) == fig7_run.counts["/robot/2/obs"]
     assert track.commands and all(c.step == s for s, c in track.commands.items())
+
+
+def test_one_robots_channels_alone_make_the_same_track(fig7_run: FixtureRun) -> None:
+    only = list(recorded_messages(fig7_run.path, robots=(2,)))
+    assert only and all(m.key.split("/")[2:4] == ["robot", "2"] for m in only)
+    assert robot_track(only, 2) == robot_track(recorded_messages(fig7_run.path), 2)

@@ -64,3 +64,14 @@ def test_read_run_reads_a_cut_file_up_to_the_cut(tmp_path: Path, fraction: float
     log = read_run(cut)
     assert log.truncated
     assert 0 < log.steps[-1] < read_run(whole).steps[-1]
+
+
+def test_the_states_alone_read_the_same_arrays(fig7_run: FixtureRun) -> None:
+    """A plot or a frame reads only world/state: the other channels are not even counted."""
+    whole = read_run(fig7_run.path)
+    states = read_run(fig7_run.path, kinds={"state"})
+    for name in ("t_s", "steps", "poses", "wheels", "target"):
+        np.testing.assert_array_equal(getattr(states, name), getattr(whole, name))
+    assert states.message_counts() == {"world/state": whole.message_counts()["world/state"]}
+    assert states.telemetry == {} and states.events == [] and states.faults == []
+    assert states.malformed == 0 < whole.malformed  # the malformed command was not read
