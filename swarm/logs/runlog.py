@@ -13,8 +13,9 @@ from __future__ import annotations
 import json
 from array import array
 from collections import defaultdict
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field, fields
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,6 @@ from swarm.logs.mcapfile import McapMessages, checked_run_files
 from swarm.logs.names import in_run, robot_id_of_topic, run_relative, stable_topic
 from swarm.protocol.bulk import (
     ROBOT_FIELDS,
-    StateValues,
     command_telemetry,
     world_state_values,
 )
@@ -198,12 +198,13 @@ class _Telemetry:
     def add(self, v: tuple[Any, ...]) -> bool:
         """Keep one entry of :data:`~swarm.protocol.bulk.TELEMETRY_FIELDS`; False (nothing
         kept) if an integer of it does not fit 64 bits."""
+        kept = len(self.ints)
         try:
-            ints = array("q", (v[0], v[1], v[3], v[12], v[13], v[14]))
+            self.ints.extend((v[0], v[1], v[3], v[12], v[13], v[14]))
         except OverflowError:
+            del self.ints[kept:]  # what went in before the one that did not fit
             return False
         self.steps.add(v[1])
-        self.ints.extend(ints)
         self.floats.extend((v[2], v[4], v[5], v[6], v[7], v[10], v[11]))
         self.flags.extend((_ROLE_INDEX[v[8]], v[9]))
         return True
@@ -233,11 +234,11 @@ class _Telemetry:
 
 @dataclass
 class _Channel:
-    """What a recorded channel is to the reader: its counts, and what it decodes (``kind``)."""
+    """What a recorded channel is to the reader: its counts, and what decodes its messages
+    (None: counted only)."""
 
     stats: TopicStats
-    kind: str | None
-    robot_id: int | None
+    decode: Callable[[bytes], None] | None
 
 
 class _Reader:
@@ -287,8 +288,11 @@ class _Reader:
             stats.count += 1
             if publish_ns and publish_ns != log_ns:
                 stats.latencies_ns.append(log_ns - publish_ns)
-            if channel.kind is not None:
-                self._message(channel, data)
+            if channel.decode is not None:
+                try:
+                    channel.decode(data)
+                except MessageError:
+                    self.malformed += 1
         for name, values in source.metadata.items():
             self.metadata.setdefault(name, values)
         self.truncated = self.truncated or source.truncated
@@ -299,23 +303,17 @@ class _Reader:
 
     def _channel(self, recorded: Channel | None) -> _Channel:
         topic = stable_topic("?" if recorded is None else recorded.topic)
-        return _Channel(self.topics[topic], topic_kind(topic), robot_id_of_topic(topic))
-
-    def _message(self, channel: _Channel, data: bytes) -> None:
-        kind = channel.kind
-        try:
-            if kind == "state":
-                self._state(world_state_values(data))
-            elif kind == "cmd":
-                self._command(channel.robot_id, command_telemetry(data))
-            elif kind == "event":
-                self._event(decode_world_event(data))
-            elif kind == "faults":
-                # the supervisor re-sends what a restarted recorder missed: keep one
-                fr = decode_fault_report(data)
-                self.faults.setdefault((fr.source, fr.seq), fr)
-        except MessageError:
-            self.malformed += 1
+        kind = topic_kind(topic)
+        decode: Callable[[bytes], None] | None = None
+        if kind == "state":
+            decode = self._state
+        elif kind == "cmd":
+            decode = partial(self._command, robot_id_of_topic(topic))
+        elif kind == "event":
+            decode = self._event
+        elif kind == "faults":
+            decode = self._faults
+        return _Channel(self.topics[topic], decode)
 
     def _n(self) -> int:
         """The run's robot count, from the scenario metadata (written before any message)."""
@@ -325,7 +323,8 @@ class _Reader:
             self.n = _scenario_n(self._source.metadata)
         return 0 if self.n is None else self.n
 
-    def _state(self, s: StateValues) -> None:
+    def _state(self, payload: bytes) -> None:
+        s = world_state_values(payload)
         why = ids_mismatch(s.robots[:: len(ROBOT_FIELDS)], self._n())
         if why is not None:
             self.skipped_states[why] = self.skipped_states.get(why, 0) + 1
@@ -336,7 +335,8 @@ class _Reader:
             self.state_robots.extend(s.robots)
             self.state_heads.append((s.t_s, *s.target, s.held_commands))
 
-    def _command(self, robot_id: int | None, tm: tuple[Any, ...] | None) -> None:
+    def _command(self, robot_id: int | None, payload: bytes) -> None:
+        tm = command_telemetry(payload)
         if tm is None:
             return
         step = tm[1]
@@ -351,7 +351,13 @@ class _Reader:
         if step in series.steps or not series.add(tm):
             self.ignored_telemetry += 1
 
-    def _event(self, event: WorldEvent) -> None:
+    def _faults(self, payload: bytes) -> None:
+        # the supervisor re-sends what a restarted recorder missed: keep one
+        fr = decode_fault_report(payload)
+        self.faults.setdefault((fr.source, fr.seq), fr)
+
+    def _event(self, payload: bytes) -> None:
+        event = decode_world_event(payload)
         if event.seq in self._event_seqs:
             self.ignored_events += 1
             return

@@ -72,46 +72,34 @@ class StateValues(NamedTuple):
     held_commands: int
 
 
-# v, seq, step, t_s, wall_ns, target x, y, vx, vy, held_commands
-_STATE_TYPES = (int, int, int, float, int, float, float, float, float, int)
-
-
 def _unpack(payload: bytes) -> Any:
-    # the options of swarm.protocol.wire.unpack_map, so that what unpacks here unpacks there
-    return msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    # The options of swarm.protocol.wire.unpack_map, so that what unpacks here unpacks there;
+    # arrays as tuples, which msgpack builds faster (the validating decoder gets lists).
+    return msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=False)
+
+
+_STATE_HEAD = itemgetter("v", "seq", "step", "t_s", "wall_ns", "held_commands", "robots", "target")
+_STATE_TYPES = (int, int, int, float, int, int, tuple, dict)
+_TARGET = itemgetter("x", "y", "vx", "vy")
+_FLOATS_4 = (float,) * 4
 
 
 def world_state_values(payload: bytes) -> StateValues:
     """A world state's values; MessageError exactly when ``decode_world_state`` raises."""
     try:
-        obj = _unpack(payload)
-        target = obj["target"]
-        head = (
-            obj["v"],
-            obj["seq"],
-            obj["step"],
-            obj["t_s"],
-            obj["wall_ns"],
-            target["x"],
-            target["y"],
-            target["vx"],
-            target["vy"],
-            obj["held_commands"],
-        )
-        robots = obj["robots"]
+        head = _STATE_HEAD(_unpack(payload))
+        robots, target = head[6], _TARGET(head[7])
         flat = list(chain.from_iterable(map(_ROBOT, robots)))
         if (
-            type(obj) is dict
-            and type(target) is dict
-            and type(robots) is list
-            and tuple(map(type, head)) == _STATE_TYPES
+            tuple(map(type, head)) == _STATE_TYPES
             and head[0] == FORMAT_VERSION
-            and head[9] >= 0
+            and head[5] >= 0
+            and tuple(map(type, target)) == _FLOATS_4
             and list(map(type, flat)) == _types_of_robots(len(robots))
             and (not flat or min(flat[0 :: len(ROBOT_FIELDS)]) >= 1)
-            and math.isfinite(sum(head[3:9]) + sum(flat))
+            and math.isfinite(head[3] + sum(target) + sum(flat))
         ):
-            return StateValues(head[2], head[3], flat, (head[5], head[6]), head[9])
+            return StateValues(head[2], head[3], flat, target[:2], head[5])
     except Exception:  # anything unusual is the validating decoder's to judge
         pass
     return _state_of(decode_world_state(payload))
@@ -142,9 +130,20 @@ TELEMETRY_FIELDS = (
 """The values of a command's telemetry, in the order :func:`command_telemetry` gives them:
 its command's header, then its fields (each pair as two values)."""
 
-# v, seq, step, t_s, wall_ns, phi1_dot, phi2_dot
+_COMMAND_HEAD = itemgetter("v", "seq", "step", "t_s", "wall_ns", "phi1_dot", "phi2_dot")
 _COMMAND_TYPES = (int, int, int, float, int, float, float)
-_TELEMETRY_TYPES = (float, float, float, float, str, bool, float, float, int, int, int)
+_TELEMETRY = itemgetter(
+    "v_desired",
+    "formation",
+    "role",
+    "target_seen",
+    "theta_odom_rad",
+    "theta_dot_rad_s",
+    "rx_malformed",
+    "rx_stale",
+    "rx_duplicate",
+)
+_TELEMETRY_TYPES = (tuple, tuple, str, bool, float, float, int, int, int)
 _ROLES = frozenset(ROLES)
 
 
@@ -153,48 +152,26 @@ def command_telemetry(payload: bytes) -> tuple[Any, ...] | None:
     MessageError exactly when ``decode_command`` raises."""
     try:
         obj = _unpack(payload)
-        head = (
-            obj["v"],
-            obj["seq"],
-            obj["step"],
-            obj["t_s"],
-            obj["wall_ns"],
-            obj["phi1_dot"],
-            obj["phi2_dot"],
-        )
-        tel = obj.get("telemetry")
+        head = _COMMAND_HEAD(obj)
         if (
-            type(obj) is dict
-            and tuple(map(type, head)) == _COMMAND_TYPES
+            tuple(map(type, head)) == _COMMAND_TYPES
             and head[0] == FORMAT_VERSION
             and math.isfinite(head[3] + head[5] + head[6])
         ):
-            if tel is None:
+            telemetry = obj.get("telemetry")
+            if telemetry is None:
                 return None
-            v_desired, formation = tel["v_desired"], tel["formation"]
-            fields = (
-                *v_desired,
-                *formation,
-                tel["role"],
-                tel["target_seen"],
-                tel["theta_odom_rad"],
-                tel["theta_dot_rad_s"],
-                tel["rx_malformed"],
-                tel["rx_stale"],
-                tel["rx_duplicate"],
-            )
+            tm = _TELEMETRY(telemetry)
+            pairs = tm[0] + tm[1]
             if (
-                type(tel) is dict
-                and type(v_desired) is list
-                and len(v_desired) == 2
-                and type(formation) is list
-                and len(formation) == 2
-                and tuple(map(type, fields)) == _TELEMETRY_TYPES
-                and fields[4] in _ROLES
-                and min(fields[8:]) >= 0
-                and math.isfinite(sum(fields[:4]) + fields[6] + fields[7])
+                tuple(map(type, tm)) == _TELEMETRY_TYPES
+                and len(tm[0]) == len(tm[1]) == 2
+                and tuple(map(type, pairs)) == _FLOATS_4
+                and tm[2] in _ROLES
+                and min(tm[6:]) >= 0
+                and math.isfinite(sum(pairs) + tm[4] + tm[5])
             ):
-                return (head[1], head[2], head[3], head[4], *fields)
+                return (head[1], head[2], head[3], head[4], *pairs, *tm[2:])
     except Exception:  # anything unusual is the validating decoder's to judge
         pass
     return _telemetry_of(decode_command(payload))
