@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import contextlib
 import functools
-from collections.abc import Callable, Iterator
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -17,8 +18,7 @@ from typer.core import TyperArgument, TyperCommand
 if TYPE_CHECKING:
     import zenoh
     from rich.console import Console
-
-Phase = Callable[[str], None]
+    from rich.progress import Progress, TaskID
 
 
 @functools.cache
@@ -59,25 +59,61 @@ def _plain_argument(text: str, metavar: str, type_shown: str) -> str:
     return text.replace(f"{{{metavar}}}", metavar).replace(named, metavar.ljust(len(named)))
 
 
+SHOW_AFTER_S = 2.0
+"""Work that takes longer than this shows its progress; quicker work draws nothing."""
+
+
+class Work:
+    """What :func:`working` yields: ``work("drawing")`` names the next phase, ``work.done(k,
+    total)`` says how far it is (a bar then replaces the spinner)."""
+
+    def __init__(self, progress: Progress, task: TaskID) -> None:
+        self._progress, self._task = progress, task
+
+    def __call__(self, description: str) -> None:
+        self._progress.update(self._task, description=description, total=None, completed=0)
+
+    def done(self, completed: int, total: int) -> None:
+        self._progress.update(self._task, completed=completed, total=total)
+
+
 @contextlib.contextmanager
-def working(what: str, quiet: bool = False, console: Console | None = None) -> Iterator[Phase]:
-    """A spinner with the elapsed time on stderr while a command works (transient: it leaves
-    no line behind, and draws nothing when stderr is not a terminal or with ``quiet``, e.g.
-    --json). Yields a function that names the next phase: ``phase("drawing")``."""
-    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+def working(what: str, quiet: bool = False, console: Console | None = None) -> Iterator[Work]:
+    """Progress on stderr while a command works, once it has taken SHOW_AFTER_S: a spinner,
+    or a bar with what is done and what remains once the work says how far it is. Transient
+    (it leaves no line behind), and nothing at all when stderr is not a terminal or with
+    ``quiet`` (e.g. --json): a log or a pipe gets the command's output alone."""
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        SpinnerColumn,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     shown_on = console or stderr()
     progress = Progress(
         SpinnerColumn(),
         TextColumn("{task.description}"),
+        BarColumn(),
+        TaskProgressColumn(),
         TimeElapsedColumn(),
+        TimeRemainingColumn(),
         console=shown_on,
         transient=True,
         disable=quiet or not shown_on.is_terminal,  # a log gets no spinner's blank lines
     )
-    task = progress.add_task(what, total=None)
+    task = progress.add_task(what, total=None, visible=False)
+    show = threading.Timer(SHOW_AFTER_S, lambda: progress.update(task, visible=True))
+    show.daemon = True
     with progress:
-        yield lambda description: progress.update(task, description=description)
+        show.start()
+        try:
+            yield Work(progress, task)
+        finally:
+            show.cancel()
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:

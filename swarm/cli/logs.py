@@ -30,9 +30,9 @@ def analyze_cmd(
     from swarm.logs.runlog import read_run
 
     try:
-        with working(f"reading {paths[0]}", quiet=as_json or markdown) as phase:
-            log = read_run(paths)
-            phase("checking against the theory")
+        with working(f"reading {paths[0]}", quiet=as_json or markdown) as work:
+            log = read_run(paths, progress=work.done)
+            work("checking against the theory")
             report = analyze(log)
     except SwarmError as exc:
         raise fail(str(exc)) from None
@@ -66,9 +66,9 @@ def plot(
     from swarm.logs.runlog import read_run
 
     try:
-        with working(f"reading {paths[0]}") as phase:
-            log = read_run(paths, kinds={"state"})
-            phase("drawing the figures")
+        with working(f"reading {paths[0]}") as work:
+            log = read_run(paths, kinds={"state"}, progress=work.done)
+            work("drawing the figures")
             written = plot_run(log, out_dir, tuple(f for f in formats.split(",") if f))
     except SwarmError as exc:
         raise fail(str(exc)) from None
@@ -112,8 +112,8 @@ def export(
         if foxglove is not None:
             from swarm.foxglove.export import export_foxglove
 
-            with working(f"rewriting {paths[0]} for Foxglove"):
-                counts = export_foxglove(paths, foxglove)
+            with working(f"rewriting {paths[0]} for Foxglove") as work:
+                counts = export_foxglove(paths, foxglove, progress=work.done)
             written, what = foxglove, "channels"
         else:
             assert ros2 is not None

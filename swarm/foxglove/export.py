@@ -43,7 +43,14 @@ from pathlib import Path
 from swarm import __version__
 from swarm.errors import LogError, MessageError
 from swarm.foxglove.message_schemas import malformed_json, schema_bytes, to_json
-from swarm.logs.mcapfile import McapMessages, Stamped, checked_run_files
+from swarm.logs.mcapfile import (
+    McapMessages,
+    PartsProgress,
+    Progress,
+    Stamped,
+    across_parts,
+    checked_run_files,
+)
 from swarm.logs.names import stable_topic
 from swarm.logs.writer import McapLog
 
@@ -139,8 +146,10 @@ def _copy_metadata(source: McapMessages, out: _Output, seen: set[str]) -> int:
     return len(source.metadata)
 
 
-def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
-    source = McapMessages(path)
+def _export_file(
+    path: Path, out: _Output, metadata_seen: set[str], progress: Progress | None
+) -> None:
+    source = McapMessages(path, progress=progress)
     routes: dict[int, Route] = {}
     metadata_known = 0
     for message in source:
@@ -161,9 +170,12 @@ def _export_file(path: Path, out: _Output, metadata_seen: set[str]) -> None:
         log.warning("%s", line)
 
 
-def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
+def export_foxglove(
+    paths: list[Path], out: Path, progress: PartsProgress | None = None
+) -> dict[str, int]:
     """Write ``paths`` (one run; a single path brings its ``.partN`` files) to ``out`` for
-    Foxglove; return the messages written per output topic.
+    Foxglove; return the messages written per output topic. ``progress`` is told now and then
+    how many bytes of how many are read.
 
     ``out`` is written beside itself first and renamed at the end, so it never holds half an
     export. Raises LogError (one line) for a missing or non-MCAP input, or if ``out`` is one
@@ -181,8 +193,8 @@ def export_foxglove(paths: list[Path], out: Path) -> dict[str, int]:
     try:
         output = _Output(mcap)
         metadata_seen: set[str] = set()
-        for path in inputs:
-            _export_file(path, output, metadata_seen)
+        for path, told in across_parts(inputs, progress):
+            _export_file(path, output, metadata_seen, told)
         mcap.finish()
         os.replace(partial, out)
     except BaseException as exc:

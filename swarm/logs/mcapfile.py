@@ -17,6 +17,7 @@ knows how a run's parts are named; :mod:`swarm.logs.writer` writes.
 
 from __future__ import annotations
 
+import functools
 import io
 import struct
 import zlib
@@ -167,6 +168,29 @@ def checked_run_files(paths: str | Path | Sequence[str | Path]) -> list[Path]:
     return files
 
 
+PartsProgress = Callable[[int, int], None]
+"""Told how many bytes of how many a read of a run's files has got through."""
+
+
+def across_parts(
+    paths: Sequence[Path], progress: PartsProgress | None
+) -> Iterator[tuple[Path, Progress | None]]:
+    """Each of a run's files with the :data:`Progress` of its read, which tells ``progress``
+    the bytes read of all of them."""
+    total = sum(path.stat().st_size for path in paths)
+    before = 0
+    for path in paths:
+        if progress is None:
+            yield path, None
+        else:
+            yield path, functools.partial(_told, progress, before, total)
+        before += path.stat().st_size
+
+
+def _told(progress: PartsProgress, before: int, total: int, offset: int) -> None:
+    progress(before + offset, total)
+
+
 def _describe(exc: BaseException) -> str:
     name = "struct.error" if isinstance(exc, struct.error) else type(exc).__name__
     text = str(exc)
@@ -214,8 +238,11 @@ class McapRecords(_Reading):
     in ``skipped`` as (its byte offset, one line naming file and offset); the records after
     it are still read. So is a chunk the summary indexes where none was read (its opcode
     damaged: mcap's reader passes over a record of an unknown kind without a word); that
-    one is listed only once the summary is read, at the end of the iteration.
+    one is listed only once the summary is read, at the end of the iteration. ``position``
+    is the byte offset read up to.
     """
+
+    position = 0
 
     def __init__(self, path: Path) -> None:
         super().__init__(path)
@@ -250,7 +277,7 @@ class McapRecords(_Reading):
                             self.complete = self.complete or isinstance(record, Footer)
                             self._index(record)
                             yield record
-                        record_start = stream.tell()
+                        record_start = self.position = stream.tell()
                 except TRUNCATION_ERRORS as exc:
                     self.complete = False
                     self.cut = _describe(exc)
@@ -300,6 +327,8 @@ Stamped = tuple[int, int, int, int, bytes]
 """A message as read: (channel id, sequence, log time ns, publish time ns, payload)."""
 
 ChannelFilter = Callable[[Channel], bool]
+Progress = Callable[[int], None]
+"""Told the byte offset of the file read up to, now and then (after each chunk)."""
 
 
 class McapMessages(_Reading):
@@ -316,9 +345,12 @@ class McapMessages(_Reading):
     there once the iteration is over.
     """
 
-    def __init__(self, path: Path, wanted: ChannelFilter | None = None) -> None:
+    def __init__(
+        self, path: Path, wanted: ChannelFilter | None = None, progress: Progress | None = None
+    ) -> None:
         super().__init__(path)
         self.wanted = wanted
+        self.progress = progress
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, Schema] = {}
         self.metadata: dict[str, dict[str, str]] = {}
@@ -362,6 +394,8 @@ class McapMessages(_Reading):
             ):
                 continue
             messages = self._chunk_at(stream, index, size)
+            if self.progress is not None:
+                self.progress(index.chunk_start_offset + index.chunk_length)
             yield from messages if wanted is None else (m for m in messages if m[0] in wanted)
 
     def _chunk_at(self, stream: IO[bytes], index: ChunkIndex, size: int) -> list[Stamped]:
@@ -383,7 +417,9 @@ class McapMessages(_Reading):
     def _streamed(self) -> Iterator[Stamped]:
         records = McapRecords(self.path)
         wanted: set[int] = set()
-        for record in records:
+        for count, record in enumerate(records):
+            if self.progress is not None and not count % _PROGRESS_EVERY:
+                self.progress(records.position)
             if isinstance(record, Message):
                 known = record.channel_id in self.channels
                 if record.channel_id in wanted or (self.wanted is None and not known):
@@ -407,6 +443,9 @@ class McapMessages(_Reading):
                 self.attachments.append(record)
         self.complete, self.cut, self.skipped = records.complete, records.cut, records.skipped
 
+
+_PROGRESS_EVERY = 4096
+"""Records streamed between two progress reports."""
 
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 """A message record up to its payload: opcode, length, channel id, sequence, log time and

@@ -24,7 +24,13 @@ import numpy.typing as npt
 from mcap.records import Channel
 
 from swarm.errors import LogError, MessageError, ScenarioError
-from swarm.logs.mcapfile import McapMessages, checked_run_files
+from swarm.logs.mcapfile import (
+    McapMessages,
+    PartsProgress,
+    Progress,
+    across_parts,
+    checked_run_files,
+)
 from swarm.logs.names import in_run, robot_id_of_topic, run_relative, stable_topic
 from swarm.protocol.bulk import (
     ROBOT_FIELDS,
@@ -275,8 +281,9 @@ class _Reader:
         self._frame_step = -1
         self._source: McapMessages | None = None
 
-    def read(self, path: Path) -> None:
-        self._source = source = McapMessages(path, None if self.kinds == KINDS else self._wanted)
+    def read(self, path: Path, progress: Progress | None = None) -> None:
+        wanted = None if self.kinds == KINDS else self._wanted
+        self._source = source = McapMessages(path, wanted, progress)
         channels: dict[int, _Channel] = {}
         for channel_id, _, log_ns, publish_ns, data in source:
             channel = channels.get(channel_id)
@@ -422,17 +429,22 @@ def _scenario_n(metadata: dict[str, dict[str, str]]) -> int | None:
         return None
 
 
-def read_run(paths: str | Path | list[Path], kinds: Collection[str] = KINDS) -> RunLog:
+def read_run(
+    paths: str | Path | list[Path],
+    kinds: Collection[str] = KINDS,
+    progress: PartsProgress | None = None,
+) -> RunLog:
     """Read one run as a single RunLog: its first file (the parts a restarted recorder wrote
-    beside it come along) or its files in order.
+    beside it come along) or its files in order. ``progress`` is told now and then how many
+    bytes of how many (all the parts') are read.
 
     ``kinds`` (of :data:`KINDS`, with ``state``) reads only those channels: the others are
     neither decoded nor counted (``topics`` then holds only the channels read, and the
     telemetry, events or faults not read are empty). A plot needs only the states."""
     path_list = checked_run_files(paths)
     reader = _Reader(None, kinds)
-    for path in path_list:
-        reader.read(path)
+    for path, told in across_parts(path_list, progress):
+        reader.read(path, told)
     metadata = reader.metadata
     scenario = scenario_of(metadata, path_list[0])
     if not reader.state_rows:

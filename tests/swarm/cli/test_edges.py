@@ -81,21 +81,38 @@ def test_help_texts_are_clean_at_80_columns(command: tuple[str, ...]) -> None:
         assert listed and not any(s.endswith((" eq.", "(eq.", "...")) for s in listed), text
 
 
-def test_working_shows_each_phase_on_a_terminal_and_nothing_when_quiet() -> None:
+def test_working_shows_progress_after_a_while_on_a_terminal_and_never_when_quiet(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     import io
+    import time
 
     from rich.console import Console
 
+    from swarm.cli import common
     from swarm.cli.common import working
 
+    def terminal(into: io.StringIO) -> Console:
+        return Console(file=into, force_terminal=True, width=100)
+
+    quick = io.StringIO()
+    with working("reading run.mcap", console=terminal(quick)) as work:
+        work.done(1, 2)
+    assert "reading" not in quick.getvalue()  # work quicker than SHOW_AFTER_S draws nothing
+    monkeypatch.setattr(common, "SHOW_AFTER_S", 0.05)
     shown = io.StringIO()
-    terminal = Console(file=shown, force_terminal=True, width=80)
-    with working("reading run.mcap", console=terminal) as phase:
-        phase("checking against the theory")
-    assert "checking against the theory" in shown.getvalue()
+    with working("reading run.mcap", console=terminal(shown)) as work:
+        work.done(50, 200)
+        time.sleep(0.4)
+        work("checking against the theory")
+        time.sleep(0.4)
+    text = shown.getvalue()
+    assert "reading run.mcap" in text and "25%" in text
+    assert "checking against the theory" in text
     hidden = io.StringIO()
-    with working("reading", quiet=True, console=Console(file=hidden, force_terminal=True)):
-        pass
+    with working("reading", quiet=True, console=terminal(hidden)) as work:
+        work.done(1, 2)
+        time.sleep(0.2)
     assert hidden.getvalue() == ""
 
 
