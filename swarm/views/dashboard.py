@@ -185,18 +185,45 @@ def _number(value: float | None, digits: int = 2) -> str:
 _COLUMNS = ("robot", "alive", "role", "TARGET", "dist (m)", "|v~| (m/s)", "msg/s", "missed")
 
 
-def render(snap: Snapshot) -> Group:
+TABLE_ROWS = 16
+"""Up to this many robots the dashboard lists every one; a larger troop is summarised."""
+ATTENTION_ROWS = 8
+"""Robots a summarised troop still lists: the ones most in need of attention."""
+
+
+def render(snap: Snapshot, rows: int = TABLE_ROWS) -> Group:
+    """The dashboard: the pace, then one row per robot, or for more than ``rows`` robots a
+    summary of the troop and the ATTENTION_ROWS robots most in need of attention (down first,
+    then those whose commands were missed most, then the farthest from TARGET): 18 lines of
+    80 columns however large the troop."""
     header = Text.assemble(
         ("t ", "bold"),
         f"{snap.sim_s:5.1f} / {snap.duration_s:g} s   ",
         f"{snap.real_time_factor:4.2f}x real time   ",
         f"{snap.steps_per_s:5.0f} steps/s",
     )
+    if len(snap.robots) <= rows:
+        return Group(header, _table(snap.robots))
+    worst = sorted(
+        snap.robots,
+        key=lambda r: (r.alive, -r.missed_commands, -(r.distance_m or 0.0), r.robot_id),
+    )[:ATTENTION_ROWS]
+    left = len(snap.robots) - len(worst)
+    return Group(
+        header,
+        *_summary(snap.robots),
+        Text(f"the {len(worst)} down, missing commands or farthest from TARGET:"),
+        _table(worst),
+        Text(f"... and {left} more robots"),
+    )
+
+
+def _table(robots: list[RobotRow]) -> Table:
     # Borderless, headers that never wrap: about 60 columns for any run, so it fits in 80.
     table = Table(box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False, collapse_padding=True)
     for column in _COLUMNS:
         table.add_column(column, no_wrap=True)
-    for row in snap.robots:
+    for row in robots:
         seen = "-" if row.sees_target is None else ("seen" if row.sees_target else "hidden")
         table.add_row(
             f"R{row.robot_id}",
@@ -208,7 +235,46 @@ def render(snap: Snapshot) -> Group:
             f"{row.messages_per_s:.0f}",
             Text(str(row.missed_commands), style="bold red" if row.missed_commands else ""),
         )
-    return Group(header, table)
+    return table
+
+
+def _spread(values: list[float], digits: int) -> str:
+    """min-median-max of ``values``, or - for none."""
+    if not values:
+        return "-"
+    ordered = sorted(values)
+    median = ordered[len(ordered) // 2]
+    low, high = _number(ordered[0], digits), _number(ordered[-1], digits)
+    return f"min {low}, median {_number(median, digits)}, max {high}"
+
+
+def _summary(robots: list[RobotRow]) -> list[Text]:
+    """The troop in four lines: who is up, the roles, and the spread of each number."""
+    up = sum(r.alive for r in robots)
+    roles: dict[str, int] = {}
+    for r in robots:
+        roles[r.role] = roles.get(r.role, 0) + 1
+    seen = sum(bool(r.sees_target) for r in robots)
+    missed = sum(r.missed_commands for r in robots)
+    distances = [r.distance_m for r in robots if r.distance_m is not None]
+    speeds = [r.speed_demand_mps for r in robots if r.speed_demand_mps is not None]
+    return [
+        Text.assemble(
+            f"{len(robots)} robots: ",
+            (f"{up} up", "green"),
+            ", ",
+            (f"{len(robots) - up} down", "bold red" if up < len(robots) else ""),
+            f"; TARGET seen by {seen}; missed commands ",
+            (str(missed), "bold red" if missed else ""),
+        ),
+        Text(
+            "roles: "
+            + ", ".join(f"{c} {role}" for role, c in sorted(roles.items()))
+            + f"; msg/s {_spread([r.messages_per_s for r in robots], 0)}"
+        ),
+        Text(f"dist to TARGET (m): {_spread(distances, 2)}"),
+        Text(f"|v~| (m/s): {_spread(speeds, 3)}"),
+    ]
 
 
 def plain_line(snap: Snapshot) -> str:

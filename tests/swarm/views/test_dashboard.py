@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from rich.console import Console
 
-from swarm.views.dashboard import PaceMeter, RobotRow, Snapshot, plain_line, render
+from swarm.views.dashboard import (
+    TABLE_ROWS,
+    PaceMeter,
+    RobotRow,
+    Snapshot,
+    plain_line,
+    render,
+)
 
 
 def _snapshot() -> Snapshot:
@@ -43,7 +50,7 @@ def test_the_header_and_table_fit_80_columns_for_a_large_long_run() -> None:
     ]
     snap = Snapshot("r1", 1234.5, 3600.0, 123.45, 45678.0, robots)
     console = Console(width=80, record=True, color_system=None)
-    console.print(render(snap))
+    console.print(render(snap, rows=len(robots)))  # every row, not the summary
     lines = console.export_text().splitlines()
     assert max(map(len, lines)) <= 80
     assert lines[0].startswith("t 1234.5 / 3600 s") and "45678 steps/s" in lines[0]
@@ -70,3 +77,26 @@ def test_a_view_attached_mid_run_reports_no_pace_until_it_has_measured_one() -> 
     assert (pace.steps_per_s, pace.real_time_factor) == (0.0, 0.0)
     pace.observe(wall_s=101.0, step=4200, sim_s=21.0)
     assert pace.steps_per_s == 200.0 and pace.real_time_factor == 1.0
+
+
+def test_a_large_troop_is_summarised_with_the_robots_that_need_looking_at() -> None:
+    robots = [
+        RobotRow(i, i not in (7, 200), "non-end", True, 0.5 + i / 100, 0.1, 347.0, 0)
+        for i in range(1, 257)
+    ]
+    robots[8].missed_commands = 3  # R9
+    console = Console(width=80, record=True, color_system=None)
+    console.print(render(Snapshot("r1", 12.5, 60.0, 0.3, 60.0, robots)))
+    lines = console.export_text().splitlines()
+    assert max(map(len, lines)) <= 80 and len(lines) <= 20
+    text = "\n".join(lines)
+    assert "256 robots: 254 up, 2 down" in text and "missed commands 3" in text
+    assert "dist to TARGET (m): min 0.51, median 1.79, max 3.06" in text
+    listed = [line.split()[0] for line in lines if line.startswith("R")]
+    assert listed[:3] == ["R200", "R7", "R9"]  # down first, then missed, then the farthest
+    assert listed[3:] == ["R256", "R255", "R254", "R253", "R252"]
+    assert "... and 248 more robots" in text
+    every = render(Snapshot("r1", 12.5, 60.0, 0.3, 60.0, robots[:TABLE_ROWS]))
+    console = Console(width=80, record=True, color_system=None)
+    console.print(every)
+    assert sum(line.startswith("R") for line in console.export_text().splitlines()) == TABLE_ROWS
