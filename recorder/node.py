@@ -14,6 +14,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import zenoh
 
@@ -22,6 +23,7 @@ from recorder.recording import Recording
 from swarm.bus.args import RECORDER
 from swarm.bus.node import EXIT_BAD_START, Node, run_node
 from swarm.bus.process import RateLimitedLog
+from swarm.foxglove.layout import write_layout
 from swarm.logs.writer import McapLog
 from swarm.protocol import keys
 from swarm.protocol.scenario import Scenario, load_scenario
@@ -137,6 +139,10 @@ def _record(node: Node[tuple[Scenario, int]]) -> int:
     except OSError as exc:
         log.error("cannot write %s: %s", args.output, exc)
         return EXIT_BAD_START
+    try:
+        write_layout(Path(args.output), scenario.n)
+    except OSError as exc:  # the recording matters, the layout is a convenience
+        log.warning("cannot write the Foxglove layout beside %s: %s", args.output, exc)
     inbox: Inbox = queue.SimpleQueue()
     ok = True
     max_backlog = 0

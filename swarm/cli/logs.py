@@ -109,11 +109,12 @@ def export(
     if (foxglove is None) == (ros2 is None):
         raise fail("export: give one of --foxglove OUT.mcap or --ros2 OUT")
     try:
+        layout = None
         if foxglove is not None:
             from swarm.foxglove.export import export_foxglove
 
             with working(f"rewriting {paths[0]} for Foxglove") as work:
-                counts = export_foxglove(paths, foxglove, progress=work.done)
+                counts, layout = export_foxglove(paths, foxglove, progress=work.done)
             written, what = foxglove, "channels"
         else:
             assert ros2 is not None
@@ -129,6 +130,9 @@ def export(
         raise fail(str(exc)) from None
     summary = f"wrote {written}: {sum(counts.values())} messages on {len(counts)} {what}"
     stdout().print(summary, highlight=False, markup=False, soft_wrap=True)
+    if layout is not None:
+        about = f"wrote {layout}: its Foxglove layout (Layouts > Import from file)"
+        stdout().print(about, highlight=False, markup=False, soft_wrap=True)
 
 
 @app.command(cls=Command, short_help="What an MCAP holds: duration, topics, counts, rates.")

@@ -39,9 +39,11 @@ import os
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 from swarm import __version__
 from swarm.errors import LogError, MessageError
+from swarm.foxglove.layout import write_layout
 from swarm.foxglove.message_schemas import malformed_json, schema_bytes, to_json
 from swarm.logs.mcapfile import (
     McapMessages,
@@ -52,6 +54,7 @@ from swarm.logs.mcapfile import (
     checked_run_files,
 )
 from swarm.logs.names import stable_topic
+from swarm.logs.runlog import scenario_n
 from swarm.logs.writer import McapLog
 
 log = logging.getLogger(__name__)
@@ -137,31 +140,32 @@ def _as_json(out: _Output, recorded: str) -> Route:
     return write
 
 
-def _copy_metadata(source: McapMessages, out: _Output, seen: set[str]) -> int:
-    """Write the metadata records read so far that no part before had; how many were read."""
+def _copy_metadata(source: McapMessages, out: _Output, written: dict[str, dict[str, str]]) -> int:
+    """Write the metadata records read so far that no part before had (into ``written``);
+    how many were read."""
     for name, values in source.metadata.items():
-        if name not in seen:
-            seen.add(name)
+        if name not in written:
+            written[name] = values
             out.writer.add_metadata(name, values)
     return len(source.metadata)
 
 
 def _export_file(
-    path: Path, out: _Output, metadata_seen: set[str], progress: Progress | None
+    path: Path, out: _Output, metadata: dict[str, dict[str, str]], progress: Progress | None
 ) -> None:
     source = McapMessages(path, progress=progress)
     routes: dict[int, Route] = {}
     metadata_known = 0
     for message in source:
         if len(source.metadata) != metadata_known:  # written before the messages after it
-            metadata_known = _copy_metadata(source, out, metadata_seen)
+            metadata_known = _copy_metadata(source, out, metadata)
         route = routes.get(message[0])
         if route is None:
             route = _route(source, out, message[0])
             if message[0] in source.channels:  # a message before its channel stays malformed
                 routes[message[0]] = route
         route(message)
-    _copy_metadata(source, out, metadata_seen)
+    _copy_metadata(source, out, metadata)
     for record in source.attachments:
         out.writer.add_attachment(
             record.create_time, record.log_time, record.name, record.media_type, record.data
@@ -170,12 +174,20 @@ def _export_file(
         log.warning("%s", line)
 
 
+class Exported(NamedTuple):
+    counts: dict[str, int]
+    """Messages written per output topic."""
+    layout: Path | None
+    """The Foxglove layout written beside the output for the run's n (None: the run's
+    scenario was not in its metadata, or the layout could not be written)."""
+
+
 def export_foxglove(
     paths: list[Path], out: Path, progress: PartsProgress | None = None
-) -> dict[str, int]:
+) -> Exported:
     """Write ``paths`` (one run; a single path brings its ``.partN`` files) to ``out`` for
-    Foxglove; return the messages written per output topic. ``progress`` is told now and then
-    how many bytes of how many are read.
+    Foxglove, and the layout for the run's n beside it (``OUT.layout.json``). ``progress`` is
+    told now and then how many bytes of how many are read.
 
     ``out`` is written beside itself first and renamed at the end, so it never holds half an
     export. Raises LogError (one line) for a missing or non-MCAP input, or if ``out`` is one
@@ -192,9 +204,9 @@ def export_foxglove(
         raise LogError(f"{out}: cannot write: {exc.strerror or exc}") from None
     try:
         output = _Output(mcap)
-        metadata_seen: set[str] = set()
+        metadata: dict[str, dict[str, str]] = {}
         for path, told in across_parts(inputs, progress):
-            _export_file(path, output, metadata_seen, told)
+            _export_file(path, output, metadata, told)
         mcap.finish()
         os.replace(partial, out)
     except BaseException as exc:
@@ -204,4 +216,14 @@ def export_foxglove(
         if isinstance(exc, OSError):
             raise LogError(f"{out}: cannot write: {exc.strerror or exc}") from None
         raise
-    return dict(sorted(output.counts.items()))
+    return Exported(dict(sorted(output.counts.items())), _layout(out, scenario_n(metadata)))
+
+
+def _layout(out: Path, n: int | None) -> Path | None:
+    if n is None:
+        return None
+    try:
+        return write_layout(out, n)
+    except OSError as exc:  # the export is written; the layout is a convenience
+        log.warning("cannot write the Foxglove layout beside %s: %s", out, exc.strerror or exc)
+        return None

@@ -1,15 +1,20 @@
-"""The Foxglove layout shipped as docs/foxglove-layout.json: pure, no I/O.
+"""The Foxglove layout of a run of n robots; docs/foxglove-layout.json is fig7's (n = 8).
 
 Written in the format Foxglove's "Import layout from file" reads (``configById`` + the
 ``layout`` tree of panel ids): a 3D panel of ``/scene`` and ``/tf`` in frame ``world``, two
 Plot panels (every robot's distance to TARGET and |v~| from ``/robot/<i>/plot``) and a Log
 panel of ``/log``. The topics are the recording's stable names, so the layout fits every run
-(and the live server) with up to ``n`` robots.
+(and the live server) with up to ``n`` robots. The recorder writes the one for its run's n
+beside the recording (:func:`write_layout`: ``RUN.layout.json`` beside ``RUN.mcap``), and
+``swarm export`` beside its output.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import re
+from pathlib import Path
 from typing import Any
 
 from swarm.foxglove.scene import FRAME_ID
@@ -90,3 +95,23 @@ def layout_topics(config: Json) -> set[str]:
         if "topicToRender" in panel:
             topics.add(panel["topicToRender"])
     return topics
+
+
+LAYOUT_SUFFIX = ".layout.json"
+_PART = re.compile(r"\.part[0-9]+$")
+
+
+def layout_path(recording: Path) -> Path:
+    """Where the layout of a recording goes: ``run.mcap`` -> ``run.layout.json``; the parts a
+    restarted recorder writes (``run.part2.mcap``) share their run's."""
+    return recording.with_name(_PART.sub("", recording.stem) + LAYOUT_SUFFIX)
+
+
+def write_layout(recording: Path, n: int) -> Path:
+    """Write the layout for ``n`` robots beside ``recording`` (whole or not at all); its path.
+    Raises OSError if it cannot be written."""
+    path = layout_path(recording)
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(layout_json(n), encoding="utf-8")
+    os.replace(partial, path)
+    return path

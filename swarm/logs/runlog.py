@@ -325,9 +325,9 @@ class _Reader:
     def _n(self) -> int:
         """The run's robot count, from the scenario metadata (written before any message)."""
         if self.n is None:
-            self.n = _scenario_n(self.metadata)
+            self.n = scenario_n(self.metadata)
         if self.n is None and self._source is not None:
-            self.n = _scenario_n(self._source.metadata)
+            self.n = scenario_n(self._source.metadata)
         return 0 if self.n is None else self.n
 
     def _state(self, payload: bytes) -> None:
@@ -422,7 +422,8 @@ def scenario_of(metadata: dict[str, dict[str, str]], path: Path) -> Scenario:
         raise LogError(f"{path}: bad scenario metadata: {exc}") from None
 
 
-def _scenario_n(metadata: dict[str, dict[str, str]]) -> int | None:
+def scenario_n(metadata: dict[str, dict[str, str]]) -> int | None:
+    """The robot count of a recording's scenario metadata; None without a readable one."""
     try:
         return scenario_from_dict(json.loads(metadata["scenario"]["json"]), "metadata").n
     except (KeyError, ScenarioError, json.JSONDecodeError):

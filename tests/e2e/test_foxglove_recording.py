@@ -88,3 +88,19 @@ def test_a_fig7_recording_has_transforms_logs_plots_and_stable_names(
         assert rows[-1]["distance_to_target_m"] < rows[0]["distance_to_target_m"]
 
     assert layout_topics(json.loads(LAYOUT.read_text())) <= topics
+
+
+def test_the_recorder_writes_the_layout_for_its_runs_n_beside_the_recording(
+    tmp_path: Path, run_id: str
+) -> None:
+    n = 12
+    code, output, record = swarm_up(tmp_path, run_id, "-n", str(n), "--duration", "1")
+    assert code == 0, output
+    written = record.with_name(f"{record.stem}.layout.json")
+    config = json.loads(written.read_text())
+    plotted = {plot_topic(i) for i in range(1, n + 1)}
+    assert layout_topics(config) == {SCENE_TOPIC, TF_TOPIC, LOG_TOPIC} | plotted
+    with record.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    assert layout_topics(config) <= {c.topic for c in summary.channels.values()}

@@ -173,7 +173,7 @@ def test_every_channel_gets_json_and_a_json_schema(tmp_path: Path) -> None:
     source = tmp_path / "mixed.mcap"
     written, scene_data = _write_mixed(source)
     out = tmp_path / "foxglove.mcap"
-    counts = export_foxglove([source], out)
+    counts = export_foxglove([source], out).counts
 
     prefix = "/"  # exported under the stable names, also from an older recording
     assert counts == {
@@ -298,7 +298,7 @@ def test_times_and_sequences_are_kept(tmp_path: Path) -> None:
 
 def test_a_recorded_run(fig7_run: FixtureRun, tmp_path: Path) -> None:
     out = tmp_path / "foxglove.mcap"
-    counts = export_foxglove([fig7_run.path], out)
+    counts = export_foxglove([fig7_run.path], out).counts
     malformed = "/robot/1/cmd/malformed"
     expected = {topic: count for topic, count in fig7_run.counts.items() if count}
     expected["/robot/1/cmd"] -= 1
@@ -323,7 +323,7 @@ def test_a_file_cut_short_exports_up_to_its_cut(
 ) -> None:
     cut = cut_file(fig7_run.path, tmp_path / "cut.mcap", fraction)
     out = tmp_path / "foxglove.mcap"
-    counts = export_foxglove([cut], out)
+    counts = export_foxglove([cut], out).counts
     assert 0 < sum(counts.values()) < sum(fig7_run.counts.values())
     for topic, count in counts.items():
         assert count <= fig7_run.counts.get(topic, 1), topic
@@ -336,7 +336,7 @@ def test_a_file_cut_short_exports_up_to_its_cut(
 def test_an_unfinished_file_without_summary(tmp_path: Path) -> None:
     source = tmp_path / "unfinished.mcap"
     written, _ = _write_mixed(source, finish=False)
-    counts = export_foxglove([source], tmp_path / "foxglove.mcap")
+    counts = export_foxglove([source], tmp_path / "foxglove.mcap").counts
     assert sum(counts.values()) == sum(written.values())
 
 
@@ -344,7 +344,7 @@ def test_the_parts_of_one_run_become_one_file(tmp_path: Path) -> None:
     first = write_run_log(tmp_path / "run.mcap", "fig7", 30, observations=False)
     second = write_run_log(tmp_path / "run.part2.mcap", "fig7", 20, observations=False)
     out = tmp_path / "foxglove.mcap"
-    counts = export_foxglove([first.path], out)  # finds run.part2.mcap beside it
+    counts = export_foxglove([first.path], out).counts  # finds run.part2.mcap beside it
     expected = Counter(first.counts) + Counter(second.counts)
     assert counts == dict(sorted(expected.items()))
     messages, metadata, _ = _read_back(out)
