@@ -198,8 +198,9 @@ class _Telemetry:
     def __init__(self) -> None:
         self.steps: set[int] = set()
         self.ints = array("q")  # seq, step, wall_ns, rx_malformed, rx_stale, rx_duplicate
-        self.floats = array("d")  # t_s, v_desired x y, formation x y, theta_odom, theta_dot
-        self.flags = array("b")  # role (its index in ROLES), target_seen
+        # t_s, v_desired x y, formation x y, theta_odom, theta_dot, role (its index in
+        # ROLES), target_seen: two arrays, so two calls a command
+        self.floats = array("d")
 
     def add(self, v: tuple[Any, ...]) -> bool:
         """Keep one entry of :data:`~swarm.protocol.bulk.TELEMETRY_FIELDS`; False (nothing
@@ -211,16 +212,14 @@ class _Telemetry:
             del self.ints[kept:]  # what went in before the one that did not fit
             return False
         self.steps.add(v[1])
-        self.floats.extend((v[2], v[4], v[5], v[6], v[7], v[10], v[11]))
-        self.flags.extend((_ROLE_INDEX[v[8]], v[9]))
+        self.floats.extend((v[2], v[4], v[5], v[6], v[7], v[10], v[11], _ROLE_INDEX[v[8]], v[9]))
         return True
 
     def series(self) -> TelemetrySeries:
         ints = np.frombuffer(self.ints, dtype=np.int64).reshape(-1, 6)
-        floats = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 7)
-        flags = np.frombuffer(self.flags, dtype=np.int8).reshape(-1, 2)
+        floats = np.frombuffer(self.floats, dtype=np.float64).reshape(-1, 9)
         order = np.argsort(ints[:, 1], kind="stable")
-        ints, floats, flags = ints[order], floats[order], flags[order]
+        ints, floats = ints[order], floats[order]
         return TelemetrySeries(
             seq=ints[:, 0].copy(),
             step=ints[:, 1].copy(),
@@ -228,8 +227,8 @@ class _Telemetry:
             wall_ns=ints[:, 2].copy(),
             v_desired=floats[:, 1:3].copy(),
             formation=floats[:, 3:5].copy(),
-            role=tuple(ROLES[k] for k in flags[:, 0]),
-            target_seen=flags[:, 1].astype(np.bool_),
+            role=tuple(ROLES[int(k)] for k in floats[:, 7]),
+            target_seen=floats[:, 8].astype(np.bool_),
             theta_odom_rad=floats[:, 5].copy(),
             theta_dot_rad_s=floats[:, 6].copy(),
             rx_malformed=ints[:, 3].copy(),

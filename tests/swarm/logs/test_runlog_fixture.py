@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swarm.logs.mcapfile import McapRecords
 from swarm.logs.names import run_relative
 from swarm.logs.runlog import read_run
+from swarm.protocol.messages import Telemetry, decode_command
 from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, cut_file, write_run_log
 
 
@@ -75,3 +77,16 @@ def test_the_states_alone_read_the_same_arrays(fig7_run: FixtureRun) -> None:
     assert states.message_counts() == {"world/state": whole.message_counts()["world/state"]}
     assert states.telemetry == {} and states.events == [] and states.faults == []
     assert states.malformed == 0 < whole.malformed  # the malformed command was not read
+
+
+def test_the_telemetry_columns_give_back_each_robots_telemetry(fig7_run: FixtureRun) -> None:
+    sent: dict[int, Telemetry] = {}
+    for topic, message in McapRecords(fig7_run.path).messages():
+        if topic == "/robot/3/cmd":
+            telemetry = decode_command(message.data).telemetry
+            assert telemetry is not None
+            sent.setdefault(telemetry.step, telemetry)
+    series = read_run(fig7_run.path).telemetry[3]
+    assert list(series) == [sent[k] for k in sorted(sent)]
+    assert series[-1] == sent[max(sent)] and len(series) == len(sent)
+    np.testing.assert_array_equal(series.step, sorted(sent))
