@@ -29,7 +29,17 @@ from swarm.protocol.messages import (
     decode_command,
     decode_world_state,
 )
-from swarm.protocol.wire import Exactly, Integer, Number, Text, WireType, slots_of
+from swarm.protocol.wire import (
+    HEADER,
+    VERSION,
+    Exactly,
+    Integer,
+    Number,
+    Pair,
+    Text,
+    WireType,
+    slots_of,
+)
 
 ROBOT_FIELDS = tuple(slot.attr for slot in slots_of(RobotPose))
 """The columns of :attr:`StateValues.robots`, per robot: id, x, y, theta, phi1_dot,
@@ -46,6 +56,8 @@ def _common_type(wire_type: WireType) -> type:
         return wire_type.py_type
     if isinstance(wire_type, Text):
         return str
+    if isinstance(wire_type, Pair):
+        return tuple  # as _unpack gives arrays
     raise TypeError(f"no common case for {wire_type!r}")
 
 
@@ -110,40 +122,22 @@ def _state_of(state: WorldState) -> StateValues:
     return StateValues(state.step, state.t_s, flat, state.target, state.held_commands)
 
 
+_TELEMETRY_SLOTS = slots_of(Telemetry)
 TELEMETRY_FIELDS = (
-    "seq",
-    "step",
-    "t_s",
-    "wall_ns",
-    "v_desired_x",
-    "v_desired_y",
-    "formation_x",
-    "formation_y",
-    "role",
-    "target_seen",
-    "theta_odom_rad",
-    "theta_dot_rad_s",
-    "rx_malformed",
-    "rx_stale",
-    "rx_duplicate",
+    *HEADER,
+    *(
+        f"{slot.attr}_{label}" if isinstance(slot.wire.type, Pair) else slot.attr
+        for slot in _TELEMETRY_SLOTS
+        for label in (slot.wire.type.labels if isinstance(slot.wire.type, Pair) else ("",))
+    ),
 )
 """The values of a command's telemetry, in the order :func:`command_telemetry` gives them:
-its command's header, then its fields (each pair as two values)."""
+its command's header, then its fields (each pair as two values; the pairs come first)."""
 
-_COMMAND_HEAD = itemgetter("v", "seq", "step", "t_s", "wall_ns", "phi1_dot", "phi2_dot")
+_COMMAND_HEAD = itemgetter(VERSION.key, *HEADER, *(s.key for s in slots_of(Command)[:2]))
 _COMMAND_TYPES = (int, int, int, float, int, float, float)
-_TELEMETRY = itemgetter(
-    "v_desired",
-    "formation",
-    "role",
-    "target_seen",
-    "theta_odom_rad",
-    "theta_dot_rad_s",
-    "rx_malformed",
-    "rx_stale",
-    "rx_duplicate",
-)
-_TELEMETRY_TYPES = (tuple, tuple, str, bool, float, float, int, int, int)
+_TELEMETRY = itemgetter(*(slot.key for slot in _TELEMETRY_SLOTS))
+_TELEMETRY_TYPES = tuple(_common_type(slot.wire.type) for slot in _TELEMETRY_SLOTS)
 _ROLES = frozenset(ROLES)
 
 

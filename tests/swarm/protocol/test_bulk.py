@@ -6,7 +6,6 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import fields
 from typing import Any
 
 import msgpack
@@ -28,7 +27,7 @@ from swarm.protocol.messages import (
     decode_command,
     decode_world_state,
 )
-from swarm.protocol.wire import HEADER, slots_of
+from swarm.protocol.wire import HEADER, Pair, slots_of
 from tests.swarm.protocol.samples import CMD, CMD_INTS, CMD_TEL, STATE, TEL
 
 ODD_VALUES: list[Any] = [
@@ -141,17 +140,15 @@ def test_well_formed_payloads_give_the_decoded_values() -> None:
 
 
 def test_the_bulk_decoders_know_every_declared_field() -> None:
-    """A field added to a message must be added here too (or the fast path would skip its
-    check): the columns are the declarations."""
-    assert {s.attr for s in slots_of(WorldState)} == {
+    """The fast paths read fields by position: a field added to these messages, or moved,
+    must be taken into them (or the fast path would skip its check)."""
+    assert [s.attr for s in slots_of(WorldState)] == [
         "robots",
         "target",
         "target_velocity",
         "held_commands",
-    }
-    assert {s.attr for s in slots_of(Command)} == {"phi1_dot", "phi2_dot", "telemetry"}
-    declared = [f.name for f in fields(Telemetry)]
-    pairs = {"v_desired", "formation"}
-    expected = [n for n in declared if n not in pairs] + [f"{p}_{a}" for p in pairs for a in "xy"]
-    assert sorted(TELEMETRY_FIELDS) == sorted(expected)
-    assert set(HEADER) <= set(TELEMETRY_FIELDS)
+    ]
+    assert [s.attr for s in slots_of(Command)] == ["phi1_dot", "phi2_dot", "telemetry"]
+    kinds = [type(s.wire.type) for s in slots_of(Telemetry)]
+    assert kinds[:2] == [Pair, Pair] and Pair not in kinds[2:]  # the pairs come first
+    assert TELEMETRY_FIELDS[: len(HEADER)] == tuple(HEADER)
