@@ -30,9 +30,9 @@ def analyze_cmd(
     from swarm.logs.runlog import read_run
 
     try:
-        with working(f"reading {paths[0]}", quiet=as_json or markdown) as phase:
-            log = read_run(paths)
-            phase("checking against the theory")
+        with working(f"reading {paths[0]}", quiet=as_json or markdown) as work:
+            log = read_run(paths, progress=work.done)
+            work("checking against the theory")
             report = analyze(log)
     except SwarmError as exc:
         raise fail(str(exc)) from None
@@ -66,9 +66,9 @@ def plot(
     from swarm.logs.runlog import read_run
 
     try:
-        with working(f"reading {paths[0]}") as phase:
-            log = read_run(paths)
-            phase("drawing the figures")
+        with working(f"reading {paths[0]}") as work:
+            log = read_run(paths, kinds={"state"}, progress=work.done)
+            work("drawing the figures")
             written = plot_run(log, out_dir, tuple(f for f in formats.split(",") if f))
     except SwarmError as exc:
         raise fail(str(exc)) from None
@@ -109,11 +109,12 @@ def export(
     if (foxglove is None) == (ros2 is None):
         raise fail("export: give one of --foxglove OUT.mcap or --ros2 OUT")
     try:
+        layout = None
         if foxglove is not None:
             from swarm.foxglove.export import export_foxglove
 
-            with working(f"rewriting {paths[0]} for Foxglove"):
-                counts = export_foxglove(paths, foxglove)
+            with working(f"rewriting {paths[0]} for Foxglove") as work:
+                counts, layout = export_foxglove(paths, foxglove, progress=work.done)
             written, what = foxglove, "channels"
         else:
             assert ros2 is not None
@@ -129,6 +130,9 @@ def export(
         raise fail(str(exc)) from None
     summary = f"wrote {written}: {sum(counts.values())} messages on {len(counts)} {what}"
     stdout().print(summary, highlight=False, markup=False, soft_wrap=True)
+    if layout is not None:
+        about = f"wrote {layout}: its Foxglove layout (Layouts > Import from file)"
+        stdout().print(about, highlight=False, markup=False, soft_wrap=True)
 
 
 @app.command(cls=Command, short_help="What an MCAP holds: duration, topics, counts, rates.")

@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from swarm.logs.mcapfile import McapRecords
 from swarm.logs.names import run_relative
 from swarm.logs.runlog import read_run
+from swarm.protocol.messages import Telemetry, decode_command
 from tests.swarm.runlog_fixture import RUN_ID, FixtureRun, cut_file, write_run_log
 
 
@@ -64,3 +66,27 @@ def test_read_run_reads_a_cut_file_up_to_the_cut(tmp_path: Path, fraction: float
     log = read_run(cut)
     assert log.truncated
     assert 0 < log.steps[-1] < read_run(whole).steps[-1]
+
+
+def test_the_states_alone_read_the_same_arrays(fig7_run: FixtureRun) -> None:
+    """A plot or a frame reads only world/state: the other channels are not even counted."""
+    whole = read_run(fig7_run.path)
+    states = read_run(fig7_run.path, kinds={"state"})
+    for name in ("t_s", "steps", "poses", "wheels", "target"):
+        np.testing.assert_array_equal(getattr(states, name), getattr(whole, name))
+    assert states.message_counts() == {"world/state": whole.message_counts()["world/state"]}
+    assert states.telemetry == {} and states.events == [] and states.faults == []
+    assert states.malformed == 0 < whole.malformed  # the malformed command was not read
+
+
+def test_the_telemetry_columns_give_back_each_robots_telemetry(fig7_run: FixtureRun) -> None:
+    sent: dict[int, Telemetry] = {}
+    for topic, message in McapRecords(fig7_run.path).messages():
+        if topic == "/robot/3/cmd":
+            telemetry = decode_command(message.data).telemetry
+            assert telemetry is not None
+            sent.setdefault(telemetry.step, telemetry)
+    series = read_run(fig7_run.path).telemetry[3]
+    assert list(series) == [sent[k] for k in sorted(sent)]
+    assert series[-1] == sent[max(sent)] and len(series) == len(sent)
+    np.testing.assert_array_equal(series.step, sorted(sent))
