@@ -447,40 +447,15 @@ class McapMessages(_Reading):
 _PROGRESS_EVERY = 4096
 """Records streamed between two progress reports."""
 
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
-"""A message record up to its payload: opcode, length, channel id, sequence, log time and
-publish time (ns)."""
-_LENGTH = struct.Struct("<Q")
-
 
 def chunk_messages(chunk: Chunk) -> list[Stamped]:
     """The messages of one chunk, in order; raises one of TRUNCATION_ERRORS if its content
-    does not decompress, check against its CRC, or parse.
-
-    mcap decompresses and checks the chunk; its records are then taken apart here with one
-    struct call each rather than by mcap's ``breakup_chunk``, which reads every field of every
-    record through a Python call of its own: that was over half of ``swarm analyze``'s time
-    (README, Performance). The other records a chunk may hold (schemas, channels) are the
-    summary's too, so they are stepped over."""
-    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
-    data = stream.read(size) if size else b""
-    messages: list[Stamped] = []
-    head, length_at = _MESSAGE_HEAD.unpack_from, _LENGTH.unpack_from
-    position, message, fixed = 0, Opcode.MESSAGE, _MESSAGE_HEAD.size - RECORD_HEAD
-    while position < size:
-        if data[position] == message:
-            _, length, channel_id, sequence, log_ns, publish_ns = head(data, position)
-            if length < fixed:
-                raise McapError(f"message record of {length} bytes in a chunk")
-            end = position + RECORD_HEAD + length
-            payload = data[position + _MESSAGE_HEAD.size : end]
-            messages.append((channel_id, sequence, log_ns, publish_ns, payload))
-        else:
-            end = position + RECORD_HEAD + length_at(data, position + 1)[0]
-        if end > size:
-            raise McapError("a record runs past the end of its chunk")
-        position = end
-    return messages
+    does not decompress, check against its CRC, or parse."""
+    return [
+        (r.channel_id, r.sequence, r.log_time, r.publish_time, r.data)
+        for r in breakup_chunk(chunk, validate_crc=True)
+        if isinstance(r, Message)
+    ]
 
 
 def _length_agrees(stream: IO[bytes], index: ChunkIndex) -> bool:

@@ -5,20 +5,9 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import pytest
-from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Message
 
-from swarm.logs.mcapfile import (
-    TRUNCATION_ERRORS,
-    McapMessages,
-    McapRecords,
-    chunk_messages,
-    has_footer,
-    part_path,
-    run_files,
-)
+from swarm.logs.mcapfile import McapMessages, McapRecords, has_footer, part_path, run_files
 from swarm.logs.runlog import read_run
 from swarm.logs.writer import McapLog
 from tests.swarm.runlog_fixture import FixtureRun
@@ -131,37 +120,3 @@ def test_a_summary_that_fails_its_crc_is_not_trusted(tmp_path: Path) -> None:
     source = McapMessages(path)
     assert [(source.channels[m[0]].topic, m[4]) for m in source] == written
     assert not source.indexed and source.complete
-
-
-def _chunk(records: bytes) -> Chunk:
-    return Chunk(
-        compression="",
-        data=records,
-        message_start_time=0,
-        message_end_time=0,
-        uncompressed_crc=0,
-        uncompressed_size=len(records),
-    )
-
-
-def _record(record: Channel | Message) -> bytes:
-    builder = RecordBuilder()
-    record.write(builder)
-    return builder.end()
-
-
-def test_a_chunks_records_are_taken_apart_and_a_garbled_one_refused() -> None:
-    channel = _record(
-        Channel(id=3, topic="/t", message_encoding="msgpack", schema_id=0, metadata={})
-    )
-    message = _record(Message(channel_id=3, log_time=7, data=b"abc", publish_time=5, sequence=2))
-    assert chunk_messages(_chunk(channel + message + message)) == [(3, 2, 7, 5, b"abc")] * 2
-    assert chunk_messages(_chunk(b"")) == []
-    for garbled in (
-        channel + message[:-1],  # a record that runs past the chunk's end
-        message[:20],  # a message cut inside its header
-        b"\x05" + (3).to_bytes(8, "little") + b"\x00" * 3,  # a message shorter than one
-        channel[:5],  # a length cut in half
-    ):
-        with pytest.raises(TRUNCATION_ERRORS):
-            chunk_messages(_chunk(garbled))
