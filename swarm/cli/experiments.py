@@ -175,7 +175,7 @@ def _run(
             else ("converged" if row["converged"] else "not converged")
         )
         if not as_json:
-            progress.console.print(f"{row['cell']}: {state}", highlight=False)
+            progress.console.print(f"{row['cell']}: {state}", highlight=False, markup=False)
 
     with progress:
         outcome = _or_fail(

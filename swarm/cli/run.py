@@ -409,8 +409,10 @@ def _report(result: RunResult) -> None:
     for line in result.robots_lost:
         stderr().print(f"lost: {line}", highlight=False)
     if result.failures:
+        from rich.markup import escape
+
         for line in result.failures:
-            stderr().print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
+            stderr().print(f"[bold red]error:[/] {escape(line)}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
     factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
     stdout().print(

@@ -129,3 +129,23 @@ def test_every_option_says_what_it_does() -> None:
         return found
 
     assert undocumented(typer.main.get_command(app), "swarm") == []
+
+
+def test_plot_without_matplotlib_names_the_extra_to_install(
+    fig7_run: FixtureRun, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
+    result = RUNNER.invoke(app, ["plot", str(fig7_run.path), "-o", str(tmp_path)])
+    assert result.exit_code == 2, result.output
+    assert "pip install 'swarm[plot]'" in result.stderr, result.stderr
+
+
+def test_an_error_is_shown_as_written_never_read_as_markup(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from swarm.cli.common import fail
+
+    fail("needs [data] and [parquet]: pip install 'swarm[data]'")
+    assert capsys.readouterr().err == "error: needs [data] and [parquet]: pip install 'swarm[data]'\n"
