@@ -147,5 +147,6 @@ def test_an_error_is_shown_as_written_never_read_as_markup(
 ) -> None:
     from swarm.cli.common import fail
 
-    fail("needs [data] and [parquet]: pip install 'swarm[data]'")
-    assert capsys.readouterr().err == "error: needs [data] and [parquet]: pip install 'swarm[data]'\n"
+    hint = "needs [data] and [parquet]: pip install 'swarm[data]'"
+    fail(hint)
+    assert capsys.readouterr().err == f"error: {hint}\n"
