@@ -40,7 +40,26 @@ def stderr() -> Console:
 
 class Command(TyperCommand):
     """typer's command, its arguments shown as people write them: ``RUN.mcap...`` in the usage
-    line, not typer's ``{paths}...``, and no ``<path>`` type after a metavar that says more."""
+    line, not typer's ``{paths}...``, and no ``<path>`` type after a metavar that says more.
+
+    A Ctrl-C held while the command started (:mod:`swarm.entry`) is raised as it begins to
+    run; one the command does not answer itself ends it as :meth:`interrupted` says, never
+    with a traceback."""
+
+    def invoke(self, ctx: Any) -> Any:
+        from swarm.entry import release
+
+        try:
+            release()
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            raise self.interrupted(ctx.params) from None
+
+    def interrupted(self, params: dict[str, Any]) -> typer.Exit:
+        """Say what a Ctrl-C the command left unanswered leaves (given the command's
+        arguments); return the exit to end with."""
+        stderr().print("interrupted", highlight=False)
+        return typer.Exit(130)
 
     def format_help(self, ctx: Any, formatter: Any) -> None:  # typer's own click types
         super().format_help(ctx, formatter)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -81,7 +81,14 @@ def list_runs(
     stdout().print(table)
 
 
-@app.command(cls=Command, short_help="Attach the dashboard to a swarm running elsewhere.")
+class ViewCommand(Command):
+    def interrupted(self, params: dict[str, Any]) -> typer.Exit:
+        """Ctrl-C is how a viewer stops watching, while it is still joining too."""
+        stdout().print("stopped watching")
+        return typer.Exit(0)
+
+
+@app.command(cls=ViewCommand, short_help="Attach the dashboard to a swarm running elsewhere.")
 def view(
     run: Annotated[
         str | None,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -21,7 +21,25 @@ if TYPE_CHECKING:
 app = typer.Typer(rich_markup_mode=None)
 
 
-@app.command(cls=Command, short_help="Run a scenario: world, recorder and a process per robot.")
+def nothing_recorded(record: Path | None) -> str:
+    """The line for a run stopped before any of its processes could record."""
+    return "interrupted before the run started: nothing recorded" + (
+        f" to {record}" if record is not None else ""
+    )
+
+
+class UpCommand(Command):
+    def interrupted(self, params: dict[str, Any]) -> typer.Exit:
+        """A Ctrl-C before run_swarm took it over (it answers those after): no process was
+        started, so nothing was recorded (unless --force kept an older file there)."""
+        record: Path | None = params.get("record")
+        recorded = record is not None and record.exists()
+        line = "interrupted" if recorded else nothing_recorded(record)
+        stderr().print(line, highlight=False, soft_wrap=True)
+        return typer.Exit(130)
+
+
+@app.command(cls=UpCommand, short_help="Run a scenario: world, recorder and a process per robot.")
 def up(
     n: Annotated[
         int | None,
@@ -267,9 +285,7 @@ def up(
     try:
         result = run_swarm(spec, monitor=monitor, on_notice=_notice)
     except KeyboardInterrupt:  # before run_swarm took over Ctrl-C: no process was started
-        stderr().print(
-            f"interrupted before the run started: nothing recorded to {spec.record_path}"
-        )
+        stderr().print(nothing_recorded(spec.record_path), highlight=False, soft_wrap=True)
         raise typer.Exit(130) from None
     finally:
         stop_views()

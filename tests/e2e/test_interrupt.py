@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
+import pytest
+
+from tests.conftest import wait_until_gone
 from tests.e2e.helpers import swarm_up_process
 
 
@@ -35,3 +40,69 @@ def test_ctrl_c_before_the_recorder_opened_its_file_says_nothing_was_recorded(
     else:
         assert "recorded to" not in out and "log finished" not in errors, said
         assert f"nothing recorded to {record}" in errors, said
+
+
+SWARM = Path(sys.executable).with_name("swarm")
+"""The installed ``swarm`` command, as a user runs it (its first lines are part of the test)."""
+
+
+def _interrupted_after(delay_s: float, args: list[str], cwd: Path) -> tuple[int, str, str]:
+    """Run ``swarm ARGS`` in its own process group, SIGINT it after ``delay_s``, and return
+    (exit code, stdout, stderr); whatever is left of the group is killed."""
+    process = subprocess.Popen(
+        [str(SWARM), *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        time.sleep(delay_s)
+        os.kill(process.pid, signal.SIGINT)
+        out, errors = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    return process.returncode, out, errors
+
+
+@pytest.mark.parametrize("delay_s", [0.3, 0.5, 0.7, 1.0, 1.5])
+def test_ctrl_c_while_swarm_up_starts_says_what_was_recorded_never_a_traceback(
+    tmp_path: Path, run_id: str, delay_s: float
+) -> None:
+    record = tmp_path / "r.mcap"
+    args = ["up", "-n", "2", "--insecure", "--record", str(record), "--run-id", run_id]
+    code, out, errors = _interrupted_after(
+        delay_s, [*args, "--runs-dir", str(tmp_path / "runs"), "--duration", "30"], tmp_path
+    )
+    said = out + errors
+    assert "Traceback" not in said, said
+    assert code == 130, said
+    if record.exists():  # the recorder was quicker than the signal
+        assert f"recorded to {record}" in out and "log finished" in errors, said
+    else:
+        assert f"nothing recorded to {record}" in errors, said
+    assert wait_until_gone(run_id) == [], "a child outlived swarm up"
+
+
+@pytest.mark.parametrize("delay_s", [0.3, 0.6, 1.0, 1.5])
+def test_ctrl_c_while_swarm_view_starts_stops_watching_without_a_traceback(
+    tmp_path: Path, run_id: str, delay_s: float
+) -> None:
+    process = swarm_up_process(tmp_path, run_id, "-n", "2", "--insecure", "--duration", "60")
+    bus = tmp_path / "runs" / run_id / "bus.json"
+    try:
+        deadline = time.monotonic() + 60.0
+        while not bus.exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert bus.exists(), process.communicate(timeout=30)
+        view = ["view", "--run", run_id, "--runs-dir", str(tmp_path / "runs"), "--quiet"]
+        code, out, errors = _interrupted_after(delay_s, view, tmp_path)
+    finally:
+        os.killpg(process.pid, signal.SIGINT)
+        process.communicate(timeout=60)
+    said = out + errors
+    assert "Traceback" not in said, said
+    assert code == 0 and "stopped watching" in out, said

@@ -150,3 +150,39 @@ def test_an_error_is_shown_as_written_never_read_as_markup(
     hint = "needs [data] and [parquet]: pip install 'swarm[data]'"
     fail(hint)
     assert capsys.readouterr().err == f"error: {hint}\n"
+
+
+def test_a_ctrl_c_held_while_the_command_starts_is_raised_when_it_runs() -> None:
+    import signal
+
+    from swarm import entry
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        entry.hold()
+        signal.raise_signal(signal.SIGINT)  # remembered: no KeyboardInterrupt here
+        with pytest.raises(KeyboardInterrupt):
+            entry.release()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        entry.release()  # nothing held: nothing happens
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.parametrize("command", _every_command()[1:], ids=" ".join)
+def test_every_command_raises_a_held_ctrl_c_and_answers_it(command: tuple[str, ...]) -> None:
+    import typer
+
+    from swarm.cli.common import Command
+
+    found: Any = typer.main.get_command(app)
+    for name in command:
+        found = found.commands[name]
+    assert isinstance(found, Command) or hasattr(found, "commands"), command
+
+
+def test_the_installed_command_holds_ctrl_c_from_its_first_line() -> None:
+    from importlib.metadata import entry_points
+
+    (script,) = entry_points(group="console_scripts", name="swarm")
+    assert script.value == "swarm.entry:main", "reinstall: pip install -e ."
