@@ -166,6 +166,8 @@ class WorldRules:
         self.held_commands = 0
         self.duplicates = 0
         self.missed_periods = 0
+        self.watchdog_stops: dict[int, int] = {}
+        """Robot id: stop commands applied that its watchdog sent (no telemetry)."""
         self._event_seq = 0
         self._fault_seq = 0
         self.robots = robots = range(1, scenario.n + 1)
@@ -195,6 +197,8 @@ class WorldRules:
             "held_commands": self.held_commands,
             "duplicate_commands": self.duplicates,
             "missed_periods": self.missed_periods,
+            Count.WATCHDOG_STOPS: sum(self.watchdog_stops.values()),
+            Count.WATCHDOG_ROBOTS: len(self.watchdog_stops),
         }
 
     def started(self) -> Happening:
@@ -438,6 +442,8 @@ class WorldRules:
             self.last_applied_t[robot_id] = t_s
             self.sim.set_wheels(robot_id, command.phi1_dot, command.phi2_dot)
             self.stopped.discard(robot_id)
+            if command.telemetry is None:  # a robot's watchdog, not its law, stopped it
+                self.watchdog_stops[robot_id] = self.watchdog_stops.get(robot_id, 0) + 1
 
     def hold_missing(self, missing: set[int], timeout_s: float) -> list[Happening]:
         """Lockstep: the robots that owed a command at the timeout keep their last one and go

@@ -295,7 +295,7 @@ def up(
     for line in law_failures:
         line_shown = f"[bold red]error:[/] {escape(line)}"
         stderr().print(line_shown, highlight=False, soft_wrap=True, emoji=False)
-    _report(result)
+    _report(result, spec)
     if law_failures:
         raise typer.Exit(1)
 
@@ -372,7 +372,8 @@ def _robot_range(robots: str | None, n: int) -> tuple[int, ...]:
 
 
 def _print_banner(spec: RunSpec, chosen: Scenario, realtime: bool) -> None:
-    mode = "real time" if realtime else "lockstep"
+    # the pace a real-time run kept is known only at its end (pace_lines), never promised here
+    mode = "asked for real time" if realtime else "lockstep"
     here = spec.here
     stdout().print(
         f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
@@ -418,7 +419,31 @@ def _notice(line: str) -> None:
     stderr().print(f"link: {line}", highlight=False, soft_wrap=True)
 
 
-def _report(result: RunResult) -> None:
+def pace_lines(result: RunResult, spec: RunSpec) -> list[str]:
+    """The wall time the run took; for --realtime, the pace the world kept while stepping and
+    the robots whose watchdogs stopped their wheels (the world fell behind, or lost them)."""
+    factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
+    line = (
+        f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
+        f"({factor:.2f}x real time)"
+    )
+    if not spec.realtime:
+        return [line]
+    if result.stepping_s:
+        line += f"; the world kept {result.sim_s / result.stepping_s:.2f}x real time while stepping"
+    lines = [line]
+    if result.watchdog_robots:
+        stops = result.watchdog_stops
+        lines.append(
+            f"warning: {result.watchdog_robots} of {spec.scenario.n} robots stopped their "
+            f"wheels {stops} time{'s' * (stops != 1)} for want of a fresh observation within "
+            f"{spec.scenario.observation_timeout_s:g} s (their logs in {spec.run_dir / 'logs'} "
+            "say when)"
+        )
+    return lines
+
+
+def _report(result: RunResult, spec: RunSpec) -> None:
     """The run's outcome on the terminal, and the exit code that says it."""
     for line in result.restarts:
         stderr().print(f"note: {line}", highlight=False)
@@ -430,11 +455,9 @@ def _report(result: RunResult) -> None:
         for line in result.failures:
             stderr().print(f"[bold red]error:[/] {escape(line)}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
-    factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
-    stdout().print(
-        f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
-        f"({factor:.2f}x real time)"
-    )
+    for line in pace_lines(result, spec):
+        shown_on = stderr() if line.startswith("warning:") else stdout()
+        shown_on.print(line, highlight=False, markup=False, soft_wrap=True)
     lines = recording_lines(result.record_paths, result.interrupted)
     for line in lines:
         (stderr() if line.startswith(("interrupted", "nothing")) else stdout()).print(

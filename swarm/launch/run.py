@@ -19,7 +19,7 @@ from swarm.launch.events import PendingEvents
 from swarm.launch.linkwatch import LOST_LIMIT_FRACTION
 from swarm.launch.spec import RunSpec, check_events
 from swarm.launch.supervisor import Supervisor
-from swarm.protocol.messages import FaultItem
+from swarm.protocol.messages import Count, FaultItem
 
 
 @dataclass
@@ -40,6 +40,10 @@ class RunResult:
     """The world's host: a line per robot the world lost, and for how long."""
     robots_lost_too_long: bool = False
     """Some robot was away longer than LOST_LIMIT_FRACTION of the run."""
+    watchdog_stops: int = 0
+    """Real time: stop commands the world applied because a robot had no fresh observation."""
+    watchdog_robots: int = 0
+    """Real time: how many robots sent those."""
 
     @property
     def record_path(self) -> Path:
@@ -112,6 +116,8 @@ def run_swarm(
         notices=list(supervisor.link.notices),
         robots_lost=robots_lost,
         robots_lost_too_long=lost_too_long,
+        watchdog_stops=supervisor.world_counts.get(Count.WATCHDOG_STOPS, 0),
+        watchdog_robots=supervisor.world_counts.get(Count.WATCHDOG_ROBOTS, 0),
     )
 
 

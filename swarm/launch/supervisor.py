@@ -104,6 +104,7 @@ class Supervisor:
         self.sim_t_s = 0.0
         self.sim_step = 0
         self.stepping_s: float | None = None
+        self.world_counts: dict[str, int] = {}  # the world's running totals, the highest told
         self._event_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
         self._sim_moved_at = time.monotonic()
         self.asked_events: dict[int, int] = {}
@@ -158,6 +159,8 @@ class Supervisor:
             event = decode_world_event(sample.payload.to_bytes())
         except MessageError:
             return
+        for name, value in event.counts.items():  # events can come out of order
+            self.world_counts[name] = max(value, self.world_counts.get(name, 0))
         if event.kind == EventKind.AWAITING_FAULT:
             self._note_asked(event)
         elif event.kind == EventKind.ROBOT_LOST:

@@ -373,6 +373,12 @@ class Count(Named):
         "seq_jump_commands",
         "commands whose seq jumped further than a real robot's can, so far",
     )
+    WATCHDOG_STOPS = (
+        "watchdog_stops",
+        "real time: stop commands applied that a robot's watchdog sent for want of a fresh "
+        "observation (telemetry nil), so far",
+    )
+    WATCHDOG_ROBOTS = "watchdog_robots", "real time: robots that sent one, so far"
     PROCESS_EVENT = (
         "process_event",
         "awaiting_fault only: the index of the event awaited in the plan's [[events]], from 0",

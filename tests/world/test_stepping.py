@@ -344,3 +344,15 @@ def test_a_robot_whose_token_was_never_seen_is_never_lost():
         assert change.lost == [5]
         assert [(h.kind, h.robot) for h in change.happenings] == [("robot_lost", 5)]
         assert 4 not in rules.update_live_at_end(set()).lost
+
+
+def test_a_watchdog_s_stop_command_is_counted_a_law_s_command_is_not():
+    from tests.swarm.protocol.samples import TEL
+
+    rules = _rules()
+    law = dataclasses.replace(_command(1, 0), telemetry=TEL)
+    rules.apply_commands(0.0, [(1, law), (2, _command(1, 0, 0.0)), (3, _command(1, 0, 0.0))])
+    rules.apply_commands(1.0, [(2, _command(2, 0, 0.0)), (2, _command(2, 0, 0.0))])
+    counts = rules.counts()
+    assert counts["watchdog_stops"] == 3  # robot 2 twice (its repeat is a duplicate), robot 3
+    assert counts["watchdog_robots"] == 2
