@@ -54,7 +54,11 @@ from swarm.protocol.scenario import Scenario, load_scenario, with_overrides
 from swarm.testing import RunFailed, run_scenario
 
 DIVERGED_M = 1.0
-"""A run whose final arc is this far (m) from the paper's has not captured TARGET at all."""
+"""A run whose troop settled this far (m) from the paper's arc has not captured TARGET at all."""
+
+JUDGED_PERIODS = 2
+"""swarm.analysis judges convergence on the last of these heading periods, averaged over the
+one before (``averaging_period_s``): a shorter run cannot be judged at all."""
 
 FAULT_FIELDS = ("drop", "delay_ms", "jitter_ms", "duplicate", "reorder")
 """Cell fields that set one fault rule on the experiment's ``on`` keys."""
@@ -65,6 +69,7 @@ RESULT_FILE = "result.json"
 RESULT_COLUMNS = (
     "cell",
     "converged",
+    "outcome",
     "convergence_time_s",
     "paper_error_m",
     "eq20_error_m",
@@ -259,6 +264,7 @@ def result_row(
         "cell": cell.name,
         **cell_values(cell, names),
         "converged": bool(report["converged"]),
+        "outcome": run_outcome(report),
         "convergence_time_s": report["convergence_time_s"],
         "paper_error_m": report.get("paper", {}).get("max_error_rotated_m"),
         "eq20_error_m": report["predicted"]["max_error_m"],
@@ -272,9 +278,33 @@ def result_row(
     }
 
 
+def run_outcome(report: Mapping[str, Any]) -> str:
+    """What a run's ``swarm analyze`` report lets one say of it, its ``outcome``: shorter than
+    the judgement window (``too short to judge``); ``converged``; still moving at the end
+    (``unsettled``: far from the arc because still on its way, its error no final one);
+    settled far from the arc (``diverged``); or settled near it but not at rest, or judged with
+    a robot absent (``not converged``). A cell that failed to run is ``failed``."""
+    if report["duration_s"] < JUDGED_PERIODS * report["averaging_period_s"]:
+        return "too short to judge"
+    if report["converged"]:
+        return "converged"
+    if not report["shape_settled"]:
+        return "unsettled"
+    return "diverged" if _report_error_m(report) > DIVERGED_M else "not converged"
+
+
+def _report_error_m(report: Mapping[str, Any]) -> float:
+    """The final error to the paper's arc (best rotation), else to eq. (20)'s."""
+    paper = report.get("paper")
+    if paper is not None:
+        return float(paper["max_error_rotated_m"])
+    return float(report["predicted"]["max_error_m"])
+
+
 def failed_row(cell: PlannedCell, names: Mapping[str, str], why: str) -> Row:
     empty: Row = dict.fromkeys(RESULT_COLUMNS[1:])
     empty["converged"] = False
+    empty["outcome"] = "failed"
     return {"cell": cell.name, **cell_values(cell, names), **empty, "failed": why}
 
 
@@ -289,28 +319,37 @@ def cell_values(cell: PlannedCell, names: Mapping[str, str]) -> Row:
 
 
 def summarize(rows: Sequence[Row], group_by: Sequence[str]) -> list[Row]:
-    """One row per setting of ``group_by`` (every field but the seed): how many runs
-    converged, mean and worst error to the paper's arc (eq. 20's where the paper's does not
-    apply), the closest pair."""
+    """One row per setting of ``group_by`` (every field but the seed): how many runs had
+    each outcome, mean and worst error to the paper's arc (eq. 20's where the paper's does not
+    apply) of the runs whose troop settled (an unsettled troop's error is no final one), the
+    closest pair."""
     out = []
     keyed = sorted({tuple(r[k] for k in group_by) for r in rows}, key=lambda k: tuple(map(str, k)))
     for key in keyed:
         group = [r for r in rows if tuple(r[k] for k in group_by) == key]
-        errors = [e for e in map(_error_m, group) if e is not None]
+        settled = [r for r in group if r["outcome"] in SETTLED_OUTCOMES]
+        errors = [e for e in map(_error_m, settled) if e is not None]
         pairs = [r["min_pair_distance_m"] for r in group if r["min_pair_distance_m"] is not None]
+        outcomes = [r["outcome"] for r in group]
         out.append(
             {
                 **dict(zip(group_by, key, strict=True)),
                 "runs": len(group),
-                "converged": sum(bool(r["converged"]) for r in group),
+                "converged": outcomes.count("converged"),
                 "mean_error_m": round(float(np.mean(errors)), 4) if errors else None,
                 "max_error_m": round(float(np.max(errors)), 4) if errors else None,
                 "min_pair_m": round(float(np.min(pairs)), 4) if pairs else None,
-                "diverged": sum(e > DIVERGED_M for e in errors),
+                "diverged": outcomes.count("diverged"),
+                "unsettled": outcomes.count("unsettled"),
+                "too_short": outcomes.count("too short to judge"),
                 "failed": sum(bool(r["failed"]) for r in group),
             }
         )
     return out
+
+
+SETTLED_OUTCOMES = ("converged", "not converged", "diverged")
+"""The outcomes of runs whose troop settled: their final error is one."""
 
 
 def _error_m(row: Row) -> float | None:
@@ -324,11 +363,13 @@ def summary_table(rows: Sequence[Row], group_by: Sequence[str], title: str) -> T
         *group_by,
         "converged",
         "diverged",
+        "unsettled",
         "mean err (m)",
         "worst err (m)",
         "closest (m)",
         title=title,
-        caption="error: to the paper's arc (best rotation), else eq. (20)'s",
+        caption="error, of the settled runs: to the paper's arc (best rotation), else eq. "
+        "(20)'s; unsettled: still moving at the end; too short: under two heading periods",
         box=box.SIMPLE_HEAD,
         show_edge=False,
         pad_edge=False,
@@ -344,6 +385,8 @@ def summary_table(rows: Sequence[Row], group_by: Sequence[str], title: str) -> T
             f"{row['converged']}/{row['runs']}"
             + (f" ({row['failed']} failed)" if row["failed"] else ""),
             f"{row['diverged']}/{row['runs']}",
+            f"{row['unsettled'] + row['too_short']}/{row['runs']}"
+            + (f" ({row['too_short']} too short)" if row["too_short"] else ""),
             error(row["mean_error_m"]),
             error(row["max_error_m"]),
             "-" if row["min_pair_m"] is None else f"{row['min_pair_m']:.4f}",
@@ -364,7 +407,9 @@ def stored_row(folder: Path, cell: PlannedCell) -> Row | None:
     if not isinstance(stored, dict) or stored.get("fingerprint") != cell.fingerprint:
         return None
     row = stored.get("row")
-    return row if isinstance(row, dict) and not row.get("failed") else None
+    if not isinstance(row, dict) or row.get("failed") or not set(RESULT_COLUMNS) <= set(row):
+        return None  # failed, or written before a column was added: run again
+    return row
 
 
 def store_row(folder: Path, cell: PlannedCell, row: Row) -> None:

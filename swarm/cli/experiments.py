@@ -169,11 +169,7 @@ def _run(
         progress.update(task[0], completed=done)
 
     def on_row(row: Row) -> None:
-        state = (
-            f"failed: {row['failed']}"
-            if row["failed"]
-            else ("converged" if row["converged"] else "not converged")
-        )
+        state = f"failed: {row['failed']}" if row["failed"] else row["outcome"]
         if not as_json:
             progress.console.print(f"{row['cell']}: {state}", highlight=False, markup=False)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -15,6 +16,7 @@ from swarm.errors import ExperimentError, ScenarioError
 from swarm.protocol.faults import FaultPlanError
 from swarm.protocol.scenario import BUILTIN
 from swarm.sweep import (
+    DIVERGED_M,
     Experiment,
     cell_name,
     experiment_from_dict,
@@ -22,13 +24,17 @@ from swarm.sweep import (
     grid_cells,
     load_experiment,
     plan_cells,
+    result_row,
+    run_outcome,
     short_names,
     store_row,
     stored_row,
     summarize,
+    summary_table,
     sweep_experiment,
     write_results,
 )
+from tests.swarm.runlog_fixture import FixtureRun
 
 RUNNER = CliRunner()
 
@@ -132,7 +138,7 @@ def test_results_table_and_what_counts_as_done(tmp_path: Path) -> None:
     experiment = sweep_experiment("fig7", {"n": [6, 8]}, [1])
     six, eight = plan_cells(experiment)
     names = short_names(experiment.fields)
-    ok = {**failed_row(six, names, ""), "converged": True, "eq20_error_m": 0.01}
+    ok = {**failed_row(six, names, ""), "converged": True, "outcome": "converged"}
     store_row(tmp_path, six, ok)
     store_row(tmp_path, eight, failed_row(eight, names, "robot 3 exited with signal SIGKILL"))
     assert stored_row(tmp_path, six) == ok
@@ -152,8 +158,8 @@ def test_summary_groups_seeds_of_a_setting() -> None:
     names = short_names(experiment.fields)
     a, b = (failed_row(c, names, "") for c in plan_cells(experiment))
     rows = [
-        {**a, "converged": True, "eq20_error_m": 0.02, "min_pair_distance_m": 0.4},
-        {**b, "converged": False, "paper_error_m": 1.5, "min_pair_distance_m": 0.3},
+        {**a, "converged": True, "outcome": "converged", "eq20_error_m": 0.02},
+        {**b, "outcome": "diverged", "paper_error_m": 1.5, "min_pair_distance_m": 0.3},
     ]
     (summary,) = summarize(rows, ["n"])
     assert summary == {
@@ -164,6 +170,8 @@ def test_summary_groups_seeds_of_a_setting() -> None:
         "max_error_m": 1.5,
         "min_pair_m": 0.3,
         "diverged": 1,
+        "unsettled": 0,
+        "too_short": 0,
         "failed": 0,
     }
 
@@ -210,3 +218,49 @@ def test_the_readme_example_is_a_valid_experiment() -> None:
     text = readme.split("# gains.toml\n", 1)[1].split("```", 1)[0]
     experiment = experiment_from_dict(tomllib.loads(text), "README", "x")
     assert experiment.name == "gains" and len(plan_cells(experiment)) == 8
+
+
+def test_a_run_too_short_to_judge_is_not_called_diverged(fig7_run: FixtureRun) -> None:
+    """fig7 for 2 s: 1.8 m from the paper's arc, but its heading period is 2.5 s, and the
+    judgement needs two (one to average over, one to watch the drift)."""
+    from io import StringIO
+
+    from rich.console import Console
+
+    from swarm.analysis.check import analyze
+    from swarm.logs.runlog import read_run
+
+    experiment = sweep_experiment("fig7", {"n": [8]}, [1])
+    (cell,) = plan_cells(experiment)
+    names = short_names(experiment.fields)
+    report = analyze(read_run([fig7_run.path]))
+    assert report["paper"]["max_error_rotated_m"] > DIVERGED_M  # what made it "diverged"
+    row = result_row(cell, names, report, "fig7.mcap")
+    assert row["outcome"] == "too short to judge"
+    (summary,) = summarize([row], ["n"])
+    assert summary["diverged"] == 0 and summary["too_short"] == 1
+    shown = StringIO()
+    Console(file=shown, width=120).print(summary_table([summary], ["n"], "t"))
+    (line,) = [text for text in shown.getvalue().splitlines() if text.startswith("8 ")]
+    assert "diverged" not in line and "too short" in line, shown.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("judgement", "outcome"),
+    [
+        ({"converged": True, "shape_settled": True}, "converged"),
+        ({"converged": False, "shape_settled": False}, "unsettled"),
+        ({"converged": False, "shape_settled": True, "error_m": 1.5}, "diverged"),
+        ({"converged": False, "shape_settled": True, "error_m": 0.1}, "not converged"),
+        ({"converged": False, "shape_settled": False, "duration_s": 4.9}, "too short to judge"),
+    ],
+)
+def test_each_outcome_of_a_run(judgement: dict[str, Any], outcome: str) -> None:
+    error_m = judgement.pop("error_m", 0.1)
+    report = {
+        "duration_s": judgement.pop("duration_s", 30.0),
+        "averaging_period_s": 2.5,
+        "predicted": {"max_error_m": error_m},
+        **judgement,
+    }
+    assert run_outcome(report) == outcome
