@@ -267,7 +267,7 @@ def result_row(
         "outcome": run_outcome(report),
         "convergence_time_s": report["convergence_time_s"],
         "paper_error_m": report.get("paper", {}).get("max_error_rotated_m"),
-        "eq20_error_m": report["predicted"]["max_error_m"],
+        "eq20_error_m": (report["predicted"] or {}).get("max_error_m"),  # a plug-in law: none
         "min_pair_distance_m": report["min_pair_distance_m"],
         "held_commands": report["missed_commands"],
         "faults_injected": sum(sum(per.values()) for per in report["faults_injected"].values()),
@@ -283,22 +283,25 @@ def run_outcome(report: Mapping[str, Any]) -> str:
     the judgement window (``too short to judge``); ``converged``; still moving at the end
     (``unsettled``: far from the arc because still on its way, its error no final one);
     settled far from the arc (``diverged``); or settled near it but not at rest, or judged with
-    a robot absent (``not converged``). A cell that failed to run is ``failed``."""
+    a robot absent, or of a plug-in law, which has no arc to be far from (``not converged``).
+    A cell that failed to run is ``failed``."""
     if report["duration_s"] < JUDGED_PERIODS * report["averaging_period_s"]:
         return "too short to judge"
     if report["converged"]:
         return "converged"
     if not report["shape_settled"]:
         return "unsettled"
-    return "diverged" if _report_error_m(report) > DIVERGED_M else "not converged"
+    error_m = _report_error_m(report)
+    return "diverged" if error_m is not None and error_m > DIVERGED_M else "not converged"
 
 
-def _report_error_m(report: Mapping[str, Any]) -> float:
-    """The final error to the paper's arc (best rotation), else to eq. (20)'s."""
-    paper = report.get("paper")
+def _report_error_m(report: Mapping[str, Any]) -> float | None:
+    """The final error to the paper's arc (best rotation), else to eq. (20)'s; None for a
+    plug-in law, of which the paper predicts no arc."""
+    paper, predicted = report.get("paper"), report["predicted"]
     if paper is not None:
         return float(paper["max_error_rotated_m"])
-    return float(report["predicted"]["max_error_m"])
+    return None if predicted is None else float(predicted["max_error_m"])
 
 
 def failed_row(cell: PlannedCell, names: Mapping[str, str], why: str) -> Row:

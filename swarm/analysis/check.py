@@ -28,8 +28,10 @@ from swarm.analysis.theory import (
 from swarm.logs.runlog import FloatArray, RunLog
 from swarm.protocol.scenario import (
     BUILTIN,
+    BUILTIN_LAW,
     PAPER_FIG7_RELATIVE_X,
     PAPER_FIG7_RELATIVE_Y,
+    Scenario,
 )
 
 SETTLE_M = 0.02
@@ -207,15 +209,23 @@ def paper_reference(log: RunLog) -> FloatArray | None:
     return np.column_stack((PAPER_FIG7_RELATIVE_X, PAPER_FIG7_RELATIVE_Y))
 
 
+def law_section(scenario: Scenario) -> dict[str, Any]:
+    """The laws the run's robots ran, and whether it is the paper's alone: eq. (20), the
+    paper's figures and det M^'s verdict are the paper's law's, and hold for no plug-in."""
+    classes = sorted({scenario.controller.for_robot(i).class_path for i in range(1, scenario.n + 1)})
+    return {"paper": classes == [BUILTIN_LAW], "classes": classes}
+
+
 def convergence(
-    log: RunLog, averaged_t: FloatArray, averaged: FloatArray, period_s: float
+    log: RunLog, averaged_t: FloatArray, averaged: FloatArray, period_s: float, paper_law: bool
 ) -> dict[str, Any]:
     """Whether the troop has settled and the law is at rest, and how fast it still changes.
 
     Settled: every pairwise distance and every distance to TARGET (of period-averaged
     positions) changes by at most :func:`drift_tolerance_mps` over the last heading period,
     and has stayed within SETTLE_M of its final value for at least that period. A settle time
-    is given only for a settled troop."""
+    is given only for a settled troop. det M^ (a robot whose heading stays put cannot converge
+    under the paper's law) is judged only for the paper's law."""
     s = log.scenario
     stride = max(1, round(period_s / s.dt_s / SAMPLES_PER_PERIOD))
     t = averaged_t[::-1][::stride][::-1]  # decimated, the last sample kept
@@ -232,9 +242,9 @@ def convergence(
     residual = residual_speed_mps(log, period_s)
     # A robot keeping pace with TARGET needs |v~| of about 2 |v_T| (averaged M = I/2).
     residual_limit = RESIDUAL_MPS + 2.5 * math.hypot(s.target.vx_mps, s.target.vy_mps)
-    det_series = det_m_hat_series(log)
+    det_series = det_m_hat_series(log) if paper_law else np.empty((0, 0))
     stalled = constant_heading_robots(det_series) if det_series.size else []
-    return {
+    judgement = {
         "converged": settled and residual <= residual_limit and not stalled,
         "shape_settled": settled,
         "drift": {
@@ -246,14 +256,16 @@ def convergence(
         },
         "residual_speed_mps": round(residual, 4),
         "residual_limit_mps": round(residual_limit, 4),
-        "det_m_hat": {
-            f"R{i + 1}": round(float(np.mean(row)), 4) if row.size else None
-            for i, row in enumerate(det_series)
-        },
-        "cannot_converge": [f"R{i}" for i in stalled],
         "convergence_time_s": round(t_conv, 3) if settled and t_conv is not None else None,
         "settled_time_s": round(t_still, 3) if settled and t_still is not None else None,
     }
+    if paper_law:
+        judgement["det_m_hat"] = {
+            f"R{i + 1}": round(float(np.mean(row)), 4) if row.size else None
+            for i, row in enumerate(det_series)
+        }
+        judgement["cannot_converge"] = [f"R{i}" for i in stalled]
+    return judgement
 
 
 def judged_with_absences(
@@ -319,7 +331,7 @@ def convergence_line(report: dict[str, Any]) -> str:
         return f"converged: True ({settled}; {residual})"
     if absent:
         why = absent_note
-    elif report["cannot_converge"]:
+    elif report.get("cannot_converge"):
         why = f"det M^ near zero for {', '.join(report['cannot_converge'])}"
     else:
         why = f"{residual} over {report['residual_limit_mps']} m/s"
@@ -363,11 +375,13 @@ def analyze(log: RunLog) -> dict[str, Any]:
     end_t_s = float(log.t_s[-1])
     record = StepRecord.of(log.steps, log.t_s, log.live, log.heard_steps, s)
     absences = absences_section(record, log.events)
-    judgement = convergence(log, averaged_t, averaged, period_s)
+    law = law_section(s)
+    judgement = convergence(log, averaged_t, averaged, period_s, law["paper"])
     report: dict[str, Any] = {
         "scenario": s.name,
         "run": log.run,
         "n": s.n,
+        "law": law,
         "duration_s": round(end_t_s, 4),
         "steps": int(log.steps[-1]),
         "truncated": log.truncated,
@@ -379,7 +393,9 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "predicted": {
             "relative_positions": _labelled(predicted),
             "max_error_m": round(max_coordinate_error(final, predicted), 4),
-        },
+        }
+        if law["paper"]
+        else None,
         **judged_with_absences(judgement, absences, end_t_s, period_s),
         "absences": absences,
         "rotation_drift_deg_per_s": round(rotation_drift_deg_per_s(averaged, averaged_t), 4),
@@ -397,13 +413,13 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "faults_injected": faults_injected(log),
         "world_counts": world_counts(log),
     }
-    if s.target.vx_mps or s.target.vy_mps:
+    if law["paper"] and (s.target.vx_mps or s.target.vy_mps):
         report["moving_target"] = moving_target(log, final, predicted)
     obstacle = min_obstacle_distance(log)
     if obstacle is not None:
         report["min_obstacle_distance_m"] = round(obstacle[0], 4)
         report["min_obstacle_t_s"] = round(obstacle[1], 3)
-    reference = paper_reference(log)
+    reference = paper_reference(log) if law["paper"] else None
     if reference is not None:
         angle = best_rotation(final, reference)
         report["paper"] = {

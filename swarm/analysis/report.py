@@ -10,10 +10,22 @@ from swarm.analysis.absences import absence_lines
 from swarm.analysis.check import convergence_line, surprise_lines
 
 
+def _arc_line(report: dict[str, Any]) -> str:
+    """The final arc against eq. (20)'s; for a plug-in law, that the paper's predictions (eq.
+    20's arc, det M^) say nothing of it."""
+    predicted = report["predicted"]
+    if predicted is not None:
+        return f"error against eq. (20): {predicted['max_error_m']} m"
+    return (
+        f"law: {', '.join(report['law']['classes'])}, not the paper's: the paper's predictions "
+        "of the final arc and of the headings are not applicable"
+    )
+
+
 def summary_lines(report: dict[str, Any]) -> list[str]:
-    predicted, paper = report["predicted"], report.get("paper")
+    paper = report.get("paper")
     lines = [
-        f"error against eq. (20): {predicted['max_error_m']} m",
+        _arc_line(report),
         convergence_line(report),
         *absence_lines(report["absences"]),
         f"min pair distance: {report['min_pair_distance_m']} m "
@@ -50,26 +62,29 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
     return lines + surprise_lines(report)
 
 
-def markdown_report(report: dict[str, Any]) -> str:
-    paper = report.get("paper")
-    head = ["robot", "final x, y (m)", "eq. (20) x, y (m)", "d x, y (static)"]
+def _columns(report: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """The table's columns after ``robot``: each heading with the positions it shows."""
+    final, predicted, paper = report["final"], report["predicted"], report.get("paper")
+    columns = [("final x, y (m)", final["relative_positions"])]
+    if predicted is not None:
+        columns.append(("eq. (20) x, y (m)", predicted["relative_positions"]))
+    columns.append(("d x, y (static)", final["formation_vectors"]))
     if isinstance(paper, dict):
-        head.append("paper x, y (m)")
+        columns.append(("paper x, y (m)", paper["relative_positions"]))
+    return columns
+
+
+def markdown_report(report: dict[str, Any]) -> str:
+    columns = _columns(report)
+    head = ["robot", *(title for title, _ in columns)]
     rows = [
         f"## {report['scenario']}, run {report['run']}",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
     ]
-    for name, pos in report["final"]["relative_positions"].items():
-        cells = [
-            name,
-            _pair(pos),
-            _pair(report["predicted"]["relative_positions"][name]),
-            _pair(report["final"]["formation_vectors"][name]),
-        ]
-        if isinstance(paper, dict):
-            cells.append(_pair(paper["relative_positions"][name]))
+    for name in report["final"]["relative_positions"]:
+        cells = [name, *(_pair(positions[name]) for _, positions in columns)]
         rows.append("| " + " | ".join(cells) + " |")
     rows.append("")
     rows += [f"- {line}" for line in summary_lines(report)]
@@ -77,27 +92,14 @@ def markdown_report(report: dict[str, Any]) -> str:
 
 
 def report_table(report: dict[str, Any]) -> Table:
-    final = report["final"]
-    predicted = report["predicted"]
-    paper = report.get("paper")
+    columns = _columns(report)
     table = Table(
         "robot",
-        "final x, y (m)",
-        "eq. (20) x, y (m)",
-        "d x, y (static)",
-        *(["paper x, y (m)"] if isinstance(paper, dict) else []),
+        *(title for title, _ in columns),
         title=f"{report['scenario']} run {report['run']}: relative to TARGET",
     )
-    for name, pos in final["relative_positions"].items():
-        row = [
-            name,
-            _pair(pos),
-            _pair(predicted["relative_positions"][name]),
-            _pair(final["formation_vectors"][name]),
-        ]
-        if isinstance(paper, dict):
-            row.append(_pair(paper["relative_positions"][name]))
-        table.add_row(*row)
+    for name in report["final"]["relative_positions"]:
+        table.add_row(name, *(_pair(positions[name]) for _, positions in columns))
     return table
 
 

@@ -264,3 +264,8 @@ def test_each_outcome_of_a_run(judgement: dict[str, Any], outcome: str) -> None:
         **judgement,
     }
     assert run_outcome(report) == outcome
+
+
+def test_a_settled_plug_in_law_is_never_called_diverged() -> None:
+    report = {"duration_s": 30.0, "averaging_period_s": 2.5, "predicted": None}
+    assert run_outcome({**report, "converged": False, "shape_settled": True}) == "not converged"

@@ -186,3 +186,31 @@ def test_the_installed_command_holds_ctrl_c_from_its_first_line() -> None:
 
     (script,) = entry_points(group="console_scripts", name="swarm")
     assert script.value == "swarm.entry:main", "reinstall: pip install -e ."
+
+
+GO_TO_TARGET = "robot_agent.examples.go_to_target:GoToTarget"
+
+
+def test_analyze_of_a_plug_in_law_claims_nothing_of_the_paper_s_law(tmp_path: Path) -> None:
+    from swarm.protocol.scenario import BUILTIN, with_overrides
+    from tests.swarm.runlog_fixture import write_run_log
+
+    scenario = with_overrides(BUILTIN["fig7"], {"n": 3, "controller.class": GO_TO_TARGET})
+    run = write_run_log(tmp_path / "greedy.mcap", scenario, 600)
+    shown = RUNNER.invoke(app, ["analyze", str(run.path)], env={"COLUMNS": "200"})
+    assert shown.exit_code == 0, shown.output
+    text = shown.stdout
+    assert "eq. (20)" not in text and "eq. 27" not in text and "det M" not in text, text
+    assert f"law: {GO_TO_TARGET}" in text and "not applicable" in text, text
+    report = json.loads(RUNNER.invoke(app, ["analyze", "--json", str(run.path)]).stdout)
+    assert report["law"] == {"paper": False, "classes": [GO_TO_TARGET]}
+    assert report["predicted"] is None and "paper" not in report
+    assert "det_m_hat" not in report and "cannot_converge" not in report
+    markdown = RUNNER.invoke(app, ["analyze", "--markdown", str(run.path)]).stdout
+    assert "eq. (20)" not in markdown and "not applicable" in markdown, markdown
+
+
+def test_analyze_of_the_paper_s_law_says_so(fig7_run: FixtureRun) -> None:
+    report = json.loads(RUNNER.invoke(app, ["analyze", "--json", str(fig7_run.path)]).stdout)
+    assert report["law"] == {"paper": True, "classes": ["robot_agent.yamaguchi:Yamaguchi"]}
+    assert report["predicted"]["max_error_m"] > 0 and "det_m_hat" in report
