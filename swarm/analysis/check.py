@@ -212,7 +212,8 @@ def paper_reference(log: RunLog) -> FloatArray | None:
 def law_section(scenario: Scenario) -> dict[str, Any]:
     """The laws the run's robots ran, and whether it is the paper's alone: eq. (20), the
     paper's figures and det M^'s verdict are the paper's law's, and hold for no plug-in."""
-    classes = sorted({scenario.controller.for_robot(i).class_path for i in range(1, scenario.n + 1)})
+    laws = scenario.controller
+    classes = sorted({laws.for_robot(i).class_path for i in range(1, scenario.n + 1)})
     return {"paper": classes == [BUILTIN_LAW], "classes": classes}
 
 
