@@ -18,7 +18,7 @@ app = typer.Typer(rich_markup_mode=None)
 def analyze_cmd(
     paths: Annotated[
         list[Path],
-        typer.Argument(metavar="RUN.mcap...", help="The run's MCAP file (or its parts, in order)."),
+        typer.Argument(metavar="RUN.mcap", help="The run's MCAP file (or its parts, in order)."),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable report.")] = False,
     markdown: Annotated[bool, typer.Option("--markdown", help="The report as Markdown.")] = False,
@@ -51,7 +51,7 @@ def analyze_cmd(
 def plot(
     paths: Annotated[
         list[Path],
-        typer.Argument(metavar="RUN.mcap...", help="The run's MCAP file (or its parts)."),
+        typer.Argument(metavar="RUN.mcap", help="The run's MCAP file (or its parts)."),
     ],
     out_dir: Annotated[
         Path, typer.Option("--out-dir", "-o", metavar="DIR", help="Folder for the figures.")
@@ -80,7 +80,7 @@ def plot(
 def export(
     paths: Annotated[
         list[Path],
-        typer.Argument(metavar="RUN.mcap...", help="The run's MCAP file (or its parts)."),
+        typer.Argument(metavar="RUN.mcap", help="The run's MCAP file (or its parts)."),
     ],
     foxglove: Annotated[
         Path | None,

@@ -214,3 +214,10 @@ def test_analyze_of_the_paper_s_law_says_so(fig7_run: FixtureRun) -> None:
     report = json.loads(RUNNER.invoke(app, ["analyze", "--json", str(fig7_run.path)]).stdout)
     assert report["law"] == {"paper": True, "classes": ["robot_agent.yamaguchi:Yamaguchi"]}
     assert report["predicted"]["max_error_m"] > 0 and "det_m_hat" in report
+
+
+@pytest.mark.parametrize("command", _every_command(), ids=" ".join)
+def test_every_usage_line_is_clean(command: tuple[str, ...]) -> None:
+    result = RUNNER.invoke(app, [*command, "--help"], env={"COLUMNS": "80"})
+    (usage,) = [line for line in result.output.splitlines() if line.startswith("Usage:")]
+    assert "...." not in usage, usage  # typer adds "..." to a metavar that already has it
