@@ -25,7 +25,11 @@ Phase = Callable[[str], None]
 def _console(on_stderr: bool) -> Console:
     from rich.console import Console
 
-    return Console(stderr=on_stderr)
+    console = Console(stderr=on_stderr)
+    # Without a terminal rich wraps at 80 columns, mid-phrase: a log or a pipe gets each line
+    # whole (a terminal's own width still wraps for it)
+    console.soft_wrap = not console.is_terminal
+    return console
 
 
 def stdout() -> Console:
