@@ -20,7 +20,18 @@ import zenoh
 
 from swarm.errors import MessageError, SwarmError
 from swarm.protocol import keys
-from swarm.protocol.messages import decode_world_step
+from swarm.protocol.messages import (
+    Command,
+    FaultReport,
+    LogLine,
+    Observation,
+    WorldClock,
+    WorldEvent,
+    WorldState,
+    WorldStep,
+    decode_world_step,
+)
+from swarm.protocol.wire import Message
 
 STATE = "world/state"
 STEP = "world/step"
@@ -74,13 +85,47 @@ def publisher_role(relative: str) -> str:
     if parts[0] == "world" or (parts[0] == "robot" and parts[-1] == "obs"):
         return "world"
     if relative == "faults":
-        return "supervisor"
+        return "world, supervisor"  # the world's faults on the loop, the supervisor's events
     if len(parts) == 2 and parts[0] == "log":
         return parts[1]  # log/<identity>: each process its own
     return "?"
 
 
+BUS_MESSAGES: tuple[type[Message], ...] = (
+    Observation,
+    Command,
+    WorldStep,
+    WorldState,
+    WorldClock,
+    WorldEvent,
+    FaultReport,
+    LogLine,
+)
+"""Every message a run publishes; each one's ``KIND`` is its run-relative key (``robot/<i>/``
+before ``obs`` and ``cmd``, ``/<identity>`` after ``log``)."""
+_TYPE_OF_KIND = {cls.KIND: cls.__name__ for cls in BUS_MESSAGES}
+
+
+def message_type(relative: str) -> str:
+    """The message a run-relative key carries, by the protocol (``?`` for none of them)."""
+    if relative == "scenario":
+        return "scenario TOML"  # a queryable's reply, not a message
+    parts = relative.split("/")
+    if len(parts) == 3 and parts[0] == "robot":
+        kind = parts[2]
+    elif len(parts) == 2 and parts[0] == "log":
+        kind = "log"
+    else:
+        kind = relative
+    return _TYPE_OF_KIND.get(kind, "?")
+
+
 # -- rates --------------------------------------------------------------------------------
+
+MIN_RATE_MESSAGES = 10
+MIN_RATE_SPAN_S = 0.5
+"""A key heard fewer times, or over a shorter stretch, has no rate to tell: five log lines
+in a quarter of a millisecond are a burst, not 20 kHz."""
 
 
 @dataclass(frozen=True)
@@ -145,12 +190,22 @@ class KeySeen:
     times_ns: list[int] = field(default_factory=list)
 
 
+def listened_rate_hz(times_ns: list[int]) -> float | None:
+    """The rate of a key heard at ``times_ns`` while listening; None for a burst (fewer than
+    MIN_RATE_MESSAGES, or over less than MIN_RATE_SPAN_S)."""
+    rate = rate_of(times_ns)
+    if rate is None or len(times_ns) < MIN_RATE_MESSAGES:
+        return None
+    return rate.mean_hz if (rate.last_ns - rate.first_ns) / 1e9 >= MIN_RATE_SPAN_S else None
+
+
 @dataclass(frozen=True)
 class TopicRow:
-    """One key of a run: its publisher by the protocol, whether that one's token is alive,
-    and what a moment of listening heard."""
+    """One key of a run: the message on it and its publisher by the protocol, whether that
+    one's token is alive, and what a moment of listening heard (no rate for a burst)."""
 
     key: str
+    type: str
     publisher: str
     alive: bool
     messages: int
@@ -179,14 +234,30 @@ def list_run_keys(session: zenoh.Session, run: str, listen_s: float) -> list[Top
     rows = [_row(run, entry, alive) for entry in seen.values()]
     scenario_key = keys.scenario(run)
     if any(reply.ok is not None for reply in session.get(scenario_key, timeout=1.0)):
-        rows.append(TopicRow(scenario_key, "world (queryable)", "world" in alive, 0, None))
+        rows.append(
+            TopicRow(
+                scenario_key,
+                message_type("scenario"),
+                "world (queryable)",
+                "world" in alive,
+                0,
+                None,
+            )
+        )
     return sorted(rows, key=lambda row: row.key)
 
 
 def _row(run: str, entry: KeySeen, alive: set[str]) -> TopicRow:
-    role = publisher_role(keys.relative(run, entry.key))
-    rate = rate_of(entry.times_ns)
-    return TopicRow(entry.key, role, role in alive, entry.messages, rate.mean_hz if rate else None)
+    relative = keys.relative(run, entry.key)
+    role = publisher_role(relative)
+    return TopicRow(
+        entry.key,
+        message_type(relative),
+        role,
+        role in alive,
+        entry.messages,
+        listened_rate_hz(entry.times_ns),
+    )
 
 
 def alive_roles(session: zenoh.Session, run: str) -> set[str]:

@@ -176,13 +176,16 @@ def bus_session(
     identity: str = "viewer",
 ) -> zenoh.Session:
     """A tool's session on a running swarm's bus (signed in as ``identity``, a viewer unless
-    told), or a one-line error."""
+    told), or a one-line error. A client of the one endpoint: as a peer it would join the run's
+    mesh, every peer of the run dialling it and gossiping about links it has not seen yet
+    (Zenoh logs those as ERROR lines on the user's terminal)."""
     from swarm.bus.session import BusConfig, open_session
     from swarm.errors import SwarmError
 
     if not connect:
         raise fail("give the bus to join with --connect tcp/HOST:PORT (swarm up prints it)")
     config = BusConfig(
+        mode="client",
         connect=tuple(connect),
         must_connect=True,
         credentials_file=str(credentials) if credentials else None,

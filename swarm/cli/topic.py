@@ -111,12 +111,32 @@ def list_cmd(
         return
     from rich.table import Table
 
-    table = Table("key", "publisher", "token", "messages", "rate (Hz)", title=f"run {found}")
+    table = Table(
+        "key",
+        "type",
+        "publisher",
+        "token",
+        "messages",
+        "rate (Hz)",
+        title=f"run {found}",
+        caption="burst: too few messages, or too brief a stretch, to tell a rate",
+    )
     for row in rows:
-        rate = "-" if row.rate_hz is None else f"{row.rate_hz:.1f}"
+        rate = f"{row.rate_hz:.1f}" if row.rate_hz is not None else _no_rate(row.messages)
         alive = "up" if row.alive else "-"
-        table.add_row(keys.relative(found, row.key), row.publisher, alive, str(row.messages), rate)
+        table.add_row(
+            keys.relative(found, row.key),
+            row.type,
+            row.publisher,
+            alive,
+            str(row.messages),
+            rate,
+        )
     stdout().print(table)
+
+
+def _no_rate(messages: int) -> str:
+    return "burst" if messages > 1 else "-"
 
 
 def _rate_line(rate: Rate) -> str:

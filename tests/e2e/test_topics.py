@@ -138,3 +138,27 @@ def test_a_relative_key_without_a_run_is_one_clear_line(tmp_path: Path) -> None:
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and "on this machine" in lines[0] and "--connect" in lines[0]
+
+
+def test_topic_list_shows_types_and_leaves_zenoh_s_own_log_off_stderr(
+    tmp_path: Path, run_id: str, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A tool joins the run as a client of one endpoint: as a peer, the run's peers dialled it
+    and gossiped about links it had not seen yet (Zenoh logs ERROR lines for those)."""
+    runs = tmp_path / "runs"
+    spec = make_spec(load_scenario("fig7").with_duration(15.0), None, runs, run_id)
+    runner = threading.Thread(target=lambda: run_swarm(spec), daemon=True)
+    runner.start()
+    session = join_run(spec)
+    try:
+        assert not LivelinessWatch(session, run_id).wait_for({"world"}, 30.0)
+        common = ["--run", run_id, "--runs-dir", str(runs), "--listen-s", "0.05"]
+        for _ in range(20):  # each a session of its own, joined and left
+            listed = RUNNER.invoke(app, ["topic", "list", *common], env={"COLUMNS": "200"})
+            assert listed.exit_code in (0, 1), listed.output  # 1: nothing heard yet
+        shown = RUNNER.invoke(app, ["topic", "list", *common[:-1], "1.0"], env={"COLUMNS": "200"})
+        assert "Command" in shown.stdout and "WorldStep" in shown.stdout, shown.stdout
+        assert "ERROR" not in capfd.readouterr().err
+    finally:
+        session.close()
+        runner.join(timeout=120)

@@ -63,7 +63,7 @@ def test_publishers_by_the_protocol() -> None:
     assert publisher_role("robot/4/obs") == "world"
     assert publisher_role("log/robot4") == "robot4"
     assert publisher_role("world/step") == "world"
-    assert publisher_role("faults") == "supervisor"
+    assert publisher_role("faults") == "world, supervisor"
     assert publisher_role("something/else") == "?"
 
 
@@ -106,3 +106,48 @@ def test_pub_refuses_what_is_not_a_message_of_the_key() -> None:
     with pytest.raises(MessageError, match="JSON object"):
         from_json("swarm/r/robot/1/cmd", [1, 2])
     assert from_json("swarm/r/anything", {"a": 1})  # no kind: any map
+
+
+def test_each_key_s_message_type_by_the_protocol() -> None:
+    from swarm.bus.topics import message_type
+
+    shown = {
+        key: message_type(key)
+        for key in (
+            "robot/3/cmd",
+            "robot/12/obs",
+            "world/step",
+            "world/state",
+            "world/clock",
+            "world/event",
+            "faults",
+            "log/robot3",
+            "scenario",
+            "robot/3/x",
+        )
+    }
+    assert shown == {
+        "robot/3/cmd": "Command",
+        "robot/12/obs": "Observation",
+        "world/step": "WorldStep",
+        "world/state": "WorldState",
+        "world/clock": "WorldClock",
+        "world/event": "WorldEvent",
+        "faults": "FaultReport",
+        "log/robot3": "LogLine",
+        "scenario": "scenario TOML",
+        "robot/3/x": "?",
+    }
+
+
+def test_a_burst_of_a_few_messages_has_no_rate() -> None:
+    from swarm.bus.topics import listened_rate_hz
+
+    burst = [1_000_000_000 + k * 50_000 for k in range(5)]  # 5 messages in 0.2 ms
+    assert listened_rate_hz(burst) is None
+    few = [k * 100_000_000 for k in range(9)]  # 9 messages, 10 Hz, over 0.8 s
+    assert listened_rate_hz(few) is None
+    brief = [k * 1_000_000 for k in range(300)]  # 1 kHz, but for 0.3 s only
+    assert listened_rate_hz(brief) is None
+    steady = [k * 10_000_000 for k in range(100)]  # 100 Hz over 0.99 s
+    assert listened_rate_hz(steady) == pytest.approx(100.0)
