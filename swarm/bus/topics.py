@@ -13,6 +13,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -118,6 +119,32 @@ def message_type(relative: str) -> str:
     else:
         kind = relative
     return _TYPE_OF_KIND.get(kind, "?")
+
+
+def allowed_publishers(acl: Mapping[str, Any], key: str) -> list[str]:
+    """The identities Zenoh's ``access_control`` section ``acl`` (as swarm deploy and swarm up
+    write it: allow rules over a default deny) lets put on ``key``."""
+    target = zenoh.KeyExpr(key)
+    putting = {
+        rule["id"]
+        for rule in acl.get("rules", [])
+        if rule.get("permission") == "allow"
+        and "ingress" in rule.get("flows", [])
+        and "put" in rule.get("messages", [])
+        and any(zenoh.KeyExpr(expr).includes(target) for expr in rule.get("key_exprs", []))
+    }
+    subjects = {
+        policy_subject
+        for policy in acl.get("policies", [])
+        if putting & set(policy.get("rules", []))
+        for policy_subject in policy.get("subjects", [])
+    }
+    return [
+        name
+        for subject in acl.get("subjects", [])
+        if subject.get("id") in subjects
+        for name in (*subject.get("cert_common_names", []), *subject.get("usernames", []))
+    ]
 
 
 # -- rates --------------------------------------------------------------------------------

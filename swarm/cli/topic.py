@@ -57,6 +57,15 @@ def _join(
     identity: str = "viewer",
 ) -> tuple[zenoh.Session, str | None]:
     """The session, and the run: ``--run``, the run a full key names, or the found run's."""
+    endpoints, run, tls = _find(key, connect, run, runs_dir, tls)
+    return bus_session(endpoints, credentials, tls, identity), run
+
+
+def _find(
+    key: str | None, connect: list[str], run: str | None, runs_dir: Path, tls: Path | None
+) -> tuple[list[str], str | None, Path | None]:
+    """The bus's endpoints, the run (``--run``, the run a full key names, or the found
+    run's) and the certificates to sign in with."""
     from swarm.protocol import keys
 
     if run is None and key is not None:
@@ -64,8 +73,28 @@ def _join(
         if named is not None:
             with contextlib.suppress(ValueError):  # a wildcard, not a run id
                 run = keys.check_run_id(named)
-    endpoints, run, tls = find_bus(connect, run, runs_dir, tls)
-    return bus_session(endpoints, credentials, tls, identity), run
+    return find_bus(connect, run, runs_dir, tls)
+
+
+def _check_may_publish(full: str, identity: str, tls: Path | None) -> None:
+    """A one-line error unless the run's access control (``acl.json`` beside the run's own
+    certificates) lets ``identity`` put on ``full``: Zenoh drops such a message silently."""
+    from swarm.bus.topics import allowed_publishers
+
+    if tls is None:
+        return  # an open bus, or signed in with a password: no access control file here
+    acl_file = tls / "acl.json"
+    try:
+        acl = json.loads(acl_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return  # not a swarm up run's folder (a deploy profile's is in its router config)
+    allowed = allowed_publishers(acl, full)
+    if identity in allowed:
+        return
+    hint = f"sign in as one that may: --as {allowed[0]}" if allowed else "no identity may"
+    raise fail(
+        f"the run's access control ({acl_file}) drops what {identity!r} puts on {full}; {hint}"
+    )
 
 
 def _full_key(key: str, run: str | None) -> str:
@@ -307,13 +336,15 @@ def pub_cmd(
         parsed = json.loads(message)
     except ValueError as exc:
         raise fail(f"MESSAGE is not JSON: {exc}") from None
-    session, found = _join(key, connect, run, runs_dir, credentials, tls, identity)
+    endpoints, found, tls = _find(key, connect, run, runs_dir, tls)
+    full = _full_key(key, found)
     try:
-        full = _full_key(key, found)
-        try:
-            payload = from_json(full, parsed)
-        except SwarmError as exc:
-            raise fail(f"{full}: {exc}") from None
+        payload = from_json(full, parsed)
+    except SwarmError as exc:
+        raise fail(f"{full}: {exc}") from None
+    _check_may_publish(full, identity, tls)
+    session = bus_session(endpoints, credentials, tls, identity)
+    try:
         sender = publisher(session, full)
         if not wait_for_subscriber(sender, 3.0):
             stderr().print(f"note: no subscriber on {full} (yet)", highlight=False)

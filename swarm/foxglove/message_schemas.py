@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import inspect
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 import msgpack
@@ -244,15 +244,33 @@ _UNKNOWN: Kind = ("swarm.Msgpack", functools.partial(unpack_map, kind="msgpack")
 def message_kind(topic: str) -> Kind:
     """The schema name, validating decoder and JSON transform for a msgpack topic (its stable
     name ``/robot/3/cmd`` or an older recording's ``swarm/<run>/robot/3/cmd``)."""
+    cls = message_class(topic)
+    return _UNKNOWN if cls is None else (_ROBOT_KINDS | _RUN_KINDS)[cls.KIND]
+
+
+def message_class(topic: str) -> type[Message] | None:
+    """The exported message a topic (or a full key) carries; None for any other."""
     if not in_run(topic):
-        return _UNKNOWN
+        return None
     relative = run_relative(topic)
-    if relative in _RUN_KINDS:
-        return _RUN_KINDS[relative]
     parts = relative.split("/")
-    if len(parts) == 3 and robot_id_of_topic(topic) is not None:
-        return _ROBOT_KINDS.get(parts[2], _UNKNOWN)
-    return _UNKNOWN
+    if len(parts) == 3 and robot_id_of_topic(topic) is not None and parts[2] in ROBOT_KINDS:
+        relative = parts[2]
+    elif relative in ROBOT_KINDS:
+        return None  # obs and cmd are a robot's
+    return next((cls for cls in EXPORTED if relative == cls.KIND), None)
+
+
+def needed_fields(cls: type[Message], defaulted: Collection[str] = ()) -> str:
+    """What a message of ``cls`` must hold on the wire, from its declaration: every field
+    (the decoder takes none as missing) but ``defaulted``, which the reader fills in:
+    ``needs v (2), seq, ... (optional: target)``."""
+    names = [*HEADER, *(slot.key for slot in slots_of(cls))]
+    needed = [f"{VERSION.key} ({FORMAT_VERSION})", *(n for n in names if n not in defaulted)]
+    optional = [n for n in names if n in defaulted]
+    return f"needs {', '.join(needed)}" + (
+        f" (optional: {', '.join(optional)})" if optional else ""
+    )
 
 
 def to_json(topic: str, payload: bytes) -> tuple[str, bytes]:
@@ -336,10 +354,21 @@ def from_json(key: str, message: object) -> bytes:
         raise MessageError(f"expected a JSON object, got {type(message).__name__}")
     obj = _wire_form(message)
     schema, check, _ = message_kind(key)
-    if schema == "swarm.Observation":
-        obj.setdefault("target", None)
-    if schema == "swarm.Command":
-        obj.setdefault("telemetry", None)
+    defaults = _LEFT_OUT.get(schema, {})
+    obj = defaults | obj
     payload: bytes = msgpack.packb(obj, use_bin_type=True)
-    check(payload)
+    try:
+        check(payload)
+    except MessageError as exc:
+        cls = message_class(key)
+        if cls is None:
+            raise
+        raise MessageError(f"{exc}; {cls.__name__} {needed_fields(cls, defaults)}") from None
     return payload
+
+
+_LEFT_OUT: dict[str, dict[str, None]] = {
+    "swarm.Observation": {"target": None},  # not in sight
+    "swarm.Command": {"telemetry": None},
+}
+"""Fields a message given to from_json may leave out, and what they then are."""
