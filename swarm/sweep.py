@@ -66,21 +66,24 @@ FAULT_FIELDS = ("drop", "delay_ms", "jitter_ms", "duplicate", "reorder")
 SEED = "seed"
 RESULT_FILE = "result.json"
 
-RESULT_COLUMNS = (
-    "cell",
-    "converged",
-    "outcome",
-    "convergence_time_s",
-    "paper_error_m",
-    "eq20_error_m",
-    "min_pair_distance_m",
-    "held_commands",
-    "faults_injected",
-    "wall_s",
-    "mcap",
-    "run",
-    "failed",
+RESULT_SCHEMA = (
+    ("cell", "string", None),
+    ("converged", "bool_", None),
+    ("outcome", "string", None),
+    ("convergence_time_s", "float64", "s"),
+    ("paper_error_m", "float64", "m"),
+    ("eq20_error_m", "float64", "m"),
+    ("min_pair_distance_m", "float64", "m"),
+    ("held_commands", "int64", None),
+    ("faults_injected", "int64", None),
+    ("wall_s", "float64", "s"),
+    ("mcap", "string", None),
+    ("run", "string", None),
+    ("failed", "string", None),
 )
+"""Each result column's Arrow type and unit in results.parquet, fixed whatever the rows hold
+(a column no run filled in is still float64, not null): two experiments' files concatenate."""
+RESULT_COLUMNS = tuple(name for name, _, _ in RESULT_SCHEMA)
 """Columns of results.csv: ``cell`` (its folder) first, then the cell's own values (its
 fields, then seed) and these; ``mcap`` is relative to the experiment's folder."""
 
@@ -426,8 +429,12 @@ def store_row(folder: Path, cell: PlannedCell, row: Row) -> None:
     scratch.replace(path)
 
 
-def write_results(folder: Path, rows: Sequence[Row]) -> list[Path]:
-    """results.csv (and results.parquet where pyarrow is installed): one row per run."""
+def write_results(
+    folder: Path, rows: Sequence[Row], plan: Sequence[PlannedCell] = ()
+) -> list[Path]:
+    """results.csv (and results.parquet where pyarrow is installed): one row per run. The
+    Parquet columns are typed by RESULT_SCHEMA and, for the cells' values, by the values
+    ``plan`` gives each field (those of ``rows`` without a plan), never by what ran."""
     folder.mkdir(parents=True, exist_ok=True)
     columns = list(dict.fromkeys(k for row in rows for k in row))
     path = folder / RESULTS_CSV
@@ -443,13 +450,52 @@ def write_results(folder: Path, rows: Sequence[Row]) -> list[Path]:
         parquet = importlib.import_module("pyarrow.parquet")
     except ImportError:
         return written
-    try:
-        table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows])
-    except (ValueError, TypeError):  # a column mixing kinds (ccw, 2.0): the CSV has it
-        (folder / RESULTS_PARQUET).unlink(missing_ok=True)
-        return written
+    types = parquet_types(columns, rows, plan)
+    schema = pa.schema(
+        [
+            pa.field(name, getattr(pa, kind)(), metadata={"unit": unit} if unit else None)
+            for name, (kind, unit) in types.items()
+        ]
+    )
+    table = pa.Table.from_pylist(
+        [{k: _as_kind(row.get(k), types[k][0]) for k in columns} for row in rows], schema=schema
+    )
     parquet.write_table(table, folder / RESULTS_PARQUET)
     return [*written, folder / RESULTS_PARQUET]
+
+
+def parquet_types(
+    columns: Sequence[str], rows: Sequence[Row], plan: Sequence[PlannedCell]
+) -> dict[str, tuple[str, str | None]]:
+    """Each column's Arrow type (a pyarrow factory's name) and unit: the result columns'
+    from RESULT_SCHEMA, a cell value's from every value its field takes."""
+    fixed = {name: (kind, unit) for name, kind, unit in RESULT_SCHEMA}
+    planned: dict[str, list[Any]] = {}
+    for cell in plan:
+        for name, value in cell_values(cell, short_names(list(cell.values))).items():
+            planned.setdefault(name, []).append(value)
+    return {
+        name: fixed.get(name)
+        or (_value_kind(planned.get(name) or [row.get(name) for row in rows]), None)
+        for name in columns
+    }
+
+
+def _value_kind(values: Sequence[Any]) -> str:
+    """The narrowest Arrow type that holds every value: bool, int64, float64, else string."""
+    present = [v for v in values if v is not None]
+    if present and all(isinstance(v, bool) for v in present):
+        return "bool_"
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        return "int64"
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in present):
+        return "float64"
+    return "string"
+
+
+def _as_kind(value: Any, kind: str) -> Any:
+    """``value`` as a cell of a column of ``kind`` (a field mixing kinds is a string column)."""
+    return str(value) if kind == "string" and value is not None else value
 
 
 # -- running ----------------------------------------------------------------------------------
@@ -522,7 +568,7 @@ def run_experiment(
 
     def record(cell: PlannedCell, row: Row) -> None:
         done[cell.name] = row
-        write_results(folder, [done[c.name] for c in cells if c.name in done])
+        write_results(folder, [done[c.name] for c in cells if c.name in done], cells)
         if on_row:
             on_row(row)
         if on_progress:
@@ -538,7 +584,7 @@ def run_experiment(
     todo = [c for c in cells if c.name not in done]
     interrupted = _run_in_pool(todo, folder, names, jobs, record, running)
     rows = [done[c.name] for c in cells if c.name in done]
-    results = write_results(folder, rows) if rows else []
+    results = write_results(folder, rows, cells) if rows else []
     return Outcome(rows, len(done) - already, len(cells), interrupted, results)
 
 

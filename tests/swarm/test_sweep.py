@@ -269,3 +269,38 @@ def test_each_outcome_of_a_run(judgement: dict[str, Any], outcome: str) -> None:
 def test_a_settled_plug_in_law_is_never_called_diverged() -> None:
     report = {"duration_s": 30.0, "averaging_period_s": 2.5, "predicted": None}
     assert run_outcome({**report, "converged": False, "shape_settled": True}) == "not converged"
+
+
+def test_two_sweeps_parquet_files_share_one_schema_whatever_their_outcomes(
+    tmp_path: Path,
+) -> None:
+    pa = pytest.importorskip("pyarrow")
+    parquet = pytest.importorskip("pyarrow.parquet")
+    experiment = sweep_experiment("fig7", {"drop": [0, 0.2], "control.heading": ["ccw", "cw"]}, [1])
+    cells = plan_cells(experiment)
+    names = short_names(experiment.fields)
+    failed = [failed_row(c, names, "robot 3 exited with signal SIGKILL") for c in cells]
+    settled = {
+        "converged": True,
+        "outcome": "converged",
+        "convergence_time_s": 12.5,
+        "eq20_error_m": 0.01,
+        "min_pair_distance_m": 0.4,
+        "held_commands": 0,
+        "faults_injected": 3,
+        "wall_s": 20.0,
+        "mcap": "x.mcap",
+        "run": "r",
+        "failed": "",
+    }
+    ok = [{**row, **settled} for row in failed]
+    write_results(tmp_path / "a", failed, cells)
+    write_results(tmp_path / "b", ok[:1], cells)  # one cell done, of drop 0 and heading ccw
+    a, b = (parquet.read_table(tmp_path / f / "results.parquet") for f in ("a", "b"))
+    assert a.schema.equals(b.schema, check_metadata=True), (a.schema, b.schema)
+    assert pa.concat_tables([a, b]).num_rows == 5
+    types = {field.name: str(field.type) for field in a.schema}
+    assert types["drop"] == "double" and types["heading"] == "string"
+    assert types["converged"] == "bool" and types["eq20_error_m"] == "double"
+    assert types["failed"] == "string" and types["held_commands"] == "int64"
+    assert a.schema.field("wall_s").metadata == {b"unit": b"s"}
