@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -21,17 +22,14 @@ def test_ctrl_c_before_the_recorder_opened_its_file_says_nothing_was_recorded(
     process = swarm_up_process(tmp_path, run_id, "--duration", "30")
     record = tmp_path / f"{run_id}.mcap"
     bus = tmp_path / "runs" / run_id / "bus.json"
-    try:
+
+    def until_the_children_start() -> None:
         deadline = time.monotonic() + 60.0
         while not bus.exists() and process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.01)  # bus.json is written just before the children start
         assert bus.exists(), process.communicate(timeout=30)
-        os.kill(process.pid, signal.SIGINT)
-        out, errors = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
+
+    out, errors = _interrupted(process, until_the_children_start)
     said = out + errors
     assert process.returncode == 130, said
     assert "interrupted" in errors
@@ -46,9 +44,22 @@ SWARM = Path(sys.executable).with_name("swarm")
 """The installed ``swarm`` command, as a user runs it (its first lines are part of the test)."""
 
 
+def _interrupted(process: subprocess.Popen[str], first: Callable[[], None]) -> tuple[str, str]:
+    """SIGINT ``process`` once ``first`` returns; its (stdout, stderr). Whatever is left of
+    its process group is killed, whatever happens."""
+    try:
+        first()
+        os.kill(process.pid, signal.SIGINT)
+        return process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
 def _interrupted_after(delay_s: float, args: list[str], cwd: Path) -> tuple[int, str, str]:
-    """Run ``swarm ARGS`` in its own process group, SIGINT it after ``delay_s``, and return
-    (exit code, stdout, stderr); whatever is left of the group is killed."""
+    """Run ``swarm ARGS`` in its own process group, SIGINT it after ``delay_s``: (exit code,
+    stdout, stderr)."""
     process = subprocess.Popen(
         [str(SWARM), *args],
         cwd=cwd,
@@ -57,14 +68,7 @@ def _interrupted_after(delay_s: float, args: list[str], cwd: Path) -> tuple[int,
         text=True,
         start_new_session=True,
     )
-    try:
-        time.sleep(delay_s)
-        os.kill(process.pid, signal.SIGINT)
-        out, errors = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
+    out, errors = _interrupted(process, lambda: time.sleep(delay_s))
     return process.returncode, out, errors
 
 
