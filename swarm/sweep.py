@@ -54,7 +54,11 @@ from swarm.protocol.scenario import Scenario, load_scenario, with_overrides
 from swarm.testing import RunFailed, run_scenario
 
 DIVERGED_M = 1.0
-"""A run whose final arc is this far (m) from the paper's has not captured TARGET at all."""
+"""A run whose troop settled this far (m) from the paper's arc has not captured TARGET at all."""
+
+JUDGED_PERIODS = 2
+"""swarm.analysis judges convergence on the last of these heading periods, averaged over the
+one before (``averaging_period_s``): a shorter run cannot be judged at all."""
 
 FAULT_FIELDS = ("drop", "delay_ms", "jitter_ms", "duplicate", "reorder")
 """Cell fields that set one fault rule on the experiment's ``on`` keys."""
@@ -62,20 +66,24 @@ FAULT_FIELDS = ("drop", "delay_ms", "jitter_ms", "duplicate", "reorder")
 SEED = "seed"
 RESULT_FILE = "result.json"
 
-RESULT_COLUMNS = (
-    "cell",
-    "converged",
-    "convergence_time_s",
-    "paper_error_m",
-    "eq20_error_m",
-    "min_pair_distance_m",
-    "held_commands",
-    "faults_injected",
-    "wall_s",
-    "mcap",
-    "run",
-    "failed",
+RESULT_SCHEMA = (
+    ("cell", "string", None),
+    ("converged", "bool_", None),
+    ("outcome", "string", None),
+    ("convergence_time_s", "float64", "s"),
+    ("paper_error_m", "float64", "m"),
+    ("eq20_error_m", "float64", "m"),
+    ("min_pair_distance_m", "float64", "m"),
+    ("held_commands", "int64", None),
+    ("faults_injected", "int64", None),
+    ("wall_s", "float64", "s"),
+    ("mcap", "string", None),
+    ("run", "string", None),
+    ("failed", "string", None),
 )
+"""Each result column's Arrow type and unit in results.parquet, fixed whatever the rows hold
+(a column no run filled in is still float64, not null): two experiments' files concatenate."""
+RESULT_COLUMNS = tuple(name for name, _, _ in RESULT_SCHEMA)
 """Columns of results.csv: ``cell`` (its folder) first, then the cell's own values (its
 fields, then seed) and these; ``mcap`` is relative to the experiment's folder."""
 
@@ -259,9 +267,10 @@ def result_row(
         "cell": cell.name,
         **cell_values(cell, names),
         "converged": bool(report["converged"]),
+        "outcome": run_outcome(report),
         "convergence_time_s": report["convergence_time_s"],
         "paper_error_m": report.get("paper", {}).get("max_error_rotated_m"),
-        "eq20_error_m": report["predicted"]["max_error_m"],
+        "eq20_error_m": (report["predicted"] or {}).get("max_error_m"),  # a plug-in law: none
         "min_pair_distance_m": report["min_pair_distance_m"],
         "held_commands": report["missed_commands"],
         "faults_injected": sum(sum(per.values()) for per in report["faults_injected"].values()),
@@ -272,9 +281,36 @@ def result_row(
     }
 
 
+def run_outcome(report: Mapping[str, Any]) -> str:
+    """What a run's ``swarm analyze`` report lets one say of it, its ``outcome``: shorter than
+    the judgement window (``too short to judge``); ``converged``; still moving at the end
+    (``unsettled``: far from the arc because still on its way, its error no final one);
+    settled far from the arc (``diverged``); or settled near it but not at rest, or judged with
+    a robot absent, or of a plug-in law, which has no arc to be far from (``not converged``).
+    A cell that failed to run is ``failed``."""
+    if report["duration_s"] < JUDGED_PERIODS * report["averaging_period_s"]:
+        return "too short to judge"
+    if report["converged"]:
+        return "converged"
+    if not report["shape_settled"]:
+        return "unsettled"
+    error_m = _report_error_m(report)
+    return "diverged" if error_m is not None and error_m > DIVERGED_M else "not converged"
+
+
+def _report_error_m(report: Mapping[str, Any]) -> float | None:
+    """The final error to the paper's arc (best rotation), else to eq. (20)'s; None for a
+    plug-in law, of which the paper predicts no arc."""
+    paper, predicted = report.get("paper"), report["predicted"]
+    if paper is not None:
+        return float(paper["max_error_rotated_m"])
+    return None if predicted is None else float(predicted["max_error_m"])
+
+
 def failed_row(cell: PlannedCell, names: Mapping[str, str], why: str) -> Row:
     empty: Row = dict.fromkeys(RESULT_COLUMNS[1:])
     empty["converged"] = False
+    empty["outcome"] = "failed"
     return {"cell": cell.name, **cell_values(cell, names), **empty, "failed": why}
 
 
@@ -289,28 +325,37 @@ def cell_values(cell: PlannedCell, names: Mapping[str, str]) -> Row:
 
 
 def summarize(rows: Sequence[Row], group_by: Sequence[str]) -> list[Row]:
-    """One row per setting of ``group_by`` (every field but the seed): how many runs
-    converged, mean and worst error to the paper's arc (eq. 20's where the paper's does not
-    apply), the closest pair."""
+    """One row per setting of ``group_by`` (every field but the seed): how many runs had
+    each outcome, mean and worst error to the paper's arc (eq. 20's where the paper's does not
+    apply) of the runs whose troop settled (an unsettled troop's error is no final one), the
+    closest pair."""
     out = []
     keyed = sorted({tuple(r[k] for k in group_by) for r in rows}, key=lambda k: tuple(map(str, k)))
     for key in keyed:
         group = [r for r in rows if tuple(r[k] for k in group_by) == key]
-        errors = [e for e in map(_error_m, group) if e is not None]
+        settled = [r for r in group if r["outcome"] in SETTLED_OUTCOMES]
+        errors = [e for e in map(_error_m, settled) if e is not None]
         pairs = [r["min_pair_distance_m"] for r in group if r["min_pair_distance_m"] is not None]
+        outcomes = [r["outcome"] for r in group]
         out.append(
             {
                 **dict(zip(group_by, key, strict=True)),
                 "runs": len(group),
-                "converged": sum(bool(r["converged"]) for r in group),
+                "converged": outcomes.count("converged"),
                 "mean_error_m": round(float(np.mean(errors)), 4) if errors else None,
                 "max_error_m": round(float(np.max(errors)), 4) if errors else None,
                 "min_pair_m": round(float(np.min(pairs)), 4) if pairs else None,
-                "diverged": sum(e > DIVERGED_M for e in errors),
+                "diverged": outcomes.count("diverged"),
+                "unsettled": outcomes.count("unsettled"),
+                "too_short": outcomes.count("too short to judge"),
                 "failed": sum(bool(r["failed"]) for r in group),
             }
         )
     return out
+
+
+SETTLED_OUTCOMES = ("converged", "not converged", "diverged")
+"""The outcomes of runs whose troop settled: their final error is one."""
 
 
 def _error_m(row: Row) -> float | None:
@@ -324,11 +369,13 @@ def summary_table(rows: Sequence[Row], group_by: Sequence[str], title: str) -> T
         *group_by,
         "converged",
         "diverged",
+        "unsettled",
         "mean err (m)",
         "worst err (m)",
         "closest (m)",
         title=title,
-        caption="error: to the paper's arc (best rotation), else eq. (20)'s",
+        caption="error, of the settled runs: to the paper's arc (best rotation), else eq. "
+        "(20)'s; unsettled: still moving at the end; too short: under two heading periods",
         box=box.SIMPLE_HEAD,
         show_edge=False,
         pad_edge=False,
@@ -344,6 +391,8 @@ def summary_table(rows: Sequence[Row], group_by: Sequence[str], title: str) -> T
             f"{row['converged']}/{row['runs']}"
             + (f" ({row['failed']} failed)" if row["failed"] else ""),
             f"{row['diverged']}/{row['runs']}",
+            f"{row['unsettled'] + row['too_short']}/{row['runs']}"
+            + (f" ({row['too_short']} too short)" if row["too_short"] else ""),
             error(row["mean_error_m"]),
             error(row["max_error_m"]),
             "-" if row["min_pair_m"] is None else f"{row['min_pair_m']:.4f}",
@@ -364,7 +413,9 @@ def stored_row(folder: Path, cell: PlannedCell) -> Row | None:
     if not isinstance(stored, dict) or stored.get("fingerprint") != cell.fingerprint:
         return None
     row = stored.get("row")
-    return row if isinstance(row, dict) and not row.get("failed") else None
+    if not isinstance(row, dict) or row.get("failed") or not set(RESULT_COLUMNS) <= set(row):
+        return None  # failed, or written before a column was added: run again
+    return row
 
 
 def store_row(folder: Path, cell: PlannedCell, row: Row) -> None:
@@ -378,8 +429,12 @@ def store_row(folder: Path, cell: PlannedCell, row: Row) -> None:
     scratch.replace(path)
 
 
-def write_results(folder: Path, rows: Sequence[Row]) -> list[Path]:
-    """results.csv (and results.parquet where pyarrow is installed): one row per run."""
+def write_results(
+    folder: Path, rows: Sequence[Row], plan: Sequence[PlannedCell] = ()
+) -> list[Path]:
+    """results.csv (and results.parquet where pyarrow is installed): one row per run. The
+    Parquet columns are typed by RESULT_SCHEMA and, for the cells' values, by the values
+    ``plan`` gives each field (those of ``rows`` without a plan), never by what ran."""
     folder.mkdir(parents=True, exist_ok=True)
     columns = list(dict.fromkeys(k for row in rows for k in row))
     path = folder / RESULTS_CSV
@@ -395,13 +450,52 @@ def write_results(folder: Path, rows: Sequence[Row]) -> list[Path]:
         parquet = importlib.import_module("pyarrow.parquet")
     except ImportError:
         return written
-    try:
-        table = pa.Table.from_pylist([{k: row.get(k) for k in columns} for row in rows])
-    except (ValueError, TypeError):  # a column mixing kinds (ccw, 2.0): the CSV has it
-        (folder / RESULTS_PARQUET).unlink(missing_ok=True)
-        return written
+    types = parquet_types(columns, rows, plan)
+    schema = pa.schema(
+        [
+            pa.field(name, getattr(pa, kind)(), metadata={"unit": unit} if unit else None)
+            for name, (kind, unit) in types.items()
+        ]
+    )
+    table = pa.Table.from_pylist(
+        [{k: _as_kind(row.get(k), types[k][0]) for k in columns} for row in rows], schema=schema
+    )
     parquet.write_table(table, folder / RESULTS_PARQUET)
     return [*written, folder / RESULTS_PARQUET]
+
+
+def parquet_types(
+    columns: Sequence[str], rows: Sequence[Row], plan: Sequence[PlannedCell]
+) -> dict[str, tuple[str, str | None]]:
+    """Each column's Arrow type (a pyarrow factory's name) and unit: the result columns'
+    from RESULT_SCHEMA, a cell value's from every value its field takes."""
+    fixed = {name: (kind, unit) for name, kind, unit in RESULT_SCHEMA}
+    planned: dict[str, list[Any]] = {}
+    for cell in plan:
+        for name, value in cell_values(cell, short_names(list(cell.values))).items():
+            planned.setdefault(name, []).append(value)
+    return {
+        name: fixed.get(name)
+        or (_value_kind(planned.get(name) or [row.get(name) for row in rows]), None)
+        for name in columns
+    }
+
+
+def _value_kind(values: Sequence[Any]) -> str:
+    """The narrowest Arrow type that holds every value: bool, int64, float64, else string."""
+    present = [v for v in values if v is not None]
+    if present and all(isinstance(v, bool) for v in present):
+        return "bool_"
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        return "int64"
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in present):
+        return "float64"
+    return "string"
+
+
+def _as_kind(value: Any, kind: str) -> Any:
+    """``value`` as a cell of a column of ``kind`` (a field mixing kinds is a string column)."""
+    return str(value) if kind == "string" and value is not None else value
 
 
 # -- running ----------------------------------------------------------------------------------
@@ -474,7 +568,7 @@ def run_experiment(
 
     def record(cell: PlannedCell, row: Row) -> None:
         done[cell.name] = row
-        write_results(folder, [done[c.name] for c in cells if c.name in done])
+        write_results(folder, [done[c.name] for c in cells if c.name in done], cells)
         if on_row:
             on_row(row)
         if on_progress:
@@ -490,7 +584,7 @@ def run_experiment(
     todo = [c for c in cells if c.name not in done]
     interrupted = _run_in_pool(todo, folder, names, jobs, record, running)
     rows = [done[c.name] for c in cells if c.name in done]
-    results = write_results(folder, rows) if rows else []
+    results = write_results(folder, rows, cells) if rows else []
     return Outcome(rows, len(done) - already, len(cells), interrupted, results)
 
 

@@ -25,7 +25,11 @@ if TYPE_CHECKING:
 def _console(on_stderr: bool) -> Console:
     from rich.console import Console
 
-    return Console(stderr=on_stderr)
+    console = Console(stderr=on_stderr)
+    # Without a terminal rich wraps at 80 columns, mid-phrase: a log or a pipe gets each line
+    # whole (a terminal's own width still wraps for it)
+    console.soft_wrap = not console.is_terminal
+    return console
 
 
 def stdout() -> Console:
@@ -40,7 +44,26 @@ def stderr() -> Console:
 
 class Command(TyperCommand):
     """typer's command, its arguments shown as people write them: ``RUN.mcap...`` in the usage
-    line, not typer's ``{paths}...``, and no ``<path>`` type after a metavar that says more."""
+    line, not typer's ``{paths}...``, and no ``<path>`` type after a metavar that says more.
+
+    A Ctrl-C held while the command started (:mod:`swarm.entry`) is raised as it begins to
+    run; one the command does not answer itself ends it as :meth:`interrupted` says, never
+    with a traceback."""
+
+    def invoke(self, ctx: Any) -> Any:
+        from swarm.entry import release
+
+        try:
+            release()
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            raise self.interrupted(ctx.params) from None
+
+    def interrupted(self, params: dict[str, Any]) -> typer.Exit:
+        """Say what a Ctrl-C the command left unanswered leaves (given the command's
+        arguments); return the exit to end with."""
+        stderr().print("interrupted", highlight=False)
+        return typer.Exit(130)
 
     def format_help(self, ctx: Any, formatter: Any) -> None:  # typer's own click types
         super().format_help(ctx, formatter)
@@ -189,13 +212,16 @@ def bus_session(
     identity: str = "viewer",
 ) -> zenoh.Session:
     """A tool's session on a running swarm's bus (signed in as ``identity``, a viewer unless
-    told), or a one-line error."""
+    told), or a one-line error. A client of the one endpoint: as a peer it would join the run's
+    mesh, every peer of the run dialling it and gossiping about links it has not seen yet
+    (Zenoh logs those as ERROR lines on the user's terminal)."""
     from swarm.bus.session import BusConfig, open_session
     from swarm.errors import SwarmError
 
     if not connect:
         raise fail("give the bus to join with --connect tcp/HOST:PORT (swarm up prints it)")
     config = BusConfig(
+        mode="client",
         connect=tuple(connect),
         must_connect=True,
         credentials_file=str(credentials) if credentials else None,

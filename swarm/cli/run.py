@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -21,7 +21,25 @@ if TYPE_CHECKING:
 app = typer.Typer(rich_markup_mode=None)
 
 
-@app.command(cls=Command, short_help="Run a scenario: world, recorder and a process per robot.")
+def nothing_recorded(record: Path | None) -> str:
+    """The line for a run stopped before any of its processes could record."""
+    return "interrupted before the run started: nothing recorded" + (
+        f" to {record}" if record is not None else ""
+    )
+
+
+class UpCommand(Command):
+    def interrupted(self, params: dict[str, Any]) -> typer.Exit:
+        """A Ctrl-C before run_swarm took it over (it answers those after): no process was
+        started, so nothing was recorded (unless --force kept an older file there)."""
+        record: Path | None = params.get("record")
+        recorded = record is not None and record.exists()
+        line = "interrupted" if recorded else nothing_recorded(record)
+        stderr().print(line, highlight=False, soft_wrap=True)
+        return typer.Exit(130)
+
+
+@app.command(cls=UpCommand, short_help="Run a scenario: world, recorder and a process per robot.")
 def up(
     n: Annotated[
         int | None,
@@ -267,9 +285,7 @@ def up(
     try:
         result = run_swarm(spec, monitor=monitor, on_notice=_notice)
     except KeyboardInterrupt:  # before run_swarm took over Ctrl-C: no process was started
-        stderr().print(
-            f"interrupted before the run started: nothing recorded to {spec.record_path}"
-        )
+        stderr().print(nothing_recorded(spec.record_path), highlight=False, soft_wrap=True)
         raise typer.Exit(130) from None
     finally:
         stop_views()
@@ -279,7 +295,7 @@ def up(
     for line in law_failures:
         line_shown = f"[bold red]error:[/] {escape(line)}"
         stderr().print(line_shown, highlight=False, soft_wrap=True, emoji=False)
-    _report(result)
+    _report(result, spec)
     if law_failures:
         raise typer.Exit(1)
 
@@ -356,7 +372,8 @@ def _robot_range(robots: str | None, n: int) -> tuple[int, ...]:
 
 
 def _print_banner(spec: RunSpec, chosen: Scenario, realtime: bool) -> None:
-    mode = "real time" if realtime else "lockstep"
+    # the pace a real-time run kept is known only at its end (pace_lines), never promised here
+    mode = "asked for real time" if realtime else "lockstep"
     here = spec.here
     stdout().print(
         f"run [bold]{spec.run}[/]: {chosen.name}, n={chosen.n}, "
@@ -402,21 +419,45 @@ def _notice(line: str) -> None:
     stderr().print(f"link: {line}", highlight=False, soft_wrap=True)
 
 
-def _report(result: RunResult) -> None:
+def pace_lines(result: RunResult, spec: RunSpec) -> list[str]:
+    """The wall time the run took; for --realtime, the pace the world kept while stepping and
+    the robots whose watchdogs stopped their wheels (the world fell behind, or lost them)."""
+    factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
+    line = (
+        f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
+        f"({factor:.2f}x real time)"
+    )
+    if not spec.realtime:
+        return [line]
+    if result.stepping_s:
+        line += f"; the world kept {result.sim_s / result.stepping_s:.2f}x real time while stepping"
+    lines = [line]
+    if result.watchdog_robots:
+        stops = result.watchdog_stops
+        lines.append(
+            f"warning: {result.watchdog_robots} of {spec.scenario.n} robots stopped their "
+            f"wheels {stops} time{'s' * (stops != 1)} for want of a fresh observation within "
+            f"{spec.scenario.observation_timeout_s:g} s (their logs in {spec.run_dir / 'logs'} "
+            "say when)"
+        )
+    return lines
+
+
+def _report(result: RunResult, spec: RunSpec) -> None:
     """The run's outcome on the terminal, and the exit code that says it."""
     for line in result.restarts:
         stderr().print(f"note: {line}", highlight=False)
     for line in result.robots_lost:
         stderr().print(f"lost: {line}", highlight=False)
     if result.failures:
+        from rich.markup import escape
+
         for line in result.failures:
-            stderr().print(f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True)
+            stderr().print(f"[bold red]error:[/] {escape(line)}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
-    factor = result.sim_s / result.wall_s if result.wall_s > 0 else 0.0
-    stdout().print(
-        f"wall time {result.wall_s:.2f} s for {result.sim_s:.2f} s simulated "
-        f"({factor:.2f}x real time)"
-    )
+    for line in pace_lines(result, spec):
+        shown_on = stderr() if line.startswith("warning:") else stdout()
+        shown_on.print(line, highlight=False, markup=False, soft_wrap=True)
     lines = recording_lines(result.record_paths, result.interrupted)
     for line in lines:
         (stderr() if line.startswith(("interrupted", "nothing")) else stdout()).print(

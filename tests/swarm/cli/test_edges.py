@@ -146,3 +146,95 @@ def test_every_option_says_what_it_does() -> None:
         return found
 
     assert undocumented(typer.main.get_command(app), "swarm") == []
+
+
+def test_plot_without_matplotlib_names_the_extra_to_install(
+    fig7_run: FixtureRun, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
+    result = RUNNER.invoke(app, ["plot", str(fig7_run.path), "-o", str(tmp_path)])
+    assert result.exit_code == 2, result.output
+    assert "pip install 'swarm[plot]'" in result.stderr, result.stderr
+
+
+def test_an_error_is_shown_as_written_never_read_as_markup(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from swarm.cli.common import fail
+
+    hint = "needs [data] and [parquet]: pip install 'swarm[data]'"
+    fail(hint)
+    assert capsys.readouterr().err == f"error: {hint}\n"
+
+
+def test_a_ctrl_c_held_while_the_command_starts_is_raised_when_it_runs() -> None:
+    import signal
+
+    from swarm import entry
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        entry.hold()
+        signal.raise_signal(signal.SIGINT)  # remembered: no KeyboardInterrupt here
+        with pytest.raises(KeyboardInterrupt):
+            entry.release()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        entry.release()  # nothing held: nothing happens
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.parametrize("command", _every_command()[1:], ids=" ".join)
+def test_every_command_raises_a_held_ctrl_c_and_answers_it(command: tuple[str, ...]) -> None:
+    import typer
+
+    from swarm.cli.common import Command
+
+    found: Any = typer.main.get_command(app)
+    for name in command:
+        found = found.commands[name]
+    assert isinstance(found, Command) or hasattr(found, "commands"), command
+
+
+def test_the_installed_command_holds_ctrl_c_from_its_first_line() -> None:
+    from importlib.metadata import entry_points
+
+    (script,) = entry_points(group="console_scripts", name="swarm")
+    assert script.value == "swarm.entry:main", "reinstall: pip install -e ."
+
+
+GO_TO_TARGET = "robot_agent.examples.go_to_target:GoToTarget"
+
+
+def test_analyze_of_a_plug_in_law_claims_nothing_of_the_paper_s_law(tmp_path: Path) -> None:
+    from swarm.protocol.scenario import BUILTIN, with_overrides
+    from tests.swarm.runlog_fixture import write_run_log
+
+    scenario = with_overrides(BUILTIN["fig7"], {"n": 3, "controller.class": GO_TO_TARGET})
+    run = write_run_log(tmp_path / "greedy.mcap", scenario, 600)
+    shown = RUNNER.invoke(app, ["analyze", str(run.path)], env={"COLUMNS": "200"})
+    assert shown.exit_code == 0, shown.output
+    text = shown.stdout
+    assert "eq. (20)" not in text and "eq. 27" not in text and "det M" not in text, text
+    assert f"law: {GO_TO_TARGET}" in text and "not applicable" in text, text
+    report = json.loads(RUNNER.invoke(app, ["analyze", "--json", str(run.path)]).stdout)
+    assert report["law"] == {"paper": False, "classes": [GO_TO_TARGET]}
+    assert report["predicted"] is None and "paper" not in report
+    assert "det_m_hat" not in report and "cannot_converge" not in report
+    markdown = RUNNER.invoke(app, ["analyze", "--markdown", str(run.path)]).stdout
+    assert "eq. (20)" not in markdown and "not applicable" in markdown, markdown
+
+
+def test_analyze_of_the_paper_s_law_says_so(fig7_run: FixtureRun) -> None:
+    report = json.loads(RUNNER.invoke(app, ["analyze", "--json", str(fig7_run.path)]).stdout)
+    assert report["law"] == {"paper": True, "classes": ["robot_agent.yamaguchi:Yamaguchi"]}
+    assert report["predicted"]["max_error_m"] > 0 and "det_m_hat" in report
+
+
+@pytest.mark.parametrize("command", _every_command(), ids=" ".join)
+def test_every_usage_line_is_clean(command: tuple[str, ...]) -> None:
+    result = RUNNER.invoke(app, [*command, "--help"], env={"COLUMNS": "80"})
+    (usage,) = [line for line in result.output.splitlines() if line.startswith("Usage:")]
+    assert "...." not in usage, usage  # typer adds "..." to a metavar that already has it
