@@ -12,8 +12,15 @@ import time
 from pathlib import Path
 
 from swarm.launch.spec import free_tcp_port
+from swarm.logs.mcapfile import McapRecords
 from swarm.logs.runlog import read_run
+from swarm.protocol.messages import decode_world_event, decode_world_state
+from swarm.protocol.scenario import load_scenario
 from tests.e2e.helpers import swarm_up_process
+
+
+UNDER_WAY_BYTES = 200_000
+"""Recorded this much, a run of 4 robots is a few simulated seconds in."""
 
 
 def start_router(endpoint: str, run_id: str, log: Path) -> subprocess.Popen[bytes]:
@@ -61,3 +68,52 @@ def test_a_run_carries_on_through_a_router_restart(tmp_path: Path, run_id: str) 
     assert resumed, kinds  # the world held the simulation while the bus was gone ...
     held_s = float(resumed[0].detail.split()[3])
     assert held_s < 3.0, resumed[0].detail  # ... and went on once the clients redialled
+
+
+def _recorded(record: Path) -> tuple[list[int], list[int]]:
+    """The step of every recorded ``world/state`` and the seq of every ``world/event``, in
+    file order."""
+    steps, seqs = [], []
+    for topic, message in McapRecords(record).messages():
+        if topic == "/world/state":
+            steps.append(decode_world_state(message.data).step)
+        elif topic == "/world/event":
+            seqs.append(decode_world_event(message.data).seq)
+    return steps, seqs
+
+
+def test_a_router_down_for_3_s_loses_no_step_of_the_recording(
+    tmp_path: Path, run_id: str
+) -> None:
+    """Lockstep, the router killed mid-run and started again 3 s later: the run heals and the
+    recording holds every step 0..N exactly once, and every event the world sent."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    routers = [start_router(endpoint, run_id, tmp_path / "router.log")]
+    up = swarm_up_process(
+        tmp_path, run_id, "-n", "4", "--duration", "12", "--world", "--recorder",
+        "--robots", "all", "--connect", endpoint,
+    )  # fmt: skip
+    try:
+        record = tmp_path / f"{run_id}.mcap"
+        deadline = time.monotonic() + 60
+        while not (record.exists() and record.stat().st_size > UNDER_WAY_BYTES):
+            assert time.monotonic() < deadline and up.poll() is None, up.communicate()
+            time.sleep(0.1)
+        kill(routers[0])
+        time.sleep(3.0)
+        routers.append(start_router(endpoint, run_id, tmp_path / "router.log"))
+        out, errors = up.communicate(timeout=120)
+    finally:
+        if up.poll() is None:
+            os.killpg(up.pid, signal.SIGKILL)
+            up.wait()
+        for router in routers:
+            kill(router)
+    print(out, errors)
+    steps, seqs = _recorded(record)
+    last = load_scenario("fig7").with_duration(12).steps
+    missing = sorted(set(range(last + 1)) - set(steps))
+    print(f"{len(steps)} states recorded, missing steps {missing}; events {seqs}")
+    assert up.returncode == 0, errors
+    assert steps == list(range(last + 1)), f"missing steps {missing}"
+    assert seqs == list(range(1, len(seqs) + 1)), seqs
