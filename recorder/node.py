@@ -17,12 +17,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
+from zenoh.ext import AdvancedSubscriber
 
 import swarm
 from recorder.recording import Recording
 from swarm.bus.args import RECORDER
 from swarm.bus.node import EXIT_BAD_START, Node, run_node
 from swarm.bus.process import RateLimitedLog
+from swarm.bus.session import recovering_subscriber
 from swarm.foxglove.layout import write_layout
 from swarm.logs.writer import McapLog
 from swarm.protocol import keys
@@ -148,7 +150,10 @@ def _record(node: Node[tuple[Scenario, int]]) -> int:
     max_backlog = 0
     on_sample = enqueuer(inbox)
     wake_on(node.stop, inbox)
-    subscribers = [session.declare_subscriber(k, on_sample) for k in keys.recorded(args.run)]
+    subscribers: list[zenoh.Subscriber[None] | AdvancedSubscriber[None]] = [
+        recovering_subscriber(session, k, on_sample) for k in keys.recovered(args.run)
+    ]
+    subscribers.append(session.declare_subscriber(keys.log_all(args.run), on_sample))
     # Declared only now: whoever waits for this token knows our subscribers are in place,
     # so the first message of the run is recorded.
     token = session.liveliness().declare_token(keys.alive(args.run, ROLE))

@@ -28,20 +28,33 @@ from __future__ import annotations
 import logging
 
 import swarm
-from recorder.verify import WorldGate
+from recorder.verify import EVENT_AHEAD, WorldGate
 from swarm.bus.process import RateLimitedLog
 from swarm.errors import MessageError
 from swarm.foxglove.process_log import LOG_SCHEMA, log_message
 from swarm.foxglove.scene import ViewChannels, message_encoding
+from swarm.logs.gaps import (
+    EVENTS,
+    FAULTS_FROM,
+    GAPS_METADATA,
+    STATES,
+    Tally,
+    describe,
+    format_ranges,
+)
 from swarm.logs.names import LOG_TOPIC, WIRE_ENCODING, recorded_topic
 from swarm.logs.writer import McapLog, valid_time_ns
 from swarm.protocol import keys
 from swarm.protocol.messages import (
+    EventKind,
     Telemetry,
+    WorldEvent,
     WorldState,
     WorldStep,
     decode_command,
+    decode_fault_report,
     decode_log_line,
+    decode_world_clock,
     decode_world_event,
     decode_world_state,
     decode_world_step,
@@ -57,6 +70,8 @@ _LOG_CLOCK_SKEW_NS = 10**9
 receive time instead."""
 _Offered = tuple[WorldStep, WorldState, bytes, int]
 """A frame offered to the gate: decoded, its state decoded, its bytes, its receive time."""
+EVENTS_HELD = 4096
+"""Events held ahead of the frames at most (as many as the world keeps for a recorder)."""
 UNVERIFIED_METADATA = "unverified"
 """The metadata record of a finished file: samples kept on ``unverified/...``, per reason."""
 
@@ -136,6 +151,18 @@ class Recording:
         self._gate: WorldGate[_Offered] = WorldGate(scenario)
         self._sampler = SceneSampler()
         self._bad_input = RateLimitedLog(logger)
+        self._log = logger
+        self._states = Tally()
+        self._events = Tally()
+        self._faults: dict[str, Tally] = {}
+        self._told_step: int | None = None
+        """The world's last step as it told it (``world/clock``, its ``finished`` event)."""
+        self._ahead: list[tuple[WorldEvent, bytes, int]] = []
+        """Events of steps the frames have not come near yet, in order (see EVENT_AHEAD)."""
+        self._from_start = False
+        """Whether this recording heard the run begin (step 0, the ``started`` event): then
+        everything from there on is expected, else (a restarted recorder's part) only what
+        lies between the first sample heard and the last."""
         mcap.add_metadata("scenario", scenario_metadata(scenario))
         mcap.add_metadata("run", run_metadata(run, started_wall_ns))
         self._views = ViewChannels(scenario)
@@ -160,9 +187,9 @@ class Recording:
         elif key == self._world_event_key:
             self._world_event(payload, recv_ns)
         elif key == self._faults_key:
-            self._write(key, payload, recv_ns)
+            self._fault_report(payload, recv_ns)
         elif key == self._world_clock_key:
-            return  # progress for whoever follows the run; world/state has every step
+            self._world_clock(payload)  # not recorded: world/state has every step
         elif (process := keys.identity_of_log_key(self.run, key)) is not None:
             self._log_line(process, payload, recv_ns)
         else:
@@ -183,11 +210,17 @@ class Recording:
                 self._reject(self._world_step_key, payload, recv_ns, reason)
                 continue
             self._count_missed(frame)
+            self._states.see(frame.step)
+            self._from_start = self._from_start or frame.step == 0
             self._world_state(frame, state, recv_ns)
             for robot_id, obs in frame.observations:
                 self._write(self._robot_keys(robot_id)[0], obs, recv_ns)
             for robot_id, command in frame.commands:
                 self._write(self._robot_keys(robot_id)[1], command, recv_ns)
+        if decided and self._ahead:
+            ahead, self._ahead = self._ahead, []
+            for event, payload, recv_ns in ahead:
+                self._judge_event(event, payload, recv_ns)
 
     def _robot_keys(self, robot_id: int) -> tuple[str, str]:
         """``robot/<i>/obs`` and ``robot/<i>/cmd`` of this run, made once per robot."""
@@ -199,13 +232,60 @@ class Recording:
 
     def _world_event(self, payload: bytes, recv_ns: int) -> None:
         try:
-            reason = self._gate.event(decode_world_event(payload))
+            event = decode_world_event(payload)
         except MessageError as exc:
-            reason = f"undecodable event ({exc})"
-        if reason is None:
-            self._write(self._world_event_key, payload, recv_ns)
-        else:
+            self._reject(self._world_event_key, payload, recv_ns, f"undecodable event ({exc})")
+            return
+        if self._ahead:  # behind those already waiting: the world's come in order
+            self._hold_event(event, payload, recv_ns)
+            return
+        self._judge_event(event, payload, recv_ns)
+
+    def _judge_event(self, event: WorldEvent, payload: bytes, recv_ns: int) -> None:
+        reason = self._gate.event(event)
+        if reason == EVENT_AHEAD:
+            self._hold_event(event, payload, recv_ns)
+            return
+        if reason is not None:
             self._reject(self._world_event_key, payload, recv_ns, reason)
+            return
+        self._write(self._world_event_key, payload, recv_ns)
+        self._events.see(event.seq)
+        self._note_progress(event)
+
+    def _hold_event(self, event: WorldEvent, payload: bytes, recv_ns: int) -> None:
+        """Until the frames come near it; a forger's flood of events far ahead is bounded."""
+        if len(self._ahead) >= EVENTS_HELD:
+            _, old_payload, old_ns = self._ahead.pop(0)
+            self._reject(self._world_event_key, old_payload, old_ns, EVENT_AHEAD)
+        self._ahead.append((event, payload, recv_ns))
+
+    def _note_progress(self, event: WorldEvent) -> None:
+        if event.kind == EventKind.STARTED:
+            self._from_start = True
+        elif event.kind == EventKind.FINISHED:
+            self._tell(event.step)
+
+    def _tell(self, step: int) -> None:
+        if 0 <= step <= self.scenario.steps:
+            self._told_step = step if self._told_step is None else max(self._told_step, step)
+
+    def _world_clock(self, payload: bytes) -> None:
+        """The world's progress, for the steps a recording lacks at its end."""
+        try:
+            self._tell(decode_world_clock(payload).step)
+        except MessageError:
+            return  # progress only: nothing of it is recorded
+
+    def _fault_report(self, payload: bytes, recv_ns: int) -> None:
+        """Recorded as it came (the analysis decodes it); numbered per source (the
+        supervisor sends again what a restarted recorder may lack: repeats are no gap)."""
+        self._write(self._faults_key, payload, recv_ns)
+        try:
+            report = decode_fault_report(payload)
+        except MessageError:
+            return
+        self._faults.setdefault(report.source, Tally()).see(report.seq)
 
     def _reject(self, key: str, payload: bytes, recv_ns: int, reason: str) -> None:
         """Keep a sample that is not the world's own on ``unverified/<key>``, counted."""
@@ -303,10 +383,33 @@ class Recording:
     def payload_bytes(self) -> int:
         return sum(t.bytes for t in self.topics.values())
 
+    def gaps(self) -> dict[str, str]:
+        """What this recording lacks of what the world (and each fault source) sent, as the
+        ``gaps`` metadata record says it (empty: nothing)."""
+        first = 0 if self._from_start else None
+        out = {}
+        missing = {
+            STATES: self._states.missing(first, self._told_step),
+            EVENTS: self._events.missing(None if first is None else 1, None),
+        }
+        for source, tally in sorted(self._faults.items()):
+            missing[FAULTS_FROM + source] = tally.missing(None if first is None else 1, None)
+        for stream, ranges in missing.items():
+            if ranges:
+                out[stream] = format_ranges(ranges)
+        return out
+
     def finish(self) -> None:
-        """Record the frames still held, write the ``unverified`` counts as metadata (if any)
-        and finish the file."""
+        """Record the frames still held, write the ``gaps`` (logged too) and ``unverified``
+        records (if any) and finish the file."""
         self._record_frames(self._gate.finish())
+        for _, payload, recv_ns in self._ahead:
+            self._reject(self._world_event_key, payload, recv_ns, EVENT_AHEAD)
+        self._ahead = []
+        gaps = self.gaps()
+        if gaps:
+            self._log.error("lost on the bus and not recovered: %s", describe(gaps))
+            self.mcap.add_metadata(GAPS_METADATA, gaps)
         if self.unverified:
             self.mcap.add_metadata(
                 UNVERIFIED_METADATA, {k: str(v) for k, v in self.unverified.items()}

@@ -23,13 +23,16 @@ from swarm.protocol.scenario import Scenario
 STEP_GAP_S = 1.0
 """A step frame may skip at most this much simulated time past the last one accepted (a lossy
 real-time publisher drops frames; a forged frame far in the future must not hide every real
-frame behind it). Events may lie this far either side of the last frame accepted."""
+frame behind it). An event may lie at most this far past the last frame accepted (and never
+before the last event's step)."""
 
 EVENT_SEQ_GAP = 64
 """An event's seq may jump at most this far past the last one accepted."""
 
 HELD_STEPS = 8
-"""Frames of this many later steps held give up waiting for a missing step."""
+"""Frames of this many later steps held give up waiting for a missing step; frames of this
+many consecutive steps further ahead than STEP_GAP_S say the world went on past a gap the
+bus lost for good (a forged frame far ahead is one, and is put aside)."""
 
 MOTION_SLACK = 1e-6
 """Relative slack on how far a robot may move and turn in one step (float rounding)."""
@@ -48,9 +51,12 @@ class WorldGate(Generic[Held]):
     A frame that skips a step is held until the step before it comes (the world's own frames
     come in order, but a forger's can overtake them on another link), or until frames of
     HELD_STEPS later steps are held (a real-time world drops frames): then the earliest held
-    step is taken without the motion check. ``frame`` returns the frames decided by this one,
-    in the order to record them, as (what was offered with it, None if accepted else the
-    reason, a short phrase for the counts); :meth:`finish` decides what is still held.
+    step is taken without the motion check. A frame further ahead than STEP_GAP_S is held
+    apart until HELD_STEPS consecutive steps are (the world went on past a long gap): then
+    they are taken as after a gap, and whatever else was held that far ahead is put aside.
+    ``frame`` returns the frames decided by this one, in the order to record them, as (what
+    was offered with it, None if accepted else the reason, a short phrase for the counts);
+    :meth:`finish` decides what is still held.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -61,7 +67,9 @@ class WorldGate(Generic[Held]):
         self.step_gap = max(1, round(STEP_GAP_S / scenario.dt_s))
         self.last_state: WorldState | None = None
         self.last_event_seq: int | None = None
+        self.last_event_step = 0
         self._held: list[tuple[WorldState, Held]] = []
+        self._far: list[tuple[WorldState, Held]] = []
 
     @property
     def last_step(self) -> int | None:
@@ -71,26 +79,38 @@ class WorldGate(Generic[Held]):
         self, frame: WorldStep, state: WorldState, item: Held
     ) -> list[tuple[Held, str | None]]:
         """Offer ``frame`` (whose ``state`` is decoded), with ``item`` to hand back."""
-        reason = (
-            self._frame_shape(frame, state)
-            or self._target(state)
-            or self._start(state)
-            or self._too_far(state)
-        )
+        reason = self._frame_shape(frame, state) or self._target(state) or self._start(state)
         if reason is not None:
             return [(item, reason)]
+        if self._too_far(state):
+            return self._hold_far(state, item)
         self._held.append((state, item))
         return self._release(final=False)
 
     def finish(self) -> list[tuple[Held, str | None]]:
         """Decide every frame still held, in step order."""
-        return self._release(final=True)
+        far, self._far = self._far, []
+        return self._release(final=True) + [(item, TOO_FAR) for _, item in far]
 
-    def _too_far(self, state: WorldState) -> str | None:
+    def _too_far(self, state: WorldState) -> bool:
         last = self.last_step
-        if last is not None and state.step > last + self.step_gap:
-            return "step frame skipping too far ahead"
-        return None
+        return last is not None and state.step > last + self.step_gap
+
+    def _hold_far(self, state: WorldState, item: Held) -> list[tuple[Held, str | None]]:
+        """Hold a frame far ahead; once the last HELD_STEPS held are consecutive steps, take
+        them as the world's after a gap (the rest held is put aside)."""
+        self._far.append((state, item))
+        chain = self._far[-HELD_STEPS:]
+        steps = [s.step for s, _ in chain]
+        put_aside: list[tuple[Held, str | None]] = [
+            (held, TOO_FAR) for _, held in self._far[:-HELD_STEPS]
+        ]
+        self._far = chain
+        if len(chain) < HELD_STEPS or steps != list(range(steps[0], steps[0] + HELD_STEPS)):
+            return put_aside
+        self._far = []
+        self._held += chain
+        return put_aside + self._release(final=False)
 
     def _release(self, final: bool) -> list[tuple[Held, str | None]]:
         out: list[tuple[Held, str | None]] = []
@@ -180,13 +200,22 @@ class WorldGate(Generic[Held]):
         if not 0 <= event.step <= self.steps:
             return "event outside the run's steps"
         last = self.last_step
-        if last is not None and not last - self.step_gap <= event.step <= last + self.step_gap:
-            return "event far from the current step"
+        if last is not None and event.step > last + self.step_gap:
+            return EVENT_AHEAD
+        if event.step < self.last_event_step:
+            return "event going back in steps"
         seq = self.last_event_seq
         if seq is not None and not seq < event.seq <= seq + EVENT_SEQ_GAP:
             return "event out of sequence"
         self.last_event_seq = event.seq
+        self.last_event_step = event.step
         return None
+
+
+TOO_FAR = "step frame skipping too far ahead"
+EVENT_AHEAD = "event ahead of the step frames"
+"""Not yet: an event of a step the frames have not come near (they come on their own key, and
+after a gap the bus lost, the world's events can be had again before its frames)."""
 
 
 def _behind(step: int, last: int) -> str:

@@ -11,7 +11,7 @@ import zenoh
 
 from swarm.bus.args import WORLD
 from swarm.bus.node import Node, await_parts, run_node
-from swarm.bus.session import LivelinessWatch, publisher
+from swarm.bus.session import REPORT_CACHE, LivelinessWatch, publisher, recoverable_publisher
 from swarm.protocol import keys
 from swarm.protocol.messages import (
     CLOCK_PERIOD_S,
@@ -30,6 +30,21 @@ from world.holds import CarriedOut, wait_until_settled
 from world.inbox import CommandInbox
 from world.stepping import Happening, WorldRules, pace
 
+FRAME_CACHE_BYTES = 16_000_000
+"""What the world keeps at most of its last step frames for a recorder that missed them (a
+router restarted, a link cut): at about FRAME_BYTES_PER_ROBOT a frame (fig7: 800 B of state,
+1.5 kB of observations and 2.1 kB of commands a step at n = 8), 2000 frames of 8 robots (9 MB),
+446 of 64. In lockstep the world pauses within a step or two of losing its recorder; in real
+time 446 frames are 2.2 s at dt = 5 ms."""
+FRAME_BYTES_PER_ROBOT = 560
+FRAME_CACHE_RANGE = (64, 2000)
+
+
+def frame_cache(n: int) -> int:
+    """Step frames to keep for ``n`` robots."""
+    low, high = FRAME_CACHE_RANGE
+    return max(low, min(high, FRAME_CACHE_BYTES // (FRAME_BYTES_PER_ROBOT * max(n, 1))))
+
 
 class WorldNode:
     def __init__(
@@ -41,6 +56,7 @@ class WorldNode:
         *,
         realtime: bool = False,
         await_roles: frozenset[str] = frozenset(),
+        frames_kept: int | None = None,
     ) -> None:
         prepare(Observation, Command, WorldState, WorldStep, WorldEvent, WorldClock, FaultReport)
         self.rules = WorldRules(scenario, realtime, recorder_awaited="recorder" in await_roles)
@@ -48,11 +64,21 @@ class WorldNode:
         self.log, self.await_roles = log, await_roles
         self.inbox = CommandInbox(log, scenario, lockstep=not realtime)
         lossy = realtime  # events and fault reports are rare and the log needs every one
-        self._step_pub = publisher(session, keys.world_step(run), lossy=lossy)
+        # What the recording needs is kept for a recorder that missed it (a router restarted):
+        self._step_pub = recoverable_publisher(
+            session,
+            keys.world_step(run),
+            cache_samples=frames_kept or frame_cache(scenario.n),
+            lossy=lossy,
+        )
         self._clock_pub = publisher(session, keys.world_clock(run), lossy=True)
         self._clock_due_s = 0.0
-        self._event_pub = publisher(session, keys.world_event(run), express=False)
-        self._fault_pub = publisher(session, keys.faults(run), express=False)
+        self._event_pub = recoverable_publisher(
+            session, keys.world_event(run), cache_samples=REPORT_CACHE, express=False
+        )
+        self._fault_pub = recoverable_publisher(
+            session, keys.faults(run), cache_samples=REPORT_CACHE, express=False
+        )
         self._obs_pubs = {
             i: publisher(session, keys.robot_obs(run, i), lossy=lossy) for i in self.rules.robots
         }
@@ -199,6 +225,7 @@ def _serve(node: Node[Scenario]) -> int:
         log,
         realtime=args.realtime,
         await_roles=frozenset(args.await_roles),
+        frames_kept=args.frame_cache,
     )
     watch = LivelinessWatch(session, args.run)
     scenario_toml = scenario.to_toml().encode()

@@ -25,6 +25,7 @@ from swarm.analysis.theory import (
     predicted_relative_positions,
     rotate,
 )
+from swarm.logs.gaps import describe, format_ranges
 from swarm.logs.runlog import FloatArray, RunLog
 from swarm.protocol.scenario import (
     BUILTIN,
@@ -358,6 +359,12 @@ def surprise_lines(report: dict[str, Any]) -> list[str]:
     if unverified:
         listed = ", ".join(f"{count} {why}" for why, count in unverified.items())
         lines.append(f"not the world's, kept aside on unverified/ by the recorder: {listed}")
+    lost = report.get("lost") or {}
+    if lost:
+        lines.append(
+            f"lost: {describe(lost)}, sent but missing from the recording (the bus lost them "
+            "and the recorder could not get them again)"
+        )
     if "absences" in report:
         lines += ignored_absence_lines(report["absences"])
     return lines
@@ -412,6 +419,7 @@ def analyze(log: RunLog) -> dict[str, Any]:
         "ignored_telemetry": log.ignored_telemetry,
         "ignored_events": log.ignored_events,
         "unverified": log.unverified_counts(),
+        "lost": {stream: format_ranges(ranges) for stream, ranges in log.lost().items()},
         "latency_ms": _latencies(log),
         "faults_injected": faults_injected(log),
         "world_counts": world_counts(log),

@@ -114,6 +114,23 @@ BUS = (MODE, CONNECT, LISTEN, ZENOH_CONFIG, CREDENTIALS, TLS, ACL, LOWLATENCY)
 RUN = Flag("--run", required=True, help="run id (the key prefix swarm/<run>/)")
 SCENARIO = Flag("--scenario", default="fig7", help="built-in name or TOML file")
 AWAIT = Flag("--await", kind="list", dest="await_roles", metavar="ROLE")
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text}: expected a whole number of at least 1")
+    return value
+
+
+FRAME_CACHE = Flag(
+    "--frame-cache",
+    type=positive_int,
+    metavar="FRAMES",
+    help="step frames the world keeps for a recorder that missed them (a router restarted, "
+    "a link cut); default: about 16 MB of them",
+)
+
 START_TIMEOUT = Flag(
     "--start-timeout",
     type=float,
@@ -170,6 +187,7 @@ WORLD = ProcessArgs(
             kind="switch",
             help="integrate on the wall clock instead of in lockstep",
         ),
+        FRAME_CACHE,
         *BUS,
     ),
 )

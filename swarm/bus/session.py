@@ -12,11 +12,12 @@ import json
 import math
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import zenoh
+from zenoh import ext
 
 from swarm.bus.args import BUS, flags_argv
 from swarm.errors import SwarmError
@@ -257,6 +258,60 @@ def publisher(
     forwarding to every other host too."""
     congestion = zenoh.CongestionControl.DROP if lossy else zenoh.CongestionControl.BLOCK
     return session.declare_publisher(key, congestion_control=congestion, express=express)
+
+
+HEARTBEAT_S = 0.25
+"""How often a recoverable publisher tells its last sequence number: a subscriber that missed
+samples (a router restarted, a link cut) asks for them within this long of being back."""
+
+
+REPORT_CACHE = 4096
+"""World events and fault reports a publisher keeps for a recorder that missed them (a few
+hundred bytes each; a long hold of many robots sends a held_command event per robot and
+step)."""
+
+
+def recoverable_publisher(
+    session: zenoh.Session,
+    key: str,
+    *,
+    cache_samples: int,
+    express: bool = True,
+    lossy: bool = False,
+) -> ext.AdvancedPublisher:
+    """:func:`publisher`, also keeping its last ``cache_samples`` samples for a
+    :func:`recovering_subscriber` that missed them: each sample carries a sequence number
+    (Zenoh's source info, beside the payload: the payload's bytes are unchanged) and the last
+    one is told every HEARTBEAT_S, so a subscriber learns what it missed even when nothing
+    more is published (a lockstep world paused for its recorder)."""
+    congestion = zenoh.CongestionControl.DROP if lossy else zenoh.CongestionControl.BLOCK
+    return ext.declare_advanced_publisher(
+        session,
+        key,
+        congestion_control=congestion,
+        express=express,
+        cache=ext.CacheConfig(cache_samples),
+        sample_miss_detection=ext.MissDetectionConfig(
+            heartbeat=HEARTBEAT_S, sporadic_heartbeat=None
+        ),
+        publisher_detection=True,
+    )
+
+
+def recovering_subscriber(
+    session: zenoh.Session, key: str, on_sample: Callable[[zenoh.Sample], None]
+) -> ext.AdvancedSubscriber[None]:
+    """A subscriber that asks a :func:`recoverable_publisher` again for what it missed and
+    hands each publisher's samples over in their order (held while a gap is asked for); what
+    is no longer in the publisher's cache is skipped. Samples of a plain publisher pass
+    through as they come."""
+    return ext.declare_advanced_subscriber(
+        session,
+        key,
+        on_sample,
+        history=ext.HistoryConfig(detect_late_publishers=True),
+        recovery=ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+    )
 
 
 STOP_POLL_S = 0.1

@@ -201,6 +201,15 @@ def up(
         str | None,
         typer.Option(metavar="NAME", help="This host's name in --inventory."),
     ] = None,
+    frame_cache: Annotated[
+        int | None,
+        typer.Option(
+            metavar="FRAMES",
+            min=1,
+            help="Step frames the world keeps for a recorder that missed them (a router "
+            "restarted, a link cut) [about 16 MB of them].",
+        ),
+    ] = None,
     partition_timeout: Annotated[
         float | None,
         typer.Option(
@@ -266,6 +275,7 @@ def up(
             secure=not insecure,
             memory_check=not no_memory_check,
             partition_timeout_s=partition_timeout,
+            frame_cache=frame_cache,
             own_secrets=OwnSecrets(
                 credentials_file=str(credentials) if credentials else None,
                 tls_dir=str(tls) if tls else None,

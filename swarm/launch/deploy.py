@@ -11,7 +11,9 @@ listen to the run; the router lets each say only what its role says, and denies 
 - robot i publishes only ``robot/i/cmd`` (its commands carry its telemetry);
 - a supervisor publishes only ``faults``;
 - the recorder and the viewer publish nothing;
-- each holds only its own liveliness token (``alive/<role>``).
+- each holds only its own liveliness token (``alive/<role>``);
+- who says ``world/step``, ``world/event`` or ``faults`` also keeps them for a recorder that
+  missed them: heartbeat, cache and token on ``<key>/@adv/pub/**``.
 
 Every rule names one run's keys (``swarm/<run>/...``): an identity of one run can neither
 say nor hear anything in another run on the same router.
@@ -64,6 +66,16 @@ def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) ->
     }
 
 
+KEEPING = ["put", "declare_queryable", "liveliness_token"]
+"""What a publisher that keeps its samples for a subscriber that missed them says beside
+them: a heartbeat (put), its cache (queryable) and its token."""
+
+
+def _kept(run: str, key: str) -> str:
+    """Where a recoverable publisher of ``key`` says those (``swarm.bus.session``)."""
+    return f"{run}/{key}/@adv/pub/**"
+
+
 def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
     """Zenoh's ``access_control`` section for run ``run_id`` with n robots; ``subject_kind``
     is ``usernames`` (usrpwd) or ``cert_common_names`` (mutual TLS).
@@ -72,20 +84,23 @@ def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
     publisher who listens); what a process may *say* (put, liveliness token, queryable) is
     limited to its own keys."""
     run = keys.run_prefix(keys.check_run_id(run_id))
+    # A key's ``@adv/...`` chunks (Zenoh's recovery of missed samples: a publisher's cache,
+    # its heartbeat and token) are matched by no wildcard: named on their own.
+    listened = [f"{run}/**", f"{run}/**/@adv/**"]
     rules = [
         _rule(
             "listen_in",
             "ingress",
             ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query",
              "reply"],
-            [f"{run}/**"],
+            listened,
         ),
         _rule(
             "listen_out",
             "egress",
             ["put", "delete", "reply", "query", "declare_subscriber", "declare_queryable",
              "liveliness_token", "liveliness_query"],
-            [f"{run}/**"],
+            listened,
         ),
         # ``swarm ls`` asks for every run's tokens; the answers it gets back are only this
         # run's (listen_out), so it learns nothing of other runs on the router.
@@ -97,6 +112,10 @@ def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
             [f"{run}/world/**", f"{run}/faults", f"{run}/robot/*/obs", f"{run}/scenario"],
         ),
         _rule("supervisor_says", "ingress", ["put"], [f"{run}/faults"]),
+        # what the recording needs, kept by who said it for a recorder that missed it
+        _rule("world_keeps", "ingress", KEEPING, [_kept(run, "world/step"),
+              _kept(run, "world/event"), _kept(run, "faults")]),
+        _rule("supervisor_keeps", "ingress", KEEPING, [_kept(run, "faults")]),
     ]  # fmt: skip
     policies = [
         {
@@ -104,8 +123,12 @@ def access_control(n: int, subject_kind: str, run_id: str) -> dict[str, Any]:
             "rules": ["listen_in", "listen_out", "discover"],
             "subjects": identities(n),
         },
-        {"id": "world", "rules": ["world_says"], "subjects": ["world"]},
-        {"id": "supervisor", "rules": ["supervisor_says"], "subjects": ["supervisor"]},
+        {"id": "world", "rules": ["world_says", "world_keeps"], "subjects": ["world"]},
+        {
+            "id": "supervisor",
+            "rules": ["supervisor_says", "supervisor_keeps"],
+            "subjects": ["supervisor"],
+        },
     ]
     tokens = {role: f"{run}/alive/{role}" for role in ("world", "recorder", "supervisor")}
     tokens |= {keys.robot_identity(i): f"{run}/alive/robot/{i}" for i in range(1, n + 1)}

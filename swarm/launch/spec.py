@@ -137,6 +137,8 @@ class RunSpec:
     partition_timeout_s: float | None = None
     """Split over hosts: how long (wall seconds) a host cut off from the world keeps its
     processes waiting for the link to heal; None: the scenario's duration."""
+    frame_cache: int | None = None
+    """Step frames the world keeps for a recorder that missed them; None: its default."""
 
     @property
     def here(self) -> Parts:
@@ -257,6 +259,7 @@ def make_spec(
     own_secrets: OwnSecrets | None = None,
     memory_check: bool = True,
     partition_timeout_s: float | None = None,
+    frame_cache: int | None = None,
 ) -> RunSpec:
     """``topology`` (one host): ``mesh`` makes every process a peer of every other; ``router``
     makes them clients of one local router; ``auto`` takes the router from ROUTER_FROM_N
@@ -325,6 +328,7 @@ def make_spec(
         placement=placement,
         secrets=secrets,
         partition_timeout_s=partition_timeout_s,
+        frame_cache=frame_cache,
         extra_env=one_host_runtime() if one_host else {},
     )
 

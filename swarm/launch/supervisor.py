@@ -13,9 +13,16 @@ import time
 from pathlib import Path
 
 import zenoh
+from zenoh.ext import AdvancedPublisher
 
 from swarm.bus.args import RECORDER, ROBOT, ROUTER, WORLD, ProcessArgs
-from swarm.bus.session import LivelinessWatch, open_session, publisher, query_scenario_toml
+from swarm.bus.session import (
+    REPORT_CACHE,
+    LivelinessWatch,
+    open_session,
+    query_scenario_toml,
+    recoverable_publisher,
+)
 from swarm.errors import MessageError, SwarmError
 from swarm.launch.children import STOP_GRACE_S, Child, child_env, child_role, stop_children
 from swarm.launch.linkwatch import WORLD_GONE_S, AbsentRobots, LinkWatch, Sight
@@ -82,7 +89,12 @@ class Supervisor:
         self.world: Child | None = None
         if here.world:
             self.world = child(
-                "world", WORLD, **common, await_roles=awaited, realtime=spec.realtime
+                "world",
+                WORLD,
+                **common,
+                await_roles=awaited,
+                realtime=spec.realtime,
+                frame_cache=spec.frame_cache,
             )
         # Started in this order: the world has the longest start (numpy) and every robot
         # waits for it, so it goes first, and the robots last.
@@ -97,7 +109,7 @@ class Supervisor:
         self.restarts: list[str] = []
         self._session: zenoh.Session | None = None
         self._clock_sub: zenoh.Subscriber | None = None  # type: ignore[type-arg]
-        self._fault_pub: zenoh.Publisher | None = None
+        self._fault_pub: AdvancedPublisher | None = None
         self._watch: LivelinessWatch | None = None
         self._reports: list[FaultReport] = []
         self._unrecorded_from = 0  # index into _reports of the first the recorder may lack
@@ -144,7 +156,9 @@ class Supervisor:
         self._clock_sub = self._session.declare_subscriber(
             keys.world_clock(self.spec.run), zenoh.handlers.RingChannel(1)
         )
-        self._fault_pub = publisher(self._session, keys.faults(self.spec.run), express=False)
+        self._fault_pub = recoverable_publisher(
+            self._session, keys.faults(self.spec.run), cache_samples=REPORT_CACHE, express=False
+        )
         self._watch = LivelinessWatch(self._session, self.spec.run)
         self._event_sub = self._session.declare_subscriber(
             keys.world_event(self.spec.run), self._on_world_event
@@ -355,7 +369,19 @@ class Supervisor:
             f"{c.name} (pid {c.pid}) did not stop within {STOP_GRACE_S:g} s of SIGTERM: killed"
             for c in killed
         ]
-        return lines + self.unfinished_recordings(missing_ok=interrupted)
+        return lines + self.unfinished_recordings(missing_ok=interrupted) + self.recording_gaps()
+
+    def recording_gaps(self) -> list[str]:
+        """A line for each finished record part that lacks steps, events or fault reports
+        the bus lost and the recorder could not get again (its ``gaps`` record)."""
+        from swarm.logs.gaps import describe, recorded_gaps  # see unfinished_recordings
+
+        out = []
+        for part in self.record_parts:
+            gaps = recorded_gaps(part)
+            if gaps:
+                out.append(f"recording {part} lacks what the bus lost: {describe(gaps)}")
+        return out
 
     def unfinished_recordings(self, missing_ok: bool = False) -> list[str]:
         """A line for each record part that lacks its footer, unless the plan cut it."""

@@ -24,6 +24,15 @@ import numpy.typing as npt
 from mcap.records import Channel
 
 from swarm.errors import LogError, MessageError, ScenarioError
+from swarm.logs.gaps import (
+    EVENTS,
+    FAULTS_FROM,
+    GAPS_METADATA,
+    STATES,
+    Ranges,
+    parse_ranges,
+    without,
+)
 from swarm.logs.mcapfile import (
     McapMessages,
     PartsProgress,
@@ -39,6 +48,7 @@ from swarm.protocol.bulk import (
 )
 from swarm.protocol.messages import (
     ROLES,
+    EventKind,
     FaultReport,
     Telemetry,
     WorldEvent,
@@ -112,6 +122,10 @@ class TelemetrySeries:
         return (self[k] for k in range(len(self)))
 
 
+KINDS = frozenset({"state", "cmd", "event", "faults"})
+"""The kinds of channel :func:`topic_kind` tells apart, every one of which read_run decodes."""
+
+
 @dataclass
 class RunLog:
     """A run as arrays. ``poses[i, k]`` = (x, y, theta) of robot i+1 at ``t_s[k]``."""
@@ -147,6 +161,40 @@ class RunLog:
     """World events left out: a seq already heard."""
     skipped_chunks: list[tuple[int, str]] = field(default_factory=list)
     """Damaged chunks left out: (byte offset in its file, one line naming file and offset)."""
+    part_gaps: list[dict[str, str]] = field(default_factory=list)
+    """Each part's ``gaps`` record (what its recorder knew was sent and never got)."""
+    kinds: frozenset[str] = KINDS
+    """The kinds of channel read (see read_run)."""
+
+    def lost(self) -> dict[str, Ranges]:
+        """What the world (and each fault source) sent that no part holds, per stream (see
+        ``swarm.logs.gaps``; of the kinds read): steps 0 to the last recorded or told (at most
+        the scenario's), events and each source's reports 1 to the last recorded, and
+        whatever a part's ``gaps`` record names that no part holds. Computed on ranges: a
+        forged seq of 10**9 costs nothing."""
+        finished = [e.step for e in self.events if e.kind == EventKind.FINISHED]
+        held: dict[str, set[int]] = {STATES: {int(k) for k in self.steps}}
+        if "event" in self.kinds:
+            held[EVENTS] = {e.seq for e in self.events}
+        for fault in self.faults:
+            held.setdefault(FAULTS_FROM + fault.source, set()).add(fault.seq)
+        wanted: dict[str, Ranges] = {
+            stream: [(0 if stream == STATES else 1, max(seen, default=0))]
+            for stream, seen in held.items()
+        }
+        wanted[STATES].append((0, min(max(finished, default=0), self.scenario.steps)))
+        for gaps in self.part_gaps:
+            for stream, text in gaps.items():
+                read = stream in held or (stream.startswith(FAULTS_FROM) and "faults" in self.kinds)
+                try:
+                    if read:
+                        wanted.setdefault(stream, []).extend(parse_ranges(text))
+                except ValueError:
+                    continue
+        out = {
+            stream: without(ranges, held.get(stream, set())) for stream, ranges in wanted.items()
+        }
+        return {stream: ranges for stream, ranges in out.items() if ranges}
 
     @property
     def n(self) -> int:
@@ -165,10 +213,6 @@ class RunLog:
     def message_counts(self) -> dict[str, int]:
         """Messages per topic, named relative to the run (``robot/3/cmd``, ``scene``)."""
         return {run_relative(topic): s.count for topic, s in sorted(self.topics.items())}
-
-
-KINDS = frozenset({"state", "cmd", "event", "faults"})
-"""The kinds of channel :func:`topic_kind` tells apart, every one of which read_run decodes."""
 
 
 def topic_kind(topic: str) -> str | None:
@@ -279,6 +323,7 @@ class _Reader:
         self.skipped_chunks: list[tuple[int, str]] = []
         self._frame_step = -1
         self._source: McapMessages | None = None
+        self.part_gaps: list[dict[str, str]] = []
 
     def read(self, path: Path, progress: Progress | None = None) -> None:
         wanted = None if self.kinds == KINDS else self._wanted
@@ -301,6 +346,8 @@ class _Reader:
                     self.malformed += 1
         for name, values in source.metadata.items():
             self.metadata.setdefault(name, values)
+        if GAPS_METADATA in source.metadata:
+            self.part_gaps.append(dict(source.metadata[GAPS_METADATA]))
         self.truncated = self.truncated or source.truncated
         self.skipped_chunks += source.skipped
 
@@ -480,4 +527,6 @@ def read_run(
         ignored_telemetry=reader.ignored_telemetry,
         ignored_events=reader.ignored_events,
         skipped_chunks=reader.skipped_chunks,
+        part_gaps=reader.part_gaps,
+        kinds=frozenset(kinds),
     )

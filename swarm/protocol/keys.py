@@ -34,7 +34,13 @@ def recorded(run: str) -> tuple[str, ...]:
     """What the recorder subscribes to: the world's keys, fault reports and every process's
     log lines. Observations and commands reach it inside ``world/step``, so that each
     travels the bus once."""
-    return (f"{ROOT}/{run}/world/**", faults(run), log_all(run))
+    return (*recovered(run), log_all(run))
+
+
+def recovered(run: str) -> tuple[str, str]:
+    """The recorded keys whose samples the recorder asks again for when it missed them (the
+    world's step frames and events, every fault report): the recording must hold them all."""
+    return (f"{ROOT}/{run}/world/**", faults(run))
 
 
 def world_step(run: str) -> str:

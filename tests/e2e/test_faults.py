@@ -80,7 +80,10 @@ def test_robot_killed_and_restarted_rejoins(tmp_path: Path, run_id: str) -> None
     assert report["min_pair_distance_m"] > 0.1
 
 
-def test_recorder_killed_and_restarted_loses_under_a_second(tmp_path: Path, run_id: str) -> None:
+def test_recorder_killed_and_restarted_loses_nothing(tmp_path: Path, run_id: str) -> None:
+    """What the killed recorder had not flushed, and what the world sent before it paused
+    for the new one, the new recorder gets from the world's cache (its part repeats some of
+    the first part's steps: reading the run keeps one of each)."""
     plan = tmp_path / "plan.toml"
     plan.write_text(
         '[[events]]\naction = "kill"\ntarget = "recorder"\nat_s = 10.0\n'
@@ -92,10 +95,9 @@ def test_recorder_killed_and_restarted_loses_under_a_second(tmp_path: Path, run_
     assert part2.exists()
     log = read_run(record)  # finds the part beside it
     assert len(log.paths) == 2
-    gaps = np.diff(log.steps)
-    missing_s = float(np.sum(gaps[gaps > 1] - 1)) * log.scenario.dt_s
-    assert 0.0 < missing_s <= 1.0, missing_s
-    assert log.steps[-1] == 6000
+    assert list(log.steps) == list(range(6001))
+    assert [e.seq for e in log.events] == list(range(1, len(log.events) + 1))
+    assert log.lost() == {}
     actions = [(item.action, item.key) for f in log.faults for item in f.items]
     assert ("kill", "recorder") in actions and ("restart", "recorder") in actions
     resumed = [e for e in log.events if e.kind == "resumed"]

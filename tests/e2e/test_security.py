@@ -20,7 +20,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm.bus.session import BusConfig, BusError, open_session, publisher
+from swarm.bus.session import (
+    HEARTBEAT_S,
+    REPORT_CACHE,
+    BusConfig,
+    BusError,
+    open_session,
+    publisher,
+    recoverable_publisher,
+    recovering_subscriber,
+)
 from swarm.launch.deploy import write_usrpwd_profile
 from swarm.launch.spec import free_tcp_port
 from swarm.logs.runlog import read_run
@@ -255,3 +264,37 @@ def test_a_profile_on_one_host_is_checked_by_a_local_router(run_id: str, tmp_pat
     assert seq > 10**9 + 100
     wheels_2 = read_run(tmp_path / "run.mcap").wheels[1]
     assert not np.any(np.all(np.isclose(wheels_2, INTRUDER_WHEELS), axis=1)), "robot 2 obeyed"
+
+
+@pytest.mark.parametrize(
+    ("who", "key"), [("world", "world/step"), ("world", "world/event"), ("supervisor", "faults")]
+)
+def test_what_the_recorder_missed_it_asks_again_for_through_the_access_control(
+    router: str, profile: tuple[Path, Path, str], run_id: str, who: str, key: str
+) -> None:
+    """Samples put while no recorder listened (a router restarting, a link cut) reach the
+    recorder once it is back, from the publisher's cache; a robot cannot serve such a cache."""
+    credentials = profile[0]
+    full = f"{keys.run_prefix(run_id)}/{key}"
+    sender = open_session(_client(router, credentials, who))
+    forger = open_session(_client(router, credentials, "robot1"))
+    recorder = open_session(_client(router, credentials, "recorder"))
+    try:
+        cache = recoverable_publisher(sender, full, cache_samples=REPORT_CACHE)
+        forged = recoverable_publisher(forger, full, cache_samples=REPORT_CACHE)
+        for i in range(20):
+            cache.put(f"{i}".encode())
+            forged.put(b"forged")
+        heard: list[bytes] = []
+        subscriber = recovering_subscriber(
+            recorder, full, lambda s: heard.append(s.payload.to_bytes())
+        )
+        deadline = time.monotonic() + 10
+        while len(heard) < 20 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(3 * HEARTBEAT_S)  # time enough for the forger's, if it got through
+        assert heard == [f"{i}".encode() for i in range(20)]
+        subscriber.undeclare()
+    finally:
+        for session in (sender, forger, recorder):
+            session.close()

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from recorder.recording import UNVERIFIED_METADATA, Recording
-from recorder.verify import HELD_STEPS, WorldGate
+from recorder.verify import EVENT_AHEAD, HELD_STEPS, TOO_FAR, WorldGate
 from swarm.logs.writer import McapLog
 from swarm.protocol import keys
 from swarm.protocol.messages import WorldEvent, WorldState, WorldStep
@@ -74,7 +74,6 @@ def test_gate_accepts_a_world_that_steps_forward() -> None:
         (1, N, None, 0.0, "step frame going back"),
         (3, N, 100.0, 0.0, "step frame whose t is not step x dt"),
         (3, N, None, 0.01, "step frame moving a robot further than its wheels can"),
-        (1_000, N, None, 0.0, "step frame skipping too far ahead"),
         (10**9, N, None, 0.0, "step frame outside the run's steps"),
     ],
 )
@@ -126,6 +125,26 @@ def test_frames_lost_for_good_are_given_up_after_held_steps() -> None:
     assert gate.finish() == []
 
 
+def test_a_frame_far_ahead_waits_for_a_run_of_steps_after_it() -> None:
+    """One frame far ahead (a forger's) is put aside and hides nothing; the world's frames
+    going on past a gap the bus lost for good are taken once HELD_STEPS consecutive came."""
+    gate: WorldGate[object] = WorldGate(SCENARIO)
+    far = gate.step_gap + 10
+    states = simulated_states(SCENARIO, far + 100 + HELD_STEPS)
+    for k in range(3):
+        assert gate.frame(frame(k), states[k], k) == [(k, None)]
+    assert gate.frame(frame(far), states[far], "forged") == []
+    assert gate.frame(frame(3), states[3], 3) == [(3, None)]  # the real one still is
+    decided = []
+    after_gap = range(far + 100, far + 100 + HELD_STEPS)
+    for k in after_gap:
+        decided += gate.frame(frame(k), states[k], k)
+    assert decided == [("forged", TOO_FAR)] + [(k, None) for k in after_gap]
+    assert gate.frame(frame(4), states[4], 4) == [(4, "step frame going back")]
+    assert gate.frame(frame(far * 10), state_of(far * 10), "far") == []
+    assert gate.finish() == [("far", TOO_FAR)]
+
+
 def test_gate_rejects_events_out_of_sequence_or_time() -> None:
     gate = WorldGate(SCENARIO)
     assert judge(gate, frame(0), state_of(0)) is None
@@ -133,8 +152,9 @@ def test_gate_rejects_events_out_of_sequence_or_time() -> None:
     assert gate.event(event(10**9, 1)) == "event out of sequence"
     assert gate.event(event(1, 1)) == "event out of sequence"
     assert gate.event(replace(event(2, 1), t_s=100.0)) == "event whose t is not step x dt"
-    assert gate.event(event(2, 5000)) == "event far from the current step"
+    assert gate.event(event(2, 5000)) == EVENT_AHEAD  # not yet: held by the recording
     assert gate.event(event(2, 1)) is None
+    assert gate.event(event(3, 0)) == "event going back in steps"
 
 
 def test_forged_samples_go_to_unverified_and_are_counted(tmp_path: Path) -> None:
