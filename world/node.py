@@ -12,6 +12,7 @@ import zenoh
 from swarm.bus.args import WORLD
 from swarm.bus.node import Node, await_parts, run_node
 from swarm.bus.session import REPORT_CACHE, LivelinessWatch, publisher, recoverable_publisher
+from swarm.bus.topics import wait_for_subscriber
 from swarm.protocol import keys
 from swarm.protocol.messages import (
     CLOCK_PERIOD_S,
@@ -238,6 +239,14 @@ def _serve(node: Node[Scenario]) -> int:
     exit_code = await_parts(node, watch, wanted, stopped_exit=1)  # not completed
     if exit_code is not None:
         return exit_code
+    if "recorder" in args.await_roles:
+        # Its token can come before its subscriptions do (a router between): a frame put
+        # before those reach this session is dropped here, and one the recorder never knew
+        # of it cannot ask for again.
+        probe = session.declare_publisher(keys.world_step(args.run))
+        if not wait_for_subscriber(probe, args.start_timeout):
+            log.warning("the recorder's subscription has not come: its first frames may be lost")
+        probe.undeclare()
     started = time.monotonic()
     completed = world.run_scenario(watch, node.stop, args.start_timeout)
     wall_s = time.monotonic() - started

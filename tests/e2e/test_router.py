@@ -123,6 +123,7 @@ def test_steps_lost_for_good_are_named_and_fail_the_run(tmp_path: Path, run_id: 
     assert steps == sorted(set(steps)), "every step recorded once, in order"
     missing = without([(0, STEPS)], steps)
     assert count(missing) > 100, missing  # 3 s at 200 steps/s, less the 20 kept
+    assert len(missing) == 1 and missing[0][0] > 0, missing  # the outage's, not the start's
     said = " ".join(errors.split())
     assert up.returncode == 1, errors
     assert f"lacks what the bus lost: world/state steps {format_ranges(missing)}" in said, said
