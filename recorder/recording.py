@@ -161,7 +161,7 @@ class Recording:
         """Events of steps the frames have not come near yet, in order (see EVENT_AHEAD)."""
         self._from_start = False
         """Whether this recording heard the run begin (step 0, the ``started`` event): then
-        everything from there on is expected, else (a restarted recorder's part) only what
+        every step from 0 on is expected, else (a restarted recorder's part) only what
         lies between the first sample heard and the last."""
         mcap.add_metadata("scenario", scenario_metadata(scenario))
         mcap.add_metadata("run", run_metadata(run, started_wall_ns))
@@ -385,19 +385,18 @@ class Recording:
 
     def gaps(self) -> dict[str, str]:
         """What this recording lacks of what the world (and each fault source) sent, as the
-        ``gaps`` metadata record says it (empty: nothing)."""
+        ``gaps`` metadata record says it (empty: nothing). Steps from 0 when it heard the run
+        begin; events and reports between the first and the last heard (a restarted
+        recorder's part can hear the world's first events after later ones, and drop them:
+        its predecessor has them; analyze checks the run's whole from seq 1)."""
         first = 0 if self._from_start else None
-        out = {}
         missing = {
             STATES: self._states.missing(first, self._told_step),
-            EVENTS: self._events.missing(None if first is None else 1, None),
+            EVENTS: self._events.missing(None, None),
         }
         for source, tally in sorted(self._faults.items()):
-            missing[FAULTS_FROM + source] = tally.missing(None if first is None else 1, None)
-        for stream, ranges in missing.items():
-            if ranges:
-                out[stream] = format_ranges(ranges)
-        return out
+            missing[FAULTS_FROM + source] = tally.missing(None, None)
+        return {stream: format_ranges(ranges) for stream, ranges in missing.items() if ranges}
 
     def finish(self) -> None:
         """Record the frames still held, write the ``gaps`` (logged too) and ``unverified``
