@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import os
 import select
@@ -71,17 +70,17 @@ PARENT_POLL_S = 0.5
 
 def bind_to_parent(stop: threading.Event) -> None:
     """When started by ``swarm up`` (which sets SWARM_PARENT_PID), stop when it dies, so no
-    process of a run outlives its supervisor even after a SIGKILL: the kernel sends SIGTERM
-    (PR_SET_PDEATHSIG), and a watcher thread sets ``stop`` if we are re-parented anyway (the
+    process of a run outlives its supervisor even after a SIGKILL: a watcher thread blocked on
+    a pidfd of the parent sets ``stop`` when it exits. Without a pidfd (Linux before 5.3) the
+    kernel sends SIGTERM (PR_SET_PDEATHSIG) and the watcher looks for being re-parented (the
     death signal follows the parent *thread*, and can be missed in a race at start)."""
     parent = os.environ.get(PARENT_PID_ENV)
     if not parent:
         return
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
     parent_pid = int(parent)
     parent_fd = _pidfd(parent_pid)
+    if parent_fd is None and sys.platform.startswith("linux"):
+        _death_signal(signal.SIGTERM)
 
     def watch() -> None:
         if parent_fd is not None:
@@ -97,6 +96,15 @@ def bind_to_parent(stop: threading.Event) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _death_signal(signum: int) -> None:
+    """PR_SET_PDEATHSIG. ctypes is imported only here: it is 0.3-0.4 MB of every process's
+    memory (its module, _ctypes and libffi), for a call that the pidfd makes needless."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
 
 
 def _pidfd(pid: int) -> int | None:

@@ -16,8 +16,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import tomli_w
-
 from swarm.errors import ScenarioError
 from swarm.protocol.faults import FaultPlan, FaultPlanError, plan_from_dict
 from swarm.protocol.fields import Fields
@@ -256,7 +254,7 @@ class Scenario:
         }
 
     def to_toml(self) -> str:
-        return tomli_w.dumps(self.to_dict())
+        return _dumps_toml(self.to_dict())
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
@@ -537,6 +535,14 @@ PAPER_FIG7_RELATIVE_X = (-0.69, -0.81, -0.63, -0.27, 0.17, 0.56, 0.79, 0.72)
 PAPER_FIG7_RELATIVE_Y = (-0.32, 0.24, 0.71, 0.97, 0.99, 0.77, 0.33, -0.25)
 
 
+def _dumps_toml(data: Mapping[str, Any]) -> str:
+    """``data`` as a TOML document. tomli_w is imported here, not with the module: a robot
+    reads its scenario and never writes one."""
+    import tomli_w
+
+    return tomli_w.dumps(data)
+
+
 def load_scenario(name_or_path: str) -> Scenario:
     """A built-in scenario by name, or a TOML (or JSON) file by path."""
     if name_or_path in BUILTIN:
@@ -697,7 +703,7 @@ def commented_toml(scenario: Scenario) -> str:
     lines += ["", *_commented_fields(_scalars(data), "")]
     for key, value in data.items():
         if key in ("faults", "controller"):  # nested tables: TOML's own layout
-            lines += ["", f"# {TABLE_NOTES[key]}", tomli_w.dumps({key: value}).strip()]
+            lines += ["", f"# {TABLE_NOTES[key]}", _dumps_toml({key: value}).strip()]
         elif isinstance(value, dict):
             lines += ["", *_note_line(TABLE_NOTES.get(key)), f"[{key}]"]
             lines += _commented_fields(value, key)
@@ -747,4 +753,4 @@ def toml_inline(value: Any) -> str:
         return "[" + ", ".join(toml_inline(v) for v in value) + "]"
     if isinstance(value, dict):
         return "{ " + ", ".join(f"{k} = {toml_inline(v)}" for k, v in value.items()) + " }"
-    return tomli_w.dumps({"v": value})[4:].strip()
+    return _dumps_toml({"v": value})[4:].strip()

@@ -51,3 +51,33 @@ def test_child_stops_when_its_supervisor_is_killed() -> None:
             if pid:
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(pid, signal.SIGKILL)
+
+
+_DEATH_SIGNAL_AFTER_BINDING = """
+import ctypes, os, sys, threading
+if sys.argv[1] == "no-pidfd":
+    def no_pidfd(pid):
+        raise OSError("no pidfd here")
+    os.pidfd_open = no_pidfd
+os.environ["SWARM_PARENT_PID"] = str(os.getppid())
+from swarm.bus.process import bind_to_parent
+bind_to_parent(threading.Event())
+signum = ctypes.c_int()
+ctypes.CDLL(None).prctl(2, ctypes.byref(signum))  # PR_GET_PDEATHSIG
+print(signum.value)
+"""
+
+
+def test_the_kernel_s_death_signal_is_asked_for_only_where_no_pidfd_watches_the_parent() -> None:
+    def death_signal(pidfd: str) -> int:
+        child = subprocess.run(
+            [sys.executable, "-c", _DEATH_SIGNAL_AFTER_BINDING, pidfd],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert child.returncode == 0, child.stderr
+        return int(child.stdout)
+
+    assert death_signal("pidfd") == 0  # the watcher thread on the pidfd stops it
+    assert death_signal("no-pidfd") == signal.SIGTERM
