@@ -4,14 +4,10 @@ memory in each of hundreds of processes, so a heavy import must not come back un
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
 import time
 
 from swarm.bus.process import PARENT_PID_ENV
-from swarm.bus.session import BusConfig, open_session
-from swarm.launch.spec import free_tcp_port
+from tests.robot_process import robot_on_a_hub, stopped, wait_until_joined
 
 NOT_IN_A_ROBOT = (
     "numpy",  # the law computes on a handful of plain floats (robot_agent/control.py)
@@ -44,31 +40,21 @@ def _imported(importtime_log: str) -> set[str]:
 
 
 def test_a_robot_up_on_the_bus_has_imported_none_of_the_heavy_modules(run_id: str) -> None:
-    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    hub = open_session(BusConfig(listen=(endpoint,)))
     # Started as swarm up starts it (bound to its parent), waiting for a world that never comes:
-    # by the time it joins the bus it has parsed its scenario, loaded its law and opened its
-    # session.
-    robot = subprocess.Popen(
-        [sys.executable, "-X", "importtime", "-m", "robot_agent", "--run", run_id, "--id", "1",
-         "--await", "world", "--start-timeout", "120", *BusConfig(connect=(endpoint,)).to_args()],
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
+    # by the time it joins the bus it has parsed its scenario and opened its session, and it
+    # loads its law just after.
+    with robot_on_a_hub(
+        run_id,
+        "--await",
+        "world",
+        "--start-timeout",
+        "120",
+        python=("-X", "importtime"),
         env={**os.environ, PARENT_PID_ENV: str(os.getpid())},
-    )  # fmt: skip
-    try:
-        while not list(hub.info.peers_zid()):
-            assert robot.poll() is None, robot.communicate()[1]
-            time.sleep(0.05)
+    ) as (hub, robot):
+        wait_until_joined(hub, robot)
         time.sleep(0.5)  # into its wait for the world, its law loaded before that
-        os.kill(robot.pid, signal.SIGTERM)
-        _, errors = robot.communicate(timeout=60)
-    finally:
-        if robot.poll() is None:
-            os.killpg(robot.pid, signal.SIGKILL)
-            robot.wait()
-        hub.close()
+        errors = stopped(robot)
     assert robot.returncode == 0, errors
     imported = _imported(errors)
     # the log is the robot's: its bus, its codec, its law's arithmetic
