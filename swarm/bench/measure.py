@@ -26,7 +26,7 @@ from swarm.bench.echo_peer import ping_key, pong_key
 from swarm.bench.figures import ROBOT_PREFIX, against_floor, cpu_per_step_ms, ratio, start_stop_s
 from swarm.bench.floor import measure_floor
 from swarm.bench.payloads import typical_command, typical_observation
-from swarm.bench.processes import cpu_hogs, cpu_s, start_child
+from swarm.bench.processes import cpu_hogs, cpu_s, process_memory_mb, start_child
 from swarm.bus.args import ECHO, RECORDER
 from swarm.bus.session import BusConfig, LivelinessWatch, open_session, publisher
 from swarm.errors import MessageError
@@ -103,17 +103,9 @@ def measure_round_trip(samples: int = 3000) -> dict[str, Any]:
         session.close()
 
 
-def _robot_rss_mb(supervisor: Supervisor) -> list[float]:
-    out = []
-    for robot in supervisor.robots.values():
-        try:
-            status = Path(f"/proc/{robot.pid}/status").read_text()
-        except OSError:
-            continue
-        for line in status.splitlines():
-            if line.startswith("VmRSS:"):
-                out.append(int(line.split()[1]) / 1024)
-    return out
+def _robot_memory_mb(supervisor: Supervisor) -> list[tuple[float, float]]:
+    found = (process_memory_mb(robot.pid) for robot in supervisor.robots.values())
+    return [memory for memory in found if memory is not None]
 
 
 class _CpuMeter:
@@ -205,14 +197,14 @@ def lockstep_run(
         scenario, None, workdir / "runs", record_log=record, topology=topology, secure=secure
     )
     make_spec_s = time.perf_counter() - spec_started
-    rss: list[float] = []
+    memory: list[tuple[float, float]] = []
     cpu = _CpuMeter(sim_s * 0.2, sim_s * 0.9)
     world_events = _WorldEvents()
 
     def sample(supervisor: Supervisor) -> None:
         world_events.sample(supervisor)
-        if not rss and supervisor.sim_t_s >= sim_s / 2:
-            rss.extend(_robot_rss_mb(supervisor))
+        if not memory and supervisor.sim_t_s >= sim_s / 2:
+            memory.extend(_robot_memory_mb(supervisor))
         cpu.sample(supervisor)
 
     up_ns = time.time_ns()
@@ -234,13 +226,22 @@ def lockstep_run(
         "steps_per_s": round(steps / result.stepping_s, 1),
         "ms_per_step": round(ms_per_step, 4),
         "ms_per_step_per_robot": round(ms_per_step / n, 5),
-        "robot_rss_mb_max": round(max(rss), 1) if rss else None,
-        "robot_rss_mb_mean": round(float(np.mean(rss)), 1) if rss else None,
+        **_robot_memory_figures(memory),
         "make_spec_s": round(make_spec_s, 3),
         **start_stop_s(up_ns, returned_ns, world_events.heard),
         "wall_s": round(result.wall_s, 3),
     }
     return row, result
+
+
+def _robot_memory_figures(memory: list[tuple[float, float]]) -> dict[str, float | None]:
+    rss, own = [m[0] for m in memory], [m[1] for m in memory]
+    return {
+        "robot_rss_mb_max": round(max(rss), 1) if rss else None,
+        "robot_rss_mb_mean": round(float(np.mean(rss)), 1) if rss else None,
+        "robot_own_mb_max": round(max(own), 1) if own else None,
+        "robot_own_mb_mean": round(float(np.mean(own)), 1) if own else None,
+    }
 
 
 def _obs_to_cmd_latencies(paths: list[Path]) -> list[float]:

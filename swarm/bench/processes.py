@@ -1,5 +1,5 @@
-"""The bench's own processes: children it starts, their CPU time, and CPU hogs that load the
-machine for the loaded-machine figures."""
+"""The bench's own processes: children it starts, their CPU time and memory, and CPU hogs that
+load the machine for the loaded-machine figures."""
 
 from __future__ import annotations
 
@@ -31,6 +31,29 @@ def cpu_s(pid: int) -> float:
     except OSError:
         return 0.0
     return (int(fields[11]) + int(fields[12])) * _TICK_S
+
+
+OWN_MEMORY = ("RssAnon", "RssShmem", "VmPTE")
+"""What in /proc/<pid>/status is a process's own memory: what one more robot takes from the
+machine. The rest of its RSS (RssFile) is the libraries it maps from files (libzenoh,
+libpython), whose pages the kernel holds once for every process of the run."""
+
+
+def process_memory_mb(pid: int) -> tuple[float, float] | None:
+    """A live process's resident memory (VmRSS) and its own (:data:`OWN_MEMORY`), MB; None
+    once it is gone (or a zombie, which has no memory left)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    kb = {}
+    for line in status.splitlines():
+        name, _, value = line.partition(":")
+        if name == "VmRSS" or name in OWN_MEMORY:
+            kb[name] = int(value.split()[0])
+    if "VmRSS" not in kb:
+        return None
+    return kb["VmRSS"] / 1024, sum(kb.get(name, 0) for name in OWN_MEMORY) / 1024
 
 
 def start_child(

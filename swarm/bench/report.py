@@ -95,7 +95,8 @@ def bench_report(result: dict[str, Any]) -> list[RenderableType]:
     rows = [*result["lockstep"], *result["other_topology"]]
     speed = _narrow_table(
         "lockstep",
-        "n", "topology", "recorder", "steps/s", "ms/step", "x RTT", "ms/robot", "RSS MB", "lost",
+        "n", "topology", "recorder", "steps/s", "ms/step", "x RTT", "ms/robot", "MB RSS/own",
+        "lost",
     )  # fmt: skip
     cpu = _narrow_table(
         "CPU ms per step", "n", "topology", "recorder", *_CPU_PARTS, "total", "max/robot"
@@ -110,7 +111,7 @@ def bench_report(result: dict[str, Any]) -> list[RenderableType]:
             f"{row['ms_per_step']:.3f}",
             f"{row['ms_per_step_over_round_trip']:.1f}",
             f"{row['ms_per_step_per_robot']:.4f}",
-            str(row["robot_rss_mb_max"]),
+            f"{row['robot_rss_mb_max']}/{_figure(row.get('robot_own_mb_max'), '.1f')}",
             "-" if row["recorder_lost"] is None else str(row["recorder_lost"]),
         )
         per_part = row["cpu_ms_per_step"] or {}

@@ -19,6 +19,7 @@ def _row(n: int, topology: str, recorder: bool) -> dict[str, Any]:
         "ms_per_step_over_round_trip": 101.25,
         "ms_per_step_per_robot": 0.19290,
         "robot_rss_mb_max": 44.1,
+        "robot_own_mb_max": 13.2,
         "recorder_lost": 0 if recorder else None,
         "cpu_ms_per_step": {"world": 1.25, "robots": 20.5, "recorder": 0.75, "router": 3.5},
         "cpu_ms_per_step_total": 26.125,
@@ -77,7 +78,7 @@ def test_the_bench_report_fits_80_columns_without_cutting_a_cell() -> None:
     text = console.export_text()
     assert max(map(len, text.splitlines())) <= 80, text
     assert "…" not in text, text  # no column squeezed into an ellipsis
-    figures = ("1234", "12.346", "101.2", "0.1929", "44.1", "20.50", "41234")
+    figures = ("1234", "12.346", "101.2", "0.1929", "44.1/13.2", "20.50", "41234")
     figures += ("26.12", "2.88", "4.38", "2468", "0.405", "2.12", "12.29", "15.25", "x2.03")
     for figure in figures:
         assert figure in text, figure
