@@ -1,9 +1,17 @@
 """Whether this machine can hold a run's processes, judged before any of them starts.
 
 Every robot is its own Python process, so memory runs out long before anything else: one
-``-n`` too large would start processes until the kernel kills some. The figures are measured
-resident memory (VmRSS) on this project's 2-core test host, ``swarm bench`` (docs/bench.json)
-and a run at n = 64 sampled at half time.
+``-n`` too large would start processes until the kernel kills some. What one more process
+takes from the machine is its own memory (anonymous pages, shared memory and page tables in
+/proc/<pid>/status: ``swarm bench``'s ``robot_own_mb_mean``), not its resident memory (VmRSS):
+18-20 MB of a robot's 31-33 MB resident are pages of libzenoh, libpython and the other
+libraries it maps from files, which the kernel holds once however many processes map them.
+Judged by VmRSS (42.5 MB a robot, as this check was), this machine looked full at about 420
+robots.
+
+The figures are measured on this project's 2-core test host with every robot up: runs behind
+the local router at n = 32, 64 and 128, and peer meshes of 8, 16 and 32, with the run's TLS
+and without.
 """
 
 from __future__ import annotations
@@ -12,13 +20,22 @@ from pathlib import Path
 
 from swarm.errors import LaunchError
 
-ROBOT_RSS_MB = 42.5
-"""A robot process that is a client of one router: 42.5 MB at n = 8 and at n = 64."""
-MESH_RSS_MB_PER_ROBOT = 0.33
-"""A peer of a mesh holds a link to every other process: 44.8 MB at n = 8, 63.2 MB at 64."""
-OTHER_PARTS_MB = 260.0
-"""The world (81 MB at n = 64), the recorder (46-70 MB), swarm up itself (65 MB) and the
-local router (34 MB)."""
+ROBOT_MB = 14.0
+"""A robot process that is a client of one router: 12.6 MB of its own at n = 32, 64 and 128,
+with TLS or without, 12.8 MB with the kernel stacks of its 8 threads; 14 MB leaves 10 % for
+what the kernel holds for it that no counter shows (its task, socket and mapping
+structures). A run's own memory, all processes, grows by 12.7 MB a robot from n = 32 to 128:
+the world, the recorder and the router take no measurable share of it."""
+MESH_MB_PER_ROBOT = 0.3
+"""A peer of a mesh holds a link, and Zenoh a thread, for every other process: with TLS its
+own memory is 14.7 MB at n = 8, 16.7 at 16 and 21.2 at 32 (31.6 threads), 0.3 MB more a robot
+with the kernel stacks."""
+OTHER_PARTS_MB = 400.0
+"""The world, the recorder, the local router and swarm up itself: 197 MB of their own at
+n = 64 with TLS (49, 40, 59 and 50 MB), and, once, the pages of every library the run's
+processes map, 189 MB in the page cache (fincore: foxglove 34 MB, libzenoh 26, OpenBLAS 21,
+two of Zenoh's shared-memory segments 16 each, cryptography 14, zstandard 10, numpy 10,
+libpython 9, ...)."""
 USABLE_SHARE = 0.8
 """The share of the available memory a run may take: the rest is the page cache the recorder
 writes through, and what every other program on the host needs meanwhile."""
@@ -27,7 +44,7 @@ MEMINFO = Path("/proc/meminfo")
 
 def memory_needed_mb(n: int, *, mesh: bool) -> float:
     """What ``n`` robot processes and the run's other parts take, in MB."""
-    per_robot_mb = ROBOT_RSS_MB + (MESH_RSS_MB_PER_ROBOT * n if mesh else 0.0)
+    per_robot_mb = ROBOT_MB + (MESH_MB_PER_ROBOT * n if mesh else 0.0)
     return n * per_robot_mb + OTHER_PARTS_MB
 
 
