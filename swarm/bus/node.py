@@ -19,7 +19,13 @@ from typing import Generic, TypeVar
 import zenoh
 
 from swarm.bus.args import ProcessArgs
-from swarm.bus.process import TokenBucket, bind_to_parent, setup_logging, stop_event
+from swarm.bus.process import (
+    TokenBucket,
+    bind_to_parent,
+    setup_logging,
+    stop_event,
+    tell_joined,
+)
 from swarm.bus.session import BusConfig, LivelinessWatch, bus_config_from_args, open_session
 from swarm.errors import SwarmError
 from swarm.protocol import keys
@@ -74,6 +80,7 @@ def run_node(
     except (SwarmError, ValueError) as exc:
         log.error("%s", exc)
         return EXIT_BAD_START
+    tell_joined()
     on_bus = None
     if logs_on_bus and process.has("run") and args.run is not None:
         on_bus = BusLogHandler(session, keys.log(args.run, name))

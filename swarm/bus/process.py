@@ -12,6 +12,8 @@ import time
 from typing import NoReturn
 
 PARENT_PID_ENV = "SWARM_PARENT_PID"
+JOINED_FD_ENV = "SWARM_JOINED_FD"
+"""A pipe's write end the process that started this one reads: see :func:`tell_joined`."""
 _PR_SET_PDEATHSIG = 1
 
 
@@ -105,6 +107,21 @@ def _death_signal(signum: int) -> None:
 
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
+
+
+def tell_joined() -> None:
+    """Tell whoever started this process with JOINED_FD_ENV set that its session is open: its
+    pid and a newline, one write (atomic: a pipe several children share keeps each whole).
+    ``swarm up`` starts a run's processes a few at a time by it (swarm.launch.pacing); the
+    variable is taken out of the environment, so nothing this process starts inherits it."""
+    fd = os.environ.pop(JOINED_FD_ENV, None)
+    if fd is None:
+        return
+    try:
+        os.write(int(fd), f"{os.getpid()}\n".encode("ascii"))
+        os.close(int(fd))
+    except (OSError, ValueError):
+        pass  # the supervisor then counts this process as started when it sees it run on
 
 
 def _pidfd(pid: int) -> int | None:

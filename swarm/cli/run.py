@@ -521,9 +521,12 @@ def _live_view(
 ) -> tuple[Callable[[Supervisor], None], Callable[[], None]]:
     """The run's live views, started once the supervisor's session is up. Returns the
     per-poll hook for run_swarm and a function that stops what it started."""
-    from swarm.views.live_views import LiveViews
+    import time
+
+    from swarm.views.live_views import LiveViews, StartShown
 
     views: list[LiveViews] = []
+    begun_s = time.monotonic()
 
     def tick(supervisor: Supervisor) -> None:
         if not views:
@@ -540,7 +543,19 @@ def _live_view(
                     foxglove_port=foxglove_port,
                 )
             )
-        views[0].tick(world_done=supervisor.world_done() is not None)
+        start = None
+        if views[0].shows_start:
+            count = supervisor.start_count()
+            start = StartShown(
+                count.started,
+                count.joined,
+                count.processes,
+                count.tokens,
+                count.roles,
+                time.monotonic() - begun_s,
+                done=supervisor.world_started,
+            )
+        views[0].tick(world_done=supervisor.world_done() is not None, start=start)
 
     def stop() -> None:
         for view in views:

@@ -31,7 +31,7 @@ class Child:
     expected_exit: bool = False
     starts: int = 0
 
-    def start(self, env: dict[str, str]) -> None:
+    def start(self, env: dict[str, str], pass_fds: tuple[int, ...] = ()) -> None:
         self.starts += 1
         self.expected_exit = False
         with _stop_signals_held(), open_private(self.log_path, "ab") as log:
@@ -42,6 +42,7 @@ class Child:
                 stderr=subprocess.STDOUT,
                 start_new_session=True,
                 env=env,
+                pass_fds=pass_fds,
             )
 
     @property

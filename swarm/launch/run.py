@@ -139,6 +139,7 @@ def _look_once(
 ) -> tuple[list[str], bool | None]:
     """One look at the run: progress, the plan's due events, exits. Returns what failed and
     whether the world has finished (True: every step; False: stopped early; None: running)."""
+    supervisor.start_more()
     t = supervisor.poll_sim_time()
     if t is not None and on_progress:
         on_progress(t)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import signal
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import zenoh
@@ -26,6 +27,7 @@ from swarm.bus.session import (
 from swarm.errors import MessageError, SwarmError
 from swarm.launch.children import STOP_GRACE_S, Child, child_env, child_role, stop_children
 from swarm.launch.linkwatch import WORLD_GONE_S, AbsentRobots, LinkWatch, Sight
+from swarm.launch.pacing import StartCount, StartPacer, start_timeout_s
 from swarm.launch.rundir import remove_run_bus, write_run_bus
 from swarm.launch.spec import RunSpec
 from swarm.private import private_dir
@@ -45,6 +47,11 @@ from swarm.protocol.scenario import scenario_from_toml
 
 
 class Supervisor:
+    _pacer: StartPacer | None = None
+    """Starts this host's processes a few at a time, from start() until every one has joined."""
+    world_started = False
+    """Set from the world's ``started`` event, sent just before its first step."""
+
     def __init__(self, spec: RunSpec) -> None:
         self.spec = spec
         here = spec.here
@@ -79,6 +86,7 @@ class Supervisor:
                 f"robot {i}",
                 ROBOT,
                 **common,
+                start_timeout=start_timeout_s(spec.scenario.n),
                 id=i,
                 incarnation=0,
                 await_roles=["world", *awaited],
@@ -92,6 +100,8 @@ class Supervisor:
                 "world",
                 WORLD,
                 **common,
+                # it waits for every robot, and they start a few at a time
+                start_timeout=start_timeout_s(spec.scenario.n),
                 await_roles=awaited,
                 realtime=spec.realtime,
                 frame_cache=spec.frame_cache,
@@ -164,9 +174,30 @@ class Supervisor:
             keys.world_event(self.spec.run), self._on_world_event
         )
         write_run_bus(self.spec.run_dir, self.spec.run, self.spec.bus().connect)
-        for c in self.children:
-            if c is not self.router:
-                c.start(env)
+        self._pacer = StartPacer([c for c in self.children if c is not self.router], env)
+        self._pacer.tick()
+
+    def start_more(self) -> None:
+        """Start the next processes if those starting have joined (see swarm.launch.pacing)."""
+        if self._pacer is not None and not self._pacer.done:
+            self._pacer.tick()
+
+    def start_count(self) -> StartCount:
+        """How far this host's start has got: its processes (the router, started first and
+        joined once this supervisor's session is open, among them) and their tokens."""
+        roles = [r for r in self.spec.here.roles() if r != "router"]
+        if self._pacer is None or self._watch is None:
+            return StartCount(0, 0, len(self.children), 0, len(roles))
+        count, alive = self._pacer.count(), self._watch.alive()
+        router = 0 if self.router is None else 1
+        return replace(
+            count,
+            started=count.started + router,
+            joined=count.joined + router,
+            processes=count.processes + router,
+            tokens=sum(role in alive for role in roles),
+            roles=len(roles),
+        )
 
     def _on_world_event(self, sample: zenoh.Sample) -> None:
         try:
@@ -181,6 +212,8 @@ class Supervisor:
             self.absent.lost(event.robot, event.t_s)
         elif event.kind == EventKind.ROBOT_JOINED:
             self.absent.joined(event.robot, event.t_s)
+        elif event.kind == EventKind.STARTED:
+            self.world_started = True
         elif event.kind == EventKind.FINISHED:
             self.world_finished = Count.STEPS in event.counts
             if Count.STEPPING_US in event.counts:
@@ -404,6 +437,8 @@ class Supervisor:
 
     def close(self) -> None:
         remove_run_bus(self.spec.run_dir)
+        if self._pacer is not None:
+            self._pacer.close()
         if self._watch is not None:
             self._watch.undeclare()
             self._watch = None

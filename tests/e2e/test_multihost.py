@@ -44,7 +44,21 @@ sys.exit(2)  # let in without credentials
 RUN_TIMEOUT_S = 150
 
 
-def write_inventory(path: Path, hosts: Hosts, run: str, secure: str = "") -> None:
+ROBOT_HOSTS = {"b": "1-4", "c": "5-8"}
+"""The robot hosts of the three-host tests, and their robots; host a runs the rest."""
+
+
+def write_inventory(
+    path: Path, hosts: Hosts, run: str, secure: str = "", robot_hosts: dict[str, str] = ROBOT_HOSTS
+) -> None:
+    shares = "".join(
+        f"""
+[hosts.{host}]
+robots = "{robots}"
+connect = ["tcp/{hosts.address("a", host)}:{PORT}"]
+"""
+        for host, robots in robot_hosts.items()
+    )
     path.write_text(
         f"""
 run = "{run}"
@@ -55,26 +69,25 @@ scenario = "fig7"
 parts = ["router", "world", "recorder"]
 listen = ["tcp/0.0.0.0:{PORT}"]
 connect = ["tcp/127.0.0.1:{PORT}"]
-
-[hosts.b]
-robots = "1-4"
-connect = ["tcp/{hosts.address("a", "b")}:{PORT}"]
-
-[hosts.c]
-robots = "5-8"
-connect = ["tcp/{hosts.address("a", "c")}:{PORT}"]
-""",
+{shares}""",
         encoding="utf-8",
     )
 
 
 def start_hosts(
-    hosts: Hosts, tmp_path: Path, run: str, record: Path, *extra: str, secure: str = ""
+    hosts: Hosts,
+    tmp_path: Path,
+    run: str,
+    record: Path,
+    *extra: str,
+    secure: str = "",
+    robot_hosts: dict[str, str] = ROBOT_HOSTS,
 ) -> dict[str, subprocess.Popen[bytes]]:
+    """Each host's ``swarm up --inventory``, host a first; extra arguments go to every one."""
     inventory = tmp_path / "lab.toml"
-    write_inventory(inventory, hosts, run, secure)
+    write_inventory(inventory, hosts, run, secure, robot_hosts)
     started = {}
-    for host in ("a", "b", "c"):
+    for host in ("a", *robot_hosts):
         argv = [
             sys.executable, "-c", "from swarm.cli import app; app()", "up",
             "--inventory", str(inventory), "--host", host, "--run-id", run,
