@@ -107,7 +107,12 @@ CREDENTIALS = Flag("--credentials", metavar="FILE", help="user:password lines (u
 TLS = Flag("--tls", metavar="DIR", help="ca.pem and <identity>.pem/.key (mutual TLS)")
 ACL = Flag("--acl", metavar="FILE", help="access control this session enforces (JSON)")
 LOWLATENCY = Flag("--lowlatency", kind="switch", help="Zenoh's low-latency transport (QoS off)")
-BUS = (MODE, CONNECT, LISTEN, ZENOH_CONFIG, CREDENTIALS, TLS, ACL, LOWLATENCY)
+ONE_HOST = Flag(
+    "--one-host",
+    kind="switch",
+    help="every session of the bus is on this machine: Zenoh's own lease, no cut detection",
+)
+BUS = (MODE, CONNECT, LISTEN, ZENOH_CONFIG, CREDENTIALS, TLS, ACL, LOWLATENCY, ONE_HOST)
 
 # -- what a process of a run is told about the run ---------------------------------------------
 
@@ -217,6 +222,7 @@ ROUTER = ProcessArgs(
         ZENOH_CONFIG,
         replace(RUN, required=False, help="the run that started it (a label: it serves any run)"),
         LOWLATENCY,
+        ONE_HOST,
         replace(TLS, help="ca.pem and router.pem/.key (mutual TLS)"),
         replace(CREDENTIALS, help="user:password lines it checks"),
         replace(ACL, help="access control (JSON), with --tls or --credentials"),

@@ -55,6 +55,7 @@ def router_config(
     tls_dir: str | None = None,
     acl_file: str | None = None,
     credentials_file: str | None = None,
+    one_host: bool = False,
 ) -> BusConfig:
     """``listen`` empty: the config file's endpoints, or DEFAULT_LISTEN without a file."""
     if not listen and config_file is None:
@@ -69,6 +70,7 @@ def router_config(
         tls_dir=tls_dir,
         acl_file=acl_file,
         credentials_file=credentials_file,
+        one_host=one_host,
     )
 
 
@@ -108,6 +110,7 @@ def _config_from_args(args: argparse.Namespace, _identity: str) -> BusConfig:
         args.tls,
         args.acl,
         args.credentials,
+        args.one_host,
     )
 
 

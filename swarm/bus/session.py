@@ -57,6 +57,11 @@ class BusConfig:
     the thread that sends it instead of being handed to a transmit thread, one thread wake-up
     less per message. A session without it still talks to one with it (the pair falls back to
     the usual transport)."""
+    one_host: bool = False
+    """Every session of this bus is on this machine (``swarm up``'s local router): none can
+    be cut off, so a client or router keeps Zenoh's own lease and wait before closing a link
+    (10 s, 5 s) instead of ACROSS_HOSTS and WAIT_BEFORE_CLOSE_US. With those, 256 robots
+    starting on 2 cores starved sessions of their 1.5 s and had them dropped (issue 21)."""
 
     def arg_values(self) -> dict[str, object]:
         """This config as the values of the bus flags (``swarm.bus.args.BUS``), keyed by name;
@@ -70,6 +75,7 @@ class BusConfig:
             "tls": self.tls_dir,
             "acl": self.acl_file,
             "lowlatency": self.lowlatency,
+            "one_host": self.one_host,
         }
 
     def to_args(self) -> list[str]:
@@ -112,7 +118,7 @@ class BusConfig:
                 config.insert_json5("connect/timeout_ms", str(CLIENT_CONNECT_TIMEOUT_MS))
             if self.mode != "router":
                 config.insert_json5("connect/retry", json.dumps(RECONNECT))
-            if self.mode != "peer":
+            if self.mode != "peer" and not self.one_host:
                 for path, value in ACROSS_HOSTS.items():
                     config.insert_json5(path, value)
                 config.insert_json5(
@@ -227,6 +233,7 @@ def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
         identity=identity,
         acl_file=args.acl,
         lowlatency=args.lowlatency,
+        one_host=args.one_host,
     )
 
 

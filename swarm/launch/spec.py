@@ -193,6 +193,8 @@ class Placement:
     """This host's name (inventory): marks its supervisor's fault reports."""
     lowlatency: bool = False
     """Zenoh's low-latency transport on every session of this host (BusConfig.lowlatency)."""
+    one_host: bool = False
+    """The whole run is on this host, its router too (BusConfig.one_host)."""
     router_acl: str | None = None
     """The access control the router started here enforces (a one-host run's own; a
     multi-host router has it in its --router-config)."""
@@ -205,6 +207,7 @@ class Placement:
             credentials_file=self.credentials_file,
             tls_dir=self.tls_dir,
             lowlatency=self.lowlatency,
+            one_host=self.one_host,
         )
 
     def router_arg_values(self) -> dict[str, object]:
@@ -218,6 +221,7 @@ class Placement:
             "tls": self.tls_dir if own else None,
             "credentials": self.credentials_file if own else None,
             "lowlatency": self.lowlatency,
+            "one_host": self.one_host,
         }
 
     def check(self) -> None:
@@ -404,6 +408,7 @@ def _local_router(n: int, record_log: bool, link: str, secrets: RunSecrets | Non
         parts=replace(Parts.everything(n), recorder=record_log, router=True),
         router_listen=(f"{link}/127.0.0.1:{free_tcp_port()}",),
         lowlatency=True,
+        one_host=True,
         tls_dir=str(secrets.tls_dir) if secrets else None,
         router_acl=str(secrets.acl_file) if secrets else None,
     )

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
+import zenoh
 
 from swarm.bus.args import ECHO, RECORDER, ROBOT, ROUTER, WORLD, ProcessArgs
 from swarm.bus.session import BusConfig, bus_config_from_args
-from swarm.launch.spec import make_spec
+from swarm.launch.spec import Parts, Placement, make_spec
 from swarm.launch.supervisor import Supervisor
 from swarm.protocol.scenario import load_scenario
 
@@ -38,6 +41,38 @@ def test_a_bus_config_survives_its_trip_through_a_child_command_line() -> None:
     )
     args = WORLD.parse(["--run", "r1", *bus.to_args()])
     assert bus_config_from_args(args, "world") == bus.as_identity("world")
+
+
+def test_a_one_host_bus_keeps_zenoh_s_lease_and_a_bus_across_hosts_notices_cuts() -> None:
+    """On one host nothing can be cut off, and 256 robots starting on 2 cores starved
+    sessions for longer than the 1.5 s a run across hosts gives a silent link (issue 21)."""
+    across = BusConfig(mode="client", connect=("tcp/10.0.0.1:7447",))
+    one_host = replace(across, one_host=True)
+    lease = "transport/link/tx/lease"
+    wait = "transport/link/tx/queue/congestion_control/block/wait_before_close"
+    default = zenoh.Config()
+    assert json.loads(across.zenoh_config().get_json(lease)) == 1500
+    assert one_host.zenoh_config().get_json(lease) == default.get_json(lease)
+    assert one_host.zenoh_config().get_json(wait) == default.get_json(wait)
+    args = ROBOT.parse(["--run", "r1", "--id", "1", *one_host.to_args()])
+    assert bus_config_from_args(args, "robot1") == one_host.as_identity("robot1")
+
+
+def test_a_local_router_run_is_one_host_to_its_router_and_every_child(tmp_path: Path) -> None:
+    spec = make_spec(load_scenario("fig7").with_n(2), None, tmp_path, topology="router")
+    supervisor = Supervisor(spec)
+    assert supervisor.router is not None
+    assert ROUTER.parse(supervisor.router.argv[3:]).one_host
+    for child in supervisor.children[1:]:
+        assert "--one-host" in child.argv, child.name
+    across = make_spec(
+        load_scenario("fig7").with_n(2),
+        None,
+        tmp_path,
+        "r2",
+        placement=Placement(Parts(robots=(1, 2)), connect=("tcp/10.0.0.1:7447",)),
+    )
+    assert not across.bus().one_host
 
 
 def test_a_launcher_typo_or_a_missing_required_flag_fails_loudly() -> None:
