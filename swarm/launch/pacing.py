@@ -1,13 +1,13 @@
 """Starting a run's processes a few at a time, and how long its parts wait for each other.
 
 Started all at once, 256 robots on 2 cores each get 1/258 of the machine while they import,
-and so do the router every message goes through and the world: the router's sessions missed
-their leases and were dropped, their processes were refused again when they dialled back, and
-nothing had joined when the robots' 30 s start timeout ran out (issue 21). So ``swarm up``
-keeps at most :func:`at_once` processes starting: a process is started once it has opened
-its session (it says so on a pipe, ``swarm.bus.process.tell_joined``), has exited, or has
-had ``JOIN_PATIENCE_S`` to do so; the next one is started then. The whole start takes the
-same CPU, but whatever has joined keeps its share of the machine.
+and so do the router every message goes through and the world (issue 21): the router's
+sessions missed their leases and were dropped, their processes were refused when they
+dialled back, and the robots' 30 s start timeout ran out before the world's token reached
+them. So ``swarm up`` keeps at most :func:`at_once` processes starting: a process is started
+once the one before has opened its session (it says so on a pipe,
+``swarm.bus.process.tell_joined``), has exited, or has had ``JOIN_PATIENCE_S`` to do so. The
+whole start takes the same CPU, but whatever has joined keeps a share of the machine.
 """
 
 from __future__ import annotations
@@ -22,17 +22,21 @@ from typing import Protocol
 
 from swarm.bus.process import JOINED_FD_ENV
 
-STARTING_PER_CPU = 2
-"""Processes starting at once per CPU: one importing while another waits on its handshake."""
+STARTING_PER_CPU = 8
+"""Processes starting at once per CPU (16 on 2 cores: a run of up to 8 robots starts all at
+once, as before). A start is about 0.3 s of CPU on the shared 2-core machine, nearly all of it
+imports; at n = 128 there, 4 at once joined 3.6 processes a second and 16 at once 4.3-6.4 (on
+a machine others load too, more at once take a larger share of it), and the router answered
+every handshake either way."""
 JOIN_PATIENCE_S = 10.0
 """After this long a process that has not said it joined no longer holds a place (one that
 could not write to the pipe, or a machine so loaded that no one joins in time)."""
 START_TIMEOUT_S = 30.0
 """How long a part waits for the others at the start (``--start-timeout``) at n = 0..."""
-START_TIMEOUT_S_PER_ROBOT = 0.25
-"""...and this much more per robot of the run: a robot spends about 0.14 s of CPU before it
-has joined (README, Performance), 0.07 s of a 2-core machine's wall time, so the world,
-which waits for every robot, waits 3.5 times that at n = 256 (94 s) before it gives up."""
+START_TIMEOUT_S_PER_ROBOT = 0.5
+"""...and this much more per robot of the run, since the world waits for every robot: 158 s
+at n = 256. A start took 0.3 s of CPU on the shared 2-core machine, so 0.15 s of wall time a
+robot at best; while others loaded it, 256 robots joined in 95 s (4 at once)."""
 
 
 def start_timeout_s(n: int) -> float:

@@ -121,7 +121,7 @@ def test_closing_the_pacer_mid_start_leaves_a_late_child_unharmed(
 
 def test_the_start_timeout_grows_with_n_and_the_limit_with_the_cpus() -> None:
     assert start_timeout_s(0) == 30.0
-    assert start_timeout_s(8) == 32.0
-    assert start_timeout_s(256) == 94.0
-    assert at_once(2) == 4
-    assert at_once(0) == 2
+    assert start_timeout_s(8) == 34.0
+    assert start_timeout_s(256) == 158.0
+    assert at_once(2) == 16
+    assert at_once(0) == 8
