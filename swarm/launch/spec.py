@@ -32,6 +32,12 @@ mesh: a robot in a mesh holds a link to every other process, and its resident me
 from 44 MB (n = 8) to 53 MB (32) and 64 MB (64, over the 60 MB budget); as a client it holds
 one link and stays at 42 MB, for 0-17 % fewer steps per second at n = 64 and 15 % fewer at
 n = 8 (two hops instead of one; ``swarm bench``, 2 cores)."""
+LOWLATENCY_UP_TO_N = 64
+"""The local router's sessions take Zenoh's low-latency transport up to this many robots
+(n = 64: 40 -> 44 steps/s). It cannot fragment: a message larger than the link's batch (49,152
+bytes on this machine's loopback) closes the link. A step frame is about 0.56 KB a robot, so
+the world's first one at n = 96 (54,318 bytes; later ones go through shared memory) closed
+its link to the router, and the recording lost step 0; so did every run of 96 or more."""
 
 
 def free_tcp_port() -> int:
@@ -403,11 +409,12 @@ def _local_router(n: int, record_log: bool, link: str, secrets: RunSecrets | Non
     """Everything on this host, as clients of a router of its own (which enforces the run's
     access control when the run has secrets)."""
     # Every session of this bus is ours, so all can take the low-latency transport (in a
-    # peer mesh it left pairs of peers unconnected; with one router it does not).
+    # peer mesh it left pairs of peers unconnected; with one router it does not) while the
+    # world's step frames fit in one batch.
     return Placement(
         parts=replace(Parts.everything(n), recorder=record_log, router=True),
         router_listen=(f"{link}/127.0.0.1:{free_tcp_port()}",),
-        lowlatency=True,
+        lowlatency=n <= LOWLATENCY_UP_TO_N,
         one_host=True,
         tls_dir=str(secrets.tls_dir) if secrets else None,
         router_acl=str(secrets.acl_file) if secrets else None,

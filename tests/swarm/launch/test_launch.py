@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from swarm.errors import LaunchError
-from swarm.launch.spec import ROUTER_FROM_N, Parts, Placement, make_spec
+from swarm.launch.spec import LOWLATENCY_UP_TO_N, ROUTER_FROM_N, Parts, Placement, make_spec
 from swarm.protocol.scenario import load_scenario
 
 FIG7 = load_scenario("fig7")
@@ -47,6 +47,19 @@ def test_a_local_router_topology_takes_the_low_latency_transport_and_passes_it_o
     assert not make_spec(FIG7, None, tmp_path).bus().lowlatency
     split = Placement(Parts.everything(8), connect=("tcp/10.0.0.1:7447",))
     assert not make_spec(FIG7, None, tmp_path, "r1", placement=split).bus().lowlatency
+
+
+def test_the_low_latency_transport_stops_where_a_step_frame_outgrows_a_batch(
+    tmp_path: Path,
+) -> None:
+    """It cannot fragment: the world's first step frame at n = 96 (54,318 bytes) closed its
+    link to the router (whose batch is 49,152 bytes), and step 0 went unrecorded."""
+    at_most = make_spec(FIG7.with_n(LOWLATENCY_UP_TO_N), None, tmp_path, memory_check=False)
+    beyond = make_spec(FIG7.with_n(LOWLATENCY_UP_TO_N + 1), None, tmp_path, memory_check=False)
+    assert at_most.bus().lowlatency and at_most.bus().one_host
+    assert not beyond.bus().lowlatency and beyond.bus().one_host
+    assert beyond.placement is not None
+    assert not beyond.placement.router_arg_values()["lowlatency"]
 
 
 def test_a_port_left_in_time_wait_by_a_closed_connection_is_free() -> None:
