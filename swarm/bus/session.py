@@ -57,6 +57,11 @@ class BusConfig:
     the thread that sends it instead of being handed to a transmit thread, one thread wake-up
     less per message. A session without it still talks to one with it (the pair falls back to
     the usual transport)."""
+    connect_timeout_s: float | None = None
+    """How long a client (or a secured session) keeps dialling at open before it gives up;
+    None: CLIENT_CONNECT_TIMEOUT_MS, or SECURED_CONNECT_TIMEOUT_MS on a secured bus. A run's
+    world and robots wait as long as their ``--start-timeout``: at n = 256 over four hosts,
+    robots still queued for the router's handshake after 30 s gave up (exit 2)."""
     one_host: bool = False
     """Every session of this bus is on this machine (``swarm up``'s local router): none can
     be cut off, so a client or router keeps Zenoh's own lease and wait before closing a link
@@ -115,7 +120,8 @@ class BusConfig:
                 config.insert_json5("connect/timeout_ms", "3000")
             elif self.mode == "client":
                 # A client may start before its router; after that it reconnects on its own.
-                config.insert_json5("connect/timeout_ms", str(CLIENT_CONNECT_TIMEOUT_MS))
+                timeout_ms = self._connect_timeout_ms(CLIENT_CONNECT_TIMEOUT_MS)
+                config.insert_json5("connect/timeout_ms", str(timeout_ms))
             if self.mode != "router":
                 config.insert_json5("connect/retry", json.dumps(RECONNECT))
             if self.mode != "peer" and not self.one_host:
@@ -170,8 +176,13 @@ class BusConfig:
         # Refused credentials must stop the process at start, never leave it running alone
         # (a peer that cannot authenticate otherwise opens fine and stays isolated).
         out["connect/exit_on_failure"] = "true"
-        out["connect/timeout_ms"] = str(SECURED_CONNECT_TIMEOUT_MS)
+        out["connect/timeout_ms"] = str(self._connect_timeout_ms(SECURED_CONNECT_TIMEOUT_MS))
         return out
+
+    def _connect_timeout_ms(self, default_ms: int) -> int:
+        if self.connect_timeout_s is None:
+            return default_ms
+        return max(default_ms, round(self.connect_timeout_s * 1000))
 
 
 CLIENT_CONNECT_TIMEOUT_MS = 30_000
@@ -234,6 +245,8 @@ def bus_config_from_args(args: argparse.Namespace, identity: str) -> BusConfig:
         acl_file=args.acl,
         lowlatency=args.lowlatency,
         one_host=args.one_host,
+        # a part of a run waits for the bus as long as for the other parts
+        connect_timeout_s=getattr(args, "start_timeout", None),
     )
 
 

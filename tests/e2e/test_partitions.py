@@ -35,11 +35,11 @@ def _wait_under_way(record: Path, started: dict[str, subprocess.Popen[bytes]]) -
 
 
 def _finish(
-    started: dict[str, subprocess.Popen[bytes]], tmp_path: Path
+    started: dict[str, subprocess.Popen[bytes]], tmp_path: Path, timeout_s: float = RUN_TIMEOUT_S
 ) -> dict[str, tuple[int, str]]:
     out = {}
     for host, process in started.items():
-        code = process.wait(RUN_TIMEOUT_S)
+        code = process.wait(timeout_s)
         out[host] = (code, (tmp_path / f"{host}.log").read_text(errors="replace"))
     return out
 

@@ -10,7 +10,7 @@ import pytest
 import zenoh
 
 from swarm.bus.args import ECHO, RECORDER, ROBOT, ROUTER, WORLD, ProcessArgs
-from swarm.bus.session import BusConfig, bus_config_from_args
+from swarm.bus.session import CLIENT_CONNECT_TIMEOUT_MS, BusConfig, bus_config_from_args
 from swarm.launch.spec import Parts, Placement, make_spec
 from swarm.launch.supervisor import Supervisor
 from swarm.protocol.scenario import load_scenario
@@ -40,7 +40,8 @@ def test_a_bus_config_survives_its_trip_through_a_child_command_line() -> None:
         lowlatency=True,
     )
     args = WORLD.parse(["--run", "r1", *bus.to_args()])
-    assert bus_config_from_args(args, "world") == bus.as_identity("world")
+    expected = replace(bus.as_identity("world"), connect_timeout_s=args.start_timeout)
+    assert bus_config_from_args(args, "world") == expected
 
 
 def test_a_one_host_bus_keeps_zenoh_s_lease_and_a_bus_across_hosts_notices_cuts() -> None:
@@ -55,7 +56,8 @@ def test_a_one_host_bus_keeps_zenoh_s_lease_and_a_bus_across_hosts_notices_cuts(
     assert one_host.zenoh_config().get_json(lease) == default.get_json(lease)
     assert one_host.zenoh_config().get_json(wait) == default.get_json(wait)
     args = ROBOT.parse(["--run", "r1", "--id", "1", *one_host.to_args()])
-    assert bus_config_from_args(args, "robot1") == one_host.as_identity("robot1")
+    expected = replace(one_host.as_identity("robot1"), connect_timeout_s=args.start_timeout)
+    assert bus_config_from_args(args, "robot1") == expected
 
 
 def test_a_local_router_run_is_one_host_to_its_router_and_every_child(tmp_path: Path) -> None:
@@ -73,6 +75,18 @@ def test_a_local_router_run_is_one_host_to_its_router_and_every_child(tmp_path: 
         placement=Placement(Parts(robots=(1, 2)), connect=("tcp/10.0.0.1:7447",)),
     )
     assert not across.bus().one_host
+
+
+def test_a_part_of_a_run_dials_its_router_as_long_as_it_waits_for_the_other_parts() -> None:
+    bus = BusConfig(mode="client", connect=("tcp/10.0.0.1:7447",))
+    robot = ROBOT.parse(["--run", "r1", "--id", "1", "--start-timeout", "158", *bus.to_args()])
+    config = bus_config_from_args(robot, "robot1").zenoh_config()
+    assert json.loads(config.get_json("connect/timeout_ms")) == 158_000
+    recorder = RECORDER.parse(["--run", "r1", "--output", "x.mcap", *bus.to_args()])
+    config = bus_config_from_args(recorder, "recorder").zenoh_config()
+    assert json.loads(config.get_json("connect/timeout_ms")) == CLIENT_CONNECT_TIMEOUT_MS
+    short = replace(bus, connect_timeout_s=1.0, credentials_file=None, tls_dir=None)
+    assert json.loads(short.zenoh_config().get_json("connect/timeout_ms")) == 30_000
 
 
 def test_a_launcher_typo_or_a_missing_required_flag_fails_loudly() -> None:
