@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from swarm.launch.children import Child, child_env, stop_children
 from swarm.launch.pacing import StartPacer, at_once, start_timeout_s
-from swarm.launch.supervisor import Child, child_env, stop_children
 
 JOINS = """
 import sys, time
