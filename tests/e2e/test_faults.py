@@ -81,9 +81,11 @@ def test_robot_killed_and_restarted_rejoins(tmp_path: Path, run_id: str) -> None
     assert report["min_pair_distance_m"] > 0.1
 
 
-def test_recorder_killed_and_restarted_loses_under_a_second_and_it_is_named(tmp_path: Path, run_id: str) -> None:
-    """What the killed recorder had not flushed, and what the world sent before it paused
-    for the new one, the new recorder gets from the world's cache (its part repeats some of
+def test_recorder_killed_and_restarted_loses_under_a_second_and_it_is_named(
+    tmp_path: Path, run_id: str
+) -> None:
+    """Most of what the killed recorder had not flushed, and of what the world sent before it
+    paused for the new one, the new recorder gets from the world's cache (its part repeats some of
     the first part's steps: reading the run keeps one of each)."""
     plan = tmp_path / "plan.toml"
     plan.write_text(
